@@ -17,15 +17,13 @@ import numba
 import numpy as np
 
 from . import _generated as gen
+from .kinematics import W_COINCIDE, W_MERGED, W_UNREACHABLE, elbow_distance_sq
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
 STATUS_UNREACHABLE = 2
 STATUS_SINGULAR = 3
 STATUS_NOT_PD = 4
-
-#: Smallest |sin(psi2 - psi1)| (links 2 and 3 not collinear) at which J_beta is computed.
-PARALLEL_TOL = 1e-9
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -34,32 +32,42 @@ pendulum_axis_jacobians = _jit(gen.pendulum_axis_jacobians)
 projection = _jit(gen.projection)
 energy_terms = _jit(gen.energy)
 constraint = _jit(gen.constraint)
+# The closure rule is sipfbm.kinematics's: the same function for w, the same bounds.
+_elbow_distance_sq = _jit(elbow_distance_sq)
 
 
 @_jit
 def passive_angles(q1, q2, L, branch, out):
     """beta1, beta2 into out[0:2] on ``branch`` (+1/-1: sign of sin(psi2 - psi1)); returns a status.
 
+    Whether the elbows assemble is the closure rule of :mod:`sipfbm.kinematics`
+    (its module docstring): ``w = |C2 - C1|^2 / L^2`` from
+    :func:`sipfbm.kinematics.elbow_distance_sq` against ``W_UNREACHABLE``
+    (STATUS_UNREACHABLE, also for a NaN), ``W_MERGED`` and ``W_COINCIDE``
+    (STATUS_SINGULAR: links 2 and 3 stretched collinear at ``|C2 - C1| = 2 L``
+    within ``REACH_TOL``, or the elbows coinciding), so that
+    :func:`sipfbm.kinematics.passive_angles` gives the same status; the
+    property test ``tests/test_closure_rule.py`` pins them together.
+
     Each relative angle is the atan2 of the cross and dot products of the unit
-    vectors of its two links, so it lands in (-pi, pi] without wrapping.
+    vectors of its two links, so it lands in (-pi, pi] without wrapping. The
+    angles do not depend on ``L`` (all four links have that length); ``L`` is
+    accepted for the callers' uniform signature.
     """
     c1 = math.cos(q1)
     s1 = math.sin(q1)
     c2 = math.cos(q2)
     s2 = math.sin(q2)
-    dx = L * (2.0 + c2 - c1)
-    dy = L * (s2 - s1)
-    d2 = dx * dx + dy * dy
-    h2 = L * L - 0.25 * d2
-    if not (h2 >= 0.0):
+    w = _elbow_distance_sq(c1, s1, c2, s2)
+    if not (w <= W_UNREACHABLE):
         return STATUS_UNREACHABLE
-    d = math.sqrt(d2)
-    h = math.sqrt(h2)
-    # sin(psi2 - psi1) = h d / L^2 on the solution: reject (near) collinear links 2, 3.
-    if h * d < PARALLEL_TOL * L * L:
+    if w >= W_MERGED or w < W_COINCIDE:
         return STATUS_SINGULAR
-    k = branch * h / d
-    # Link 2 vector (tip - C1) and link 3 vector (tip - C2), each of length L.
+    # (C2 - C1) / L, the half-chord h / L, and the tip's offset along the normal.
+    dx = 2.0 + c2 - c1
+    dy = s2 - s1
+    k = branch * math.sqrt(1.0 - 0.25 * w) / math.sqrt(w)
+    # Link 2 vector (tip - C1) and link 3 vector (tip - C2), each of length 1 (in units of L).
     u1x = 0.5 * dx - k * dy
     u1y = 0.5 * dy + k * dx
     u2x = u1x - dx

@@ -40,6 +40,37 @@ Inverse kinematics has four solutions; ``mode = "s1s2"`` gives the signs of
 ``d_i = acos(r_i / (2 L))``, ``r_1 = |(xb, yb)|``, ``r_2 = |(xb - 2 L, yb)|``.
 The paper works in mode ``"++"``.
 
+The closure rule (one rule, two implementations)
+------------------------------------------------
+Whether the elbows assemble is decided on ``w = |C2 - C1|^2 / L^2``, computed
+by :func:`elbow_distance_sq` (the same function, compiled, in the numba kernel
+``sipfbm._kernels.passive_angles`` that the dynamics use):
+
+* ``w > W_UNREACHABLE``: :class:`UnreachableError`, the elbows are more than
+  ``2 L (1 + REACH_TOL)`` apart;
+* ``W_MERGED <= w <= W_UNREACHABLE``: :class:`SingularityError`, links 2 and 3
+  stretched collinear, the branches merge;
+* ``w < W_COINCIDE``: :class:`SingularityError`, the elbows coincide
+  (``|C2 - C1| < SINGULARITY_TOL * L``);
+* otherwise the mechanism assembles, on either branch.
+
+At ``|C2 - C1| = 2 L`` exactly the loop does close, in one configuration only:
+links 2 and 3 stretched along ``C1 C2``, the tip at its midpoint. That is the
+parallel (type-II) singularity, ``sin(psi2 - psi1) = 0``, where the two
+branches merge and ``J_beta`` is infinite, so the right answer there is
+"singular", not "unreachable". A computed ``|C2 - C1|`` carries a round-off of
+a few ulps, so on which side of ``2 L`` it falls means nothing: the band
+``|C2 - C1| / 2L = 1 +- REACH_TOL`` (``REACH_TOL = 1e-12``, some ten thousand
+ulps, about ``1e-12`` rad of ``q1`` or ``q2``) is the singular configuration on
+both sides, and only beyond it is the pose unreachable. Just inside the band the
+mechanism assembles with ``|sin(psi2 - psi1)|`` of ``2 sqrt(2 REACH_TOL)``
+(about ``3e-6``) or more. The parallel measure of every configuration that
+passes the rule is thus at least ``SINGULARITY_TOL`` (to round-off, at the
+coinciding-elbows edge), so the compiled kernel needs no test of its own on
+``sin(psi2 - psi1)``. ``tests/test_closure_rule.py`` checks, over both
+branches and the edge bands, that both implementations give the same status
+and the same passive angles.
+
 Singularities
 -------------
 * **Serial** (type I, a leg stretched or folded, ``sin beta_i = 0``): the base
@@ -89,11 +120,15 @@ __all__ = [
     "REACH_TOL",
     "SINGULARITY_TOL",
     "SingularityMeasure",
+    "W_COINCIDE",
+    "W_MERGED",
+    "W_UNREACHABLE",
     "X_NAMES",
     "base_jacobian",
     "base_jacobian_at",
     "branch_of",
     "direct",
+    "elbow_distance_sq",
     "elbows",
     "inverse",
     "is_reachable",
@@ -114,6 +149,15 @@ SINGULARITY_TOL: Final = 1e-9
 #: in direct kinematics, an elbow distance within ``2 L REACH_TOL`` of ``2 L``
 #: counts as the merged-branch (parallel) singularity.
 REACH_TOL: Final = 1e-12
+#: The closure rule on ``w = |C2 - C1|^2 / L^2`` (:func:`elbow_distance_sq`), shared with the
+#: compiled kernel ``sipfbm._kernels.passive_angles``: ``w > W_UNREACHABLE`` cannot assemble,
+#: i.e. ``|C2 - C1| > 2 L (1 + REACH_TOL)``.
+W_UNREACHABLE: Final = 4.0 * (1.0 + REACH_TOL) ** 2
+#: ``W_MERGED <= w <= W_UNREACHABLE`` is the parallel singularity of links 2 and 3 stretched
+#: collinear (``|C2 - C1|`` equals ``2 L`` within ``REACH_TOL``): the branches merge.
+W_MERGED: Final = 4.0 * (1.0 - REACH_TOL) ** 2
+#: ``w < W_COINCIDE`` is the singularity of coinciding elbows (``|C2 - C1| < SINGULARITY_TOL * L``).
+W_COINCIDE: Final = SINGULARITY_TOL**2
 #: Relative tolerance (times ``L``) on the link lengths when :func:`branch_of`
 #: checks that a tip closes the loop with the given joint angles.
 LOOP_TOL: Final = 1e-9
@@ -244,17 +288,43 @@ class _Assembly(NamedTuple):
     ecc: np.ndarray  # 1 - ratio**2 (0 on the merged band): (h / L)**2
 
 
+def elbow_distance_sq(c1: FloatOrArray, s1: FloatOrArray, c2: FloatOrArray, s2: FloatOrArray) -> FloatOrArray:
+    """``w = |C2 - C1|^2 / L^2`` from ``cos q1, sin q1, cos q2, sin q2``: the input of the closure rule.
+
+    Written as ``(2 + c2 - c1)**2 + (s2 - s1)**2``, in this order of
+    operations, by :func:`direct` and by the compiled
+    ``sipfbm._kernels.passive_angles`` alike, so that both compare the same
+    floating-point number with :data:`W_UNREACHABLE`, :data:`W_MERGED` and
+    :data:`W_COINCIDE` (see "The closure rule" in the module docstring).
+
+    Parameters
+    ----------
+    c1, s1, c2, s2 : float or numpy.ndarray
+        ``cos q1``, ``sin q1``, ``cos q2``, ``sin q2``; broadcastable.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        ``w``, dimensionless; ``4`` when the elbows are exactly ``2 L`` apart.
+    """
+    ex = 2.0 + c2 - c1
+    ey = s2 - s1
+    return ex * ex + ey * ey
+
+
 def _assemble(
     q1: np.ndarray, q2: np.ndarray, L: float, branch: int, func: str, *, allow_merged: bool
 ) -> _Assembly:
     """Tip of the five-bar at joint angles (q1, q2), with the checks of :func:`direct`."""
-    c1x, c1y = L * np.cos(q1), L * np.sin(q1)
-    c2x, c2y = 2.0 * L + L * np.cos(q2), L * np.sin(q2)
-    dx, dy = c2x - c1x, c2y - c1y
-    dist = np.hypot(dx, dy)
-    ratio = dist / (2.0 * L)
+    cq1, sq1, cq2, sq2 = np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2)
+    ex = 2.0 + cq2 - cq1  # (C2 - C1) / L, as in elbow_distance_sq
+    ey = sq2 - sq1
+    w = elbow_distance_sq(cq1, sq1, cq2, sq2)
+    root = np.sqrt(w)
+    dist = L * root
+    ratio = 0.5 * root
 
-    far = ratio > 1.0 + REACH_TOL
+    far = w > W_UNREACHABLE
     if far.any():
         i = _first(far)
         raise UnreachableError(
@@ -262,7 +332,7 @@ def _assemble(
             f"q2 = {_f(q2[i])} rad: the elbows are |C2 - C1| = {_f(dist[i])} m apart, "
             f"more than 2L = {_f(2 * L)} m"
         )
-    coincide = dist < SINGULARITY_TOL * L
+    coincide = w < W_COINCIDE
     if coincide.any():
         i = _first(coincide)
         raise SingularityError(
@@ -270,7 +340,7 @@ def _assemble(
             f"q2 = {_f(q2[i])} rad (|C2 - C1| = {_f(dist[i])} m < SINGULARITY_TOL * L): "
             f"the tip can be anywhere on a circle of radius L about them"
         )
-    merged = ratio >= 1.0 - REACH_TOL
+    merged = w >= W_MERGED
     if not allow_merged and merged.any():
         i = _first(merged)
         raise SingularityError(
@@ -279,12 +349,12 @@ def _assemble(
             f"within REACH_TOL = {REACH_TOL:g}, links 2 and 3 are collinear and the two "
             f"assembly branches merge (parallel measure 0)"
         )
-    ecc = np.where(merged, 0.0, np.clip((1.0 - ratio) * (1.0 + ratio), 0.0, None))
+    ecc = np.where(merged, 0.0, np.clip(1.0 - 0.25 * w, 0.0, None))
     # Half-chord h = L sqrt(ecc); the tip is the midpoint of C1 C2 plus
     # branch * h along the unit normal rot90(C2 - C1) / |C2 - C1|.
-    k = branch * L * np.sqrt(ecc) / dist
-    xb = 0.5 * (c1x + c2x) - k * dy
-    yb = 0.5 * (c1y + c2y) + k * dx
+    k = branch * np.sqrt(ecc) / root
+    xb = L * (0.5 * (cq1 + 2.0 + cq2) - k * ey)
+    yb = L * (0.5 * (sq1 + sq2) + k * ex)
     return _Assembly(xb, yb, ratio, ecc)
 
 
@@ -547,7 +617,10 @@ def passive_angles(
     Raises
     ------
     UnreachableError, SingularityError, KinematicsError
-        As :func:`direct`.
+        As :func:`direct`; "The closure rule" in the module docstring says
+        which, in particular at ``|C2 - C1| = 2 L`` (singular, not
+        unreachable). The compiled kernel of the dynamics,
+        ``sipfbm._kernels.passive_angles``, follows the same rule.
     """
     L = _length(params, "passive_angles")
     b = _check_branch(branch, "passive_angles")
