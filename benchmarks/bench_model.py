@@ -88,8 +88,8 @@ def main() -> None:
     # Closed loop: 10 s at 1 kHz ZOH with the paper's gains from the paper's initial tilt.
     import math
 
-    from sipfbm.controllers import LQRController
-    from sipfbm.simulate import simulate
+    from sipfbm.control import LQRController
+    from sipfbm.simulation import simulate
     from sipfbm.sweep import random_tilts, sweep
 
     ctrl = LQRController(sipfbm.PAPER_K)

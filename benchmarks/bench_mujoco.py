@@ -36,9 +36,9 @@ def main() -> None:
 
     import sipfbm
     from sipfbm import state as S
-    from sipfbm.controllers import LQRController
+    from sipfbm.control import LQRController
     from sipfbm.export.mjcf import mjcf
-    from sipfbm.simulate import simulate
+    from sipfbm.simulation import simulate
 
     model = sipfbm.SIPFBM()
     K = np.asarray(sipfbm.PAPER_K)

@@ -20,7 +20,7 @@ import pytest
 import sympy as sp
 
 from sipfbm.control import PAPER_G, PAPER_K, PAPER_Q, lqr
-from sipfbm.linearize import paper_closed_form
+from sipfbm.linearization import paper_closed_form
 from sipfbm.params import PARAM_NAMES, Parameters
 from sipfbm.state import RHO_OF_Q
 from sipfbm.symbolic import constrained as cc

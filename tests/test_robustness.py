@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import sipfbm
-from sipfbm import ParameterError, SingularityError, StateError, UnreachableError
+from sipfbm import ParameterError, SettingsError, SingularityError, StateError, UnreachableError
 from sipfbm import kinematics as kin
 from sipfbm import scenario as sc
 from sipfbm.cli import main
@@ -58,26 +58,26 @@ def assert_one_line_error(code, err):
         (lambda: sipfbm.Parameters(m1=10**400), ParameterError, "too large"),
         (lambda: sipfbm.Parameters(lc2=0.5), ParameterError, "outside its link"),
         (lambda: sipfbm.Parameters.from_dict({"mass": 1.0}), ParameterError, "mass"),
-        (lambda: sipfbm.simulate(MODEL, sipfbm.PAPER_K, Z0, 1.0), StateError, "callable"),
-        (lambda: sipfbm.simulate(MODEL, sipfbm.LQRController(sipfbm.PAPER_K), Z0, 1e9, 1e-3), StateError,
+        (lambda: sipfbm.simulate(MODEL, sipfbm.PAPER_K, Z0, 1.0), SettingsError, "callable"),
+        (lambda: sipfbm.simulate(MODEL, sipfbm.LQRController(sipfbm.PAPER_K), Z0, 1e9, 1e-3), SettingsError,
          "samples"),
         (lambda: sipfbm.simulate(MODEL, sipfbm.LQRController(sipfbm.PAPER_K), Z0, 1.0, 1e-3, substeps=10**9),
-         StateError, "substeps"),
+         SettingsError, "substeps"),
         (lambda: sipfbm.simulate(MODEL, sipfbm.LQRController(sipfbm.PAPER_K), np.r_[math.pi, Z0[1:]], 1.0),
          UnreachableError, "q1"),
-        (lambda: sipfbm.LQRController(np.ones((2, 7))), StateError, "K"),
-        (lambda: sipfbm.LQRController(sipfbm.PAPER_K, tau_limit=-1), StateError, "tau_limit"),
-        (lambda: sipfbm.Sensors(counts_per_rev=(0, 1, 1, 1)), StateError, "counts_per_rev"),
-        (lambda: sipfbm.Sensors(counts_per_rev=(1e-300, 1, 1, 1)), StateError, "at least 1"),  # was accepted
-        (lambda: sipfbm.Knock(1.0, 0.0, (1, 0)), StateError, "duration"),
-        (lambda: sipfbm.Knock(1.0, 0.01, (1, 0, 0)), StateError, "(Fx, Fy)"),
+        (lambda: sipfbm.LQRController(np.ones((2, 7))), SettingsError, "K"),
+        (lambda: sipfbm.LQRController(sipfbm.PAPER_K, tau_limit=-1), SettingsError, "tau_limit"),
+        (lambda: sipfbm.Sensors(counts_per_rev=(0, 1, 1, 1)), SettingsError, "counts_per_rev"),
+        (lambda: sipfbm.Sensors(counts_per_rev=(1e-300, 1, 1, 1)), SettingsError, "at least 1"),  # was accepted
+        (lambda: sipfbm.Knock(1.0, 0.0, (1, 0)), SettingsError, "duration"),
+        (lambda: sipfbm.Knock(1.0, 0.01, (1, 0, 0)), SettingsError, "(Fx, Fy)"),
         (lambda: sipfbm.simulate(MODEL, PAPER, Z0, 1.0, 1e-3, knocks=[sipfbm.Knock(0.1, 0.01, (1, 0), arm=0.2),
                                                                     sipfbm.Knock(0.5, 0.01, (1, 0), arm=0.3)]),
-         StateError, "same point"),
-        (lambda: sipfbm.simulate(MODEL, PAPER, Z0, 1.0, None, output_dt=0.0), StateError, "output_dt"),
+         SettingsError, "same point"),
+        (lambda: sipfbm.simulate(MODEL, PAPER, Z0, 1.0, None, output_dt=0.0), SettingsError, "output_dt"),
         (lambda: sipfbm.simulate(MODEL, PAPER, Z0, 1.0, None, sensors=sipfbm.Sensors(velocity="filtered")),
-         StateError, "continuous control"),
-        (lambda: sipfbm.simulate(MODEL, PAPER, Z0, 1.0, None, delay=1), StateError, "continuous control"),
+         SettingsError, "continuous control"),
+        (lambda: sipfbm.simulate(MODEL, PAPER, Z0, 1.0, None, delay=1), SettingsError, "continuous control"),
         (lambda: sc.load("no-such-scenario"), sc.ScenarioError, "no-such-scenario"),
     ],
 )
@@ -353,7 +353,7 @@ def test_sweep_refuses_runs_too_long_to_hold_in_the_library_too():
     from sipfbm import sweep as sw
 
     z0s = sw.random_tilts(2, math.radians(1.0))
-    with pytest.raises(sipfbm.StateError, match="at most 1e\\+07"):
+    with pytest.raises(sipfbm.SettingsError, match="at most 1e\\+07"):
         sw.sweep(MODEL, sipfbm.LQRController(sipfbm.PAPER_K), z0s, t_final=1e300, dt=1e-3)
 
 
@@ -380,13 +380,13 @@ def test_plot_of_a_bad_or_tiny_log_is_one_line_or_silent(capsys, tmp_path, conte
         assert err == "" and len(list((tmp_path / "figs").glob("*.png"))) == 4
 
 
-@pytest.mark.parametrize("call, words", [
-    (lambda: MODEL.forward_dynamics(np.zeros(8, complex), [0.0, 0.0]), "z must be real"),  # was a ComplexWarning
-    (lambda: sipfbm.LQRController(sipfbm.PAPER_K)(0.0, np.zeros(7)), "shape (8,), got (7,)"),  # was numpy's
-    (lambda: sipfbm.simulate(MODEL, PAPER, Z0, True, 1e-3), "t_final must be a positive number"),  # a bool
+@pytest.mark.parametrize("call, error, words", [
+    (lambda: MODEL.forward_dynamics(np.zeros(8, complex), [0.0, 0.0]), StateError, "z must be real"),  # ComplexWarning
+    (lambda: sipfbm.LQRController(sipfbm.PAPER_K)(0.0, np.zeros(7)), StateError, "shape (8,), got (7,)"),  # numpy's
+    (lambda: sipfbm.simulate(MODEL, PAPER, Z0, True, 1e-3), SettingsError, "t_final must be a positive number"),
 ])
-def test_more_bad_arguments_are_named(call, words):
-    with pytest.raises(sipfbm.StateError, match=re.escape(words)):
+def test_more_bad_arguments_are_named(call, error, words):
+    with pytest.raises(error, match=re.escape(words)):
         call()
 
 
@@ -404,7 +404,7 @@ def test_numpy_scalars_are_numbers_everywhere():
 ])
 def test_implausible_knocks_are_refused(force, arm, words):
     # A 1e6 N knock made solve_ivp overflow (RuntimeWarning) and then blamed the controller for the NaN.
-    with pytest.raises(sipfbm.StateError, match=words):
+    with pytest.raises(sipfbm.SettingsError, match=words):
         sipfbm.Knock(0.1, 0.01, force, arm=arm)
 
 

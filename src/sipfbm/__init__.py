@@ -5,6 +5,18 @@ Modelling, linearization and LQR control of the system of I. Soto and R. Campa,
 Int J Adv Robot Syst 12 (2015), doi:10.5772/60027.
 
 Importing this package imports neither SymPy, nor numba, nor matplotlib.
+
+Where things live (each room imports only rooms listed above it):
+
+* the plant: ``state``, ``params``, ``kinematics``, ``dynamics`` (with the
+  compiled ``_kernels`` from the generated ``_generated``), ``linearization``;
+  ``stops`` (why a run stops), ``disturbances`` (knocks), ``sensors``;
+* control: ``control/`` (``lqr`` design, ``controllers`` the runtime objects,
+  ``design`` the named choices);
+* the offline simulator: ``simulation``, ``sweep``, ``scenario``;
+* the runtime: ``realtime/`` (plants, loop, supervisor, logs), which never
+  imports the simulator;
+* analysis: ``trajectory``, ``readers``, ``plots``; ``export/``; ``cli``.
 """
 
 from __future__ import annotations
@@ -20,13 +32,15 @@ from .errors import (
 )
 from .params import Parameters
 from . import kinematics, state
-from .control import PAPER_G, PAPER_K, PAPER_Q, LQRDesign, dlqr, lqr
-from .controllers import Controller, LQRController, ZeroController
+from .control import (PAPER_G, PAPER_K, PAPER_Q, Controller, LQRController, LQRDesign, ZeroController,
+                      design_controller, dlqr, lqr)
+from .disturbances import Knock
 from .dynamics import SIPFBM
 from .sensors import Sensors
-from .simulate import Knock, simulate
+from .simulation import simulate
+from .stops import StopCode
 from .trajectory import Trajectory
-from .linearize import linearize, paper_closed_form
+from .linearization import linearize, paper_closed_form
 from .state import PAPER_EQUILIBRIUM, STATE_NAMES
 
 __all__ = [
@@ -37,6 +51,8 @@ __all__ = [
     "Trajectory",
     "ZeroController",
     "simulate",
+    "StopCode",
+    "design_controller",
     "LQRDesign",
     "PAPER_EQUILIBRIUM",
     "PAPER_G",

@@ -18,12 +18,14 @@ import numpy as np
 
 from . import _generated as gen
 from .kinematics import W_COINCIDE, W_MERGED, W_UNREACHABLE, elbow_distance_sq
+from .stops import StopCode
 
-STATUS_OK = 0
-STATUS_NONFINITE = 1
-STATUS_UNREACHABLE = 2
-STATUS_SINGULAR = 3
-STATUS_NOT_PD = 4
+# The kernels' codes are StopCode values, as plain integers inside compiled code.
+STATUS_OK = int(StopCode.OK)
+STATUS_NONFINITE = int(StopCode.NONFINITE)
+STATUS_UNREACHABLE = int(StopCode.UNREACHABLE)
+STATUS_SINGULAR = int(StopCode.SINGULAR)
+STATUS_NOT_PD = int(StopCode.NOT_PD)
 
 _jit = numba.njit(cache=True, nogil=True)
 

@@ -1,58 +1,15 @@
-"""Compiled pieces of the sampled-data simulator (numba): events and the fast LQR loop."""
+"""Compiled pieces of the sampled-data simulator (numba): the fast LQR loop."""
 
 from __future__ import annotations
-
-import math
 
 import numba
 import numpy as np
 
-from ._kernels import STATUS_OK, dynamics_core, new_work, passive_angles
-
-#: Event codes beyond the kernels' STATUS_* codes.
-EVENT_FELL = 10
-EVENT_NEAR_SINGULAR = 11
+from ._events import check_events
+from ._kernels import STATUS_OK, dynamics_core, new_work
+from ._sensing import measure
 
 _jit = numba.njit(cache=True, nogil=True)
-
-
-@_jit
-def measure(z, steps, noise, filtered, alpha, dt, first, y_prev, v, y):
-    """One sample of the sensor model: y (8,) from the true state z (8,).
-
-    ``y_prev`` (4,) and ``v`` (4,) carry the previous measured angles and the
-    rate estimate between calls (updated in place).
-    """
-    for i in range(4):
-        ang = z[i] + noise[i]
-        if steps[i] > 0.0:
-            ang = steps[i] * np.round(ang / steps[i])
-        y[i] = ang
-        if filtered:
-            if first:
-                v[i] = 0.0
-            else:
-                v[i] += alpha * ((ang - y_prev[i]) / dt - v[i])
-            y[4 + i] = v[i]
-        else:
-            y[4 + i] = z[4 + i]
-        y_prev[i] = ang
-
-
-@_jit
-def check_events(z, p, branch, fall_limit, singularity_limit, beta):
-    """Event code of a true state: fell past the tilt limit, or too near a parallel singularity.
-
-    ``beta`` (2,) is scratch space for the passive angles.
-    """
-    if abs(z[1]) > fall_limit or abs(z[2]) > fall_limit:
-        return EVENT_FELL
-    st = passive_angles(z[0], z[3], p[0], branch, beta)
-    if st != STATUS_OK:
-        return st
-    if abs(math.sin(z[3] + beta[1] - z[0] - beta[0])) < singularity_limit:
-        return EVENT_NEAR_SINGULAR
-    return STATUS_OK
 
 
 @_jit

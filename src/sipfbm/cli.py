@@ -55,12 +55,11 @@ def gains(params_file: str | None, dt: float, as_json: bool) -> None:
     from .control import PAPER_K, dlqr, gain_comparison, lqr
     from .dynamics import SIPFBM
 
-    if not (np.isfinite(dt) and dt > 0):
-        raise CLIError(f"--dt must be a positive number of seconds, got {dt!r}")
     model = SIPFBM(_load_params(params_file))
     A, B = model.linearize()
     cont = lqr(A, B)
-    disc = dlqr(A, B, dt)
+    with _options_named({"dt": "--dt"}):
+        disc = dlqr(A, B, dt)
     comparison = gain_comparison(cont.K)
     if as_json:
         out = {
@@ -247,26 +246,17 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
     """Monte Carlo: RUNS closed-loop runs at 1 kHz ZOH from random initial tilts, on all cores."""
     import math
 
-    from . import scenario as sc
     from . import sweep as sw
+    from .control import design_controller
     from .dynamics import SIPFBM
-    from .simulate import check_samples
 
-    for name, v in (("--t-final", t_final), ("--dt", dt), ("--max-tilt-deg", max_tilt_deg)):
-        if not (math.isfinite(v) and v > 0):
-            raise CLIError(f"{name} must be a positive number, got {v!r}")
-    if dt > t_final:
-        raise CLIError(f"--dt ({dt:g} s) is longer than --t-final ({t_final:g} s)")
-    try:
-        check_samples(t_final, dt)
-    except SipfbmError as exc:
-        raise CLIError(f"--t-final, --dt: {exc}") from None
-    params = _load_params(params_file)
-    scen = sc.Scenario(name="sweep", z0=S.PAPER_EQUILIBRIUM.copy(), dt=dt, params=params, gains=gains)
-    controller = sc.controller_for(scen)
-    model = SIPFBM(params)
-    z0s = sw.random_tilts(runs, math.radians(max_tilt_deg), seed)
-    model.forward_dynamics(z0s[0], np.zeros(2))
+    with _options_named({"t_final": "--t-final", "dt": "--dt", "max_tilt": "--max-tilt-deg", "seed": "--seed",
+                         "runs": "--runs", "workers": "--workers", "fall_limit": "--t-final"}):
+        params = _load_params(params_file)
+        controller = design_controller(gains, params, dt)
+        model = SIPFBM(params)
+        z0s = sw.random_tilts(runs, math.radians(max_tilt_deg), seed)
+        sw.sweep(model, controller, z0s[:1], t_final, dt, dry_run=True)
     with click.progressbar(length=runs, label="sweep", file=sys.stderr) as bar:
         result = sw.sweep(model, controller, z0s, t_final, dt, workers=workers, progress=bar.update)
     summary = result.summary()
@@ -305,10 +295,11 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
               help="The loop sleeps until this long before each deadline, then spins, us; at least the period: "
                    "never sleeps (best on a VM; needs --rt-priority 0).")
 @click.option("--lock-memory", is_flag=True, help="Lock the process's memory (mlockall) for the run when permitted.")
+@_params_option
 @_json_option
 def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff_hz, tau_limit, tilt_limit_deg,
             watchdog_ms, latency_us, loss, seed, calibration, rt_priority, as_json, overwrite=False,
-            spin_us=300.0, lock_memory=False) -> None:
+            spin_us=300.0, lock_memory=False, params_file=None) -> None:
     """Balance the pendulum in real time at 1 kHz (the paper's experiment, Sec. 4.3.2).
 
     Exit status: 0 when the run completed, 1 when the supervisor, the watchdog
@@ -318,106 +309,86 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
     import math
 
     from . import scenario as sc
-    from .errors import StateError
-    from .realtime.log import LogWriter, sidecar_path
-    from .errors import SettingsError
-    from .realtime.runner import check_spin, check_timing, run_loop
-    from .realtime.supervisor import Limits, Supervisor
+    from .realtime.config import RunConfig
+    from .realtime.runner import run_loop
 
-    for name, value in (("--duration", duration), ("--period", period), ("--cutoff-hz", cutoff_hz),
-                        ("--tau-limit", tau_limit), ("--tilt-limit-deg", tilt_limit_deg),
-                        ("--watchdog-ms", watchdog_ms)):
-        if not (math.isfinite(value) and value > 0):
-            raise CLIError(f"{name} must be a positive number, got {value!r}")
-    try:
-        check_timing(duration, period)
-    except SettingsError as exc:
-        options = {"duration_s": "--duration", "period_s": "--period"}
-        raise CLIError(f"{', '.join(options[name] for name in exc.settings)}: {exc}") from None
-    if not (math.isfinite(spin_us) and spin_us >= 0):
-        raise CLIError(f"--spin-us must be a non-negative number of us, got {spin_us!r}")
-    try:
-        check_spin(spin_us * 1e-6, period, rt_priority)
-    except SipfbmError as exc:
-        raise CLIError(f"--spin-us {spin_us:g} with --period {period:g}: {exc}") from None
-    if not (math.isfinite(latency_us) and latency_us >= 0):
-        raise CLIError(f"--latency-us must be >= 0, got {latency_us!r}")
-    if latency_us * 1e-6 >= 0.8 * period:
-        raise CLIError(f"--latency-us {latency_us:g} is not shorter than the loop's read timeout (0.8 x --period "
-                       f"= {0.8 * period * 1e6:g} us): every reading would time out")
-    if not (0.0 <= loss < 1.0):
-        raise CLIError(f"--loss must be a probability in [0, 1), got {loss!r}")
-    scen = sc.load(scenario_name)
-    controller = sc.controller_for(sc.Scenario(name=scen.name, z0=scen.z0, dt=period, params=scen.params), gains)
-    try:
-        limits = Limits(tau_limit=tau_limit, tilt_limit=math.radians(tilt_limit_deg), read_timeout=watchdog_ms / 1e3,
-                        max_late_periods=max(1, int(round(watchdog_ms / 1e3 / period))))
-    except StateError as exc:
-        options = {"tau_limit": "--tau-limit", "tilt_limit": "--tilt-limit-deg", "read_timeout": "--watchdog-ms",
-                   "max_late_periods": "--watchdog-ms"}
-        named = next((o for key, o in options.items() if f"'{key}'" in str(exc)), "a supervisor limit")
-        raise CLIError(f"{named}: {exc}") from None
-    if plant_kind == "sim":
-        from .realtime.simrig import RigConfig, SimPlant
-
-        from .dynamics import SIPFBM
-
-        try:
-            SIPFBM(scen.params).forward_dynamics(scen.z0, np.zeros(2))
-        except SipfbmError as exc:
-            raise CLIError(f"{scen.name}: the start cannot be assembled: {exc}") from None
-        plant = SimPlant(RigConfig.for_scenario(scen, duration_s=duration, latency_s=latency_us * 1e-6, loss=loss,
-                                                seed=seed))
-    else:
-        if calibration is None:
-            raise CLIError("--plant comedi needs --calibration FILE")
-        from .realtime.calibration import Calibration
-        from .realtime.comedi import ComediPlant, import_comedi
-
-        plant = ComediPlant(Calibration.from_toml(calibration))
-        import_comedi()  # a missing comedilib is a set-up error (exit 2), found before the loop starts
-    import time as _time
-
-    if log_path is None:
-        log_path = _time.strftime("sipfbm-run-%Y%m%d-%H%M%S.csv")
-    for existing in (Path(log_path), sidecar_path(log_path)):
-        if existing.exists() and not overwrite:
-            raise CLIError(f"{str(existing)!r} exists (a run log is not overwritten; pass --overwrite)")
-    from . import __version__
-
-    info = {"sipfbm": __version__, "started": _time.strftime("%Y-%m-%dT%H:%M:%S%z"), "plant": plant_kind,
-            "gains": gains, "scenario": scen.name, "period_s": period, "duration_s": duration,
-            "knocks": ([{"t": k.t, "duration": k.duration, "force": list(k.force)} for k in scen.knocks]
-                       if plant_kind == "sim" else [])}
-    try:
-        log = LogWriter(log_path, info)
-    except OSError as exc:
-        raise CLIError(f"cannot write the log {log_path!r}: {exc.strerror or exc}") from None
+    with _options_named(_RUN_OPTIONS):
+        config = RunConfig(
+            scenario=sc.load(scenario_name), plant=plant_kind, duration_s=duration, period_s=period, gains=gains,
+            params=None if params_file is None else Parameters.from_toml(params_file), cutoff_hz=cutoff_hz,
+            tau_limit=tau_limit, tilt_limit=math.radians(tilt_limit_deg), watchdog_s=watchdog_ms * 1e-3,
+            latency_s=latency_us * 1e-6, loss=loss, seed=seed, calibration=calibration, rt_priority=rt_priority,
+            spin_s=spin_us * 1e-6, lock_memory=lock_memory, log_path=log_path, overwrite=overwrite)
+        plant, controller, supervisor = config.make_plant(), config.controller(), config.supervisor()
+        log = _open_log(config)
     click.echo(f"running {duration:g} s at {1 / period:g} Hz on the {plant_kind} plant "
-               f"(gains: {gains}, log: {log_path}); Ctrl-C stops cleanly", err=True)
-    result = run_loop(plant, controller, Supervisor(limits=limits, params=scen.params), duration_s=duration,
-                      period_s=period, cutoff_hz=cutoff_hz, log=log, rt_priority=rt_priority or None,
-                      spin_s=spin_us * 1e-6, lock_memory=lock_memory)
+               f"(gains: {gains}, log: {log.path}); Ctrl-C stops cleanly", err=True)
+    result = run_loop(plant, controller, supervisor, duration_s=config.duration_s, period_s=config.period_s,
+                      cutoff_hz=config.cutoff_hz, log=log, rt_priority=config.rt_priority or None,
+                      spin_s=config.spin_s, lock_memory=config.lock_memory)
     summary = result.summary()
     if plant_kind == "sim":
         summary["plant"] = "sim"
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
-        click.echo(f"stop reason       {summary['stop_reason']}")
-        click.echo(f"balanced          {summary['balanced']} (max tilt {summary['max_tilt_deg']:.2f} deg, "
-                   f"final {summary['final_tilt_deg']:.2f} deg)")
-        click.echo(f"cycles            {summary['cycles']} ({summary['duration_s']:.3f} s), "
-                   f"packets lost {summary['packets_lost']}, torque clipped in {summary['torque_clipped_cycles']}")
-        click.echo(f"period            p50 {_fmt(summary['period_p50_us'], 'us')}, p99 "
-                   f"{_fmt(summary['period_p99_us'], 'us')} (p99 error {_fmt(summary['period_error_p99_us'], 'us')})")
-        click.echo(f"lateness          worst {_fmt(summary['worst_late_us'], 'us')}, overruns {summary['overruns']}")
-        click.echo(f"controller        p50 {_fmt(summary['compute_p50_us'], 'us')}, "
-                   f"p99 {_fmt(summary['compute_p99_us'], 'us')}")
-        click.echo(f"scheduler         {summary['scheduler']}")
-        click.echo(f"log               {summary['log']} (the run's description: {summary['log']}.json)")
+        _print_run(summary, getattr(result, "timing_warning", lambda: None)())
     if result.stop_reason != "completed":
         sys.exit(1)
+
+
+#: The library's names of the run's settings, and the options of `sipfbm run` that set them.
+_RUN_OPTIONS = {"duration_s": "--duration", "period_s": "--period", "gains": "--gains", "plant": "--plant",
+                "cutoff_hz": "--cutoff-hz", "tau_limit": "--tau-limit", "tilt_limit": "--tilt-limit-deg",
+                "watchdog_s": "--watchdog-ms", "read_timeout": "--watchdog-ms", "max_late_periods": "--watchdog-ms",
+                "latency_s": "--latency-us", "loss": "--loss", "seed": "--seed", "calibration": "--calibration",
+                "rt_priority": "--rt-priority", "spin_s": "--spin-us", "log_path": "--log", "scenario": "--scenario",
+                "knocks": "--scenario", "params": "--params"}
+
+
+class _options_named:
+    """Within it, a SettingsError becomes a CLIError that starts with the options it names (via ``exc.settings``)."""
+
+    def __init__(self, options: dict[str, str]) -> None:
+        self.options = options
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        from .errors import SettingsError
+
+        if isinstance(exc, SettingsError):
+            named = list(dict.fromkeys(self.options.get(name, name) for name in exc.settings))
+            raise CLIError(f"{', '.join(named)}: {exc}" if named else str(exc)) from None
+        return False
+
+
+def _open_log(config):
+    try:
+        return config.open_log()
+    except OSError as exc:
+        raise CLIError(f"cannot write the log {str(config.resolved_log_path())!r}: {exc.strerror or exc}") from None
+
+
+def _print_run(summary: dict, warning: str | None) -> None:
+    click.echo(f"stop reason       {summary['stop_reason']}")
+    click.echo(f"balanced          {summary['balanced']} (max tilt {summary['max_tilt_deg']:.2f} deg, "
+               f"final {summary['final_tilt_deg']:.2f} deg)")
+    elapsed = summary.get("elapsed_s")
+    timing = "" if elapsed is None else (f" in {elapsed:.3f} s elapsed ({_fmt(summary.get('effective_rate_hz'), 'Hz')}"
+                                         f", deadlines missed {summary.get('deadlines_missed')})")
+    click.echo(f"cycles            {summary['cycles']}{timing}, packets lost {summary['packets_lost']}, "
+               f"torque clipped in {summary['torque_clipped_cycles']}")
+    click.echo(f"period            p50 {_fmt(summary['period_p50_us'], 'us')}, p99 "
+               f"{_fmt(summary['period_p99_us'], 'us')} (p99 error {_fmt(summary['period_error_p99_us'], 'us')})")
+    click.echo(f"lateness          worst {_fmt(summary['worst_late_us'], 'us')}, overruns {summary['overruns']}")
+    click.echo(f"controller        p50 {_fmt(summary['compute_p50_us'], 'us')}, "
+               f"p99 {_fmt(summary['compute_p99_us'], 'us')}")
+    click.echo(f"scheduler         {summary['scheduler']}")
+    click.echo(f"log               {summary['log']} (the run's description: {summary['log']}.json)")
+    if warning:
+        click.echo(f"warning           {warning}")
 
 
 @cli.command(short_help="Figures of a run log or a trajectory.csv.")

@@ -12,8 +12,10 @@ from typing import NamedTuple
 import numpy as np
 
 from . import state as S
+from ._evaluate import evaluate
 from .errors import SettingsError, SingularityError, StateError, UnreachableError
 from .params import Parameters
+from .stops import StopCode
 
 _kernels_module: ModuleType | None = None
 
@@ -56,40 +58,29 @@ class FullMatrices(NamedTuple):
     Rdot: np.ndarray  #: (6, 4) its time derivative
 
 
-def evaluate(kernel, shape: tuple[int, ...], *args) -> np.ndarray:
-    """Call a generated kernel (plain Python, no JIT) and return its output array of ``shape``.
-
-    ``args`` are the kernel's inputs (``rho``, maybe ``rhod``, and ``p``), in its order.
-    """
-    out = np.empty(shape)
-    kernel(*args, out)
-    return out
-
-
 def _one_line(a) -> str:
     """An array in one line (messages are printed as single lines by the CLI)."""
     return np.array2string(np.asarray(a, dtype=float), precision=6, separator=", ", max_line_width=10**6)
 
 
 def _raise_status(status: int, z: np.ndarray, tau: np.ndarray | None = None, row: int | None = None) -> None:
-    k = _k()
     where = "" if row is None else f" (row {row})"
     zs = _one_line(z)
-    if status == k.STATUS_NONFINITE:
+    if status == StopCode.NONFINITE:
         if tau is not None and not np.all(np.isfinite(tau)):
             raise StateError(f"non-finite input tau = {_one_line(tau)}{where}")
         raise StateError(f"non-finite state z = {zs}{where}")
-    if status == k.STATUS_UNREACHABLE:
+    if status == StopCode.UNREACHABLE:
         raise UnreachableError(
             f"the five-bar cannot assemble at q1 = {float(z[S.Q1])!r}, q2 = {float(z[S.Q2])!r} rad{where}: "
             "the elbows are more than 2 L apart"
         )
-    if status == k.STATUS_SINGULAR:
+    if status == StopCode.SINGULAR:
         raise SingularityError(
             f"links 2 and 3 are collinear at q1 = {float(z[S.Q1])!r}, q2 = {float(z[S.Q2])!r} rad{where} "
             "(parallel singularity: the passive rates are undefined)"
         )
-    if status == k.STATUS_NOT_PD:
+    if status == StopCode.NOT_PD:
         raise SingularityError(f"reduced inertia matrix is not positive definite at z = {zs}{where}")
     raise RuntimeError(f"unknown kernel status {status}")  # pragma: no cover
 
@@ -301,8 +292,39 @@ class SIPFBM:
     def linearize(self, z_eq=None):
         """A, B of ``zd = A (z - z_eq) + B tau`` at an upright equilibrium (Sec. 4.2.1).
 
-        See :func:`sipfbm.linearize.linearize`.
+        See :func:`sipfbm.linearization.linearize`.
         """
-        from .linearize import linearize
+        from .linearization import linearize
 
         return linearize(self, z_eq)
+
+
+def check_start(model: SIPFBM, z0) -> np.ndarray:
+    """``z0`` as a finite (8,) state at which the five-bar assembles.
+
+    Parameters
+    ----------
+    model : SIPFBM
+    z0 : array_like, shape (8,)
+
+    Returns
+    -------
+    numpy.ndarray, shape (8,)
+
+    Raises
+    ------
+    StateError
+        Not a finite real (8,) state.
+    UnreachableError, SingularityError
+        The five-bar cannot assemble there, or is singular.
+    """
+    if np.iscomplexobj(z0):
+        raise StateError("z0 must be a real state, got a complex array")
+    try:
+        z = np.array(z0, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        z = np.full(1, np.nan)
+    if z.shape != (S.N_STATE,) or not np.all(np.isfinite(z)):
+        raise StateError(f"z0 must be a finite state of shape (8,), got {np.array2string(np.asarray(z))[:200]}")
+    model.forward_dynamics(z, np.zeros(2))  # raises UnreachableError / SingularityError on a bad start
+    return z

@@ -32,12 +32,13 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ParameterError, SipfbmError, StateError
+from .control.design import GAINS, design_controller
+from .disturbances import Knock
+from .errors import ParameterError, SettingsError, SipfbmError
 from .params import Parameters
 from .sensors import Sensors
-from .simulate import FALL_LIMIT, Knock
+from .stops import FALL_LIMIT
 
-GAINS = ("paper", "lqr", "dlqr", "zero")
 _TOP_KEYS = {"description", "t_final", "dt", "method", "substeps", "gains", "tau_limit", "delay",
              "fall_limit_deg", "z0_deg", "parameters", "sensors", "knocks"}
 _SENSOR_KEYS = {"counts_per_rev", "noise_std_deg", "velocity", "cutoff_hz", "seed"}
@@ -138,7 +139,7 @@ def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
         try:
             sensors = Sensors(counts_per_rev=counts, noise_std=tuple(noise), velocity=s.get("velocity", "true"),
                               cutoff_hz=_number(s, "cutoff_hz", sw, positive=True, default=50.0), seed=seed)
-        except StateError as exc:
+        except SettingsError as exc:
             raise ScenarioError(f"{sw}: {exc}") from None
     knocks = []
     raw_knocks = data.get("knocks", [])
@@ -155,7 +156,7 @@ def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
         try:
             knocks.append(Knock(t=_number(k, "t", kw), duration=_number(k, "duration", kw, positive=True),
                                 force=tuple(_vector(k, "force", kw, 2)), arm=_number(k, "arm", kw, positive=True)))
-        except StateError as exc:
+        except SettingsError as exc:
             raise ScenarioError(f"{kw}: {exc}") from None
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -205,25 +206,17 @@ def load(name_or_path: str | Path) -> Scenario:
 def controller_for(scenario: Scenario, gains: str | None = None):
     """The controller a scenario asks for (or ``gains`` instead of its own choice).
 
-    ``paper``: the printed gains; ``lqr``: continuous LQR designed at the
-    scenario's parameters with the paper's Q, G; ``dlqr``: discrete LQR on the
-    ZOH model at the scenario's ``dt`` (1 ms if continuous); ``zero``: no torque.
+    Parameters
+    ----------
+    scenario : Scenario
+    gains : str, optional
+        Overrides ``scenario.gains``; see :func:`sipfbm.control.design_controller`
+        (``dlqr`` is designed at the scenario's ``dt``, 1 ms if continuous).
     """
-    from .control import PAPER_K, dlqr, lqr
-    from .controllers import LQRController, ZeroController
-    from .dynamics import SIPFBM
-
-    gains = gains or scenario.gains
-    if gains not in GAINS:
-        raise ScenarioError(f"gains must be one of {', '.join(GAINS)}, got {gains!r}")
-    if gains == "zero":
-        return ZeroController()
-    if gains == "paper":
-        K = PAPER_K
-    else:
-        A, B = SIPFBM(scenario.params).linearize()
-        K = lqr(A, B).K if gains == "lqr" else dlqr(A, B, scenario.dt or 1e-3).K
-    return LQRController(K, tau_limit=scenario.tau_limit)
+    try:
+        return design_controller(gains or scenario.gains, scenario.params, scenario.dt, scenario.tau_limit)
+    except SettingsError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None = None):
@@ -239,14 +232,15 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
     """
     from .dynamics import SIPFBM
     from .errors import KinematicsError
-    from .simulate import simulate
+    from .dynamics import check_start
+    from .simulation import simulate
 
     model = SIPFBM(scenario.params)
     controller = controller_for(scenario, gains)
     if t_final is not None and not (math.isfinite(t_final) and t_final > 0):
         raise ScenarioError(f"t_final must be a positive number of seconds, got {t_final!r}")
     try:
-        model.forward_dynamics(scenario.z0, np.zeros(2))
+        check_start(model, scenario.z0)
     except KinematicsError as exc:
         raise ScenarioError(f"{scenario.name}: key 'z0_deg': the start cannot be assembled: {exc}") from None
     traj = simulate(model, controller, scenario.z0, t_final or scenario.t_final, scenario.dt,

@@ -4,23 +4,53 @@ The rig of the paper reads four incremental encoders (q1, q2 on the motors;
 phi, theta on the universal joint) and no tachometers, so the rates are
 estimated from the quantized angles by a filtered backward difference
 (a first-order low-pass on ``(y_k - y_{k-1}) / dt``). The per-sample model is
-:func:`sipfbm._simloop.measure` (compiled, shared by every simulation path).
+:func:`sipfbm._sensing.measure` (compiled, shared by every simulation path and the
+real-time loop); the filter's gain is :func:`filter_gain`.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import state as S
-from .errors import StateError
+from ._checks import is_real
+from .errors import SettingsError
 
 #: Default encoder resolution, counts per revolution on each of q1, phi, theta, q2:
 #: 1024-line encoders read in quadrature. The paper gives no resolution; this is an
 #: assumption, configurable per axis.
 DEFAULT_COUNTS = (4096.0, 4096.0, 4096.0, 4096.0)
+
+
+def filter_gain(cutoff_hz: float, dt: float) -> float:
+    """Gain of the first-order low-pass on the difference: ``1 - exp(-2 pi f_c dt)``.
+
+    Parameters
+    ----------
+    cutoff_hz : float
+        Corner frequency f_c, Hz.
+    dt : float
+        Time between the two samples, s.
+
+    Returns
+    -------
+    float
+        In (0, 1).
+    """
+    return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
+
+
+def _four(values, name: str, ok, what: str) -> tuple[float, float, float, float]:
+    try:
+        out = tuple(values)
+    except TypeError:
+        out = ()
+    if len(out) != 4 or not all(is_real(v) and ok(v) for v in out):
+        raise SettingsError(f"{name} must be {what}, got {values!r}", (name,))
+    return tuple(float(v) for v in out)
 
 
 @dataclass(frozen=True)
@@ -52,19 +82,19 @@ class Sensors:
 
     def __post_init__(self) -> None:
         if self.counts_per_rev is not None:
-            counts = tuple(float(c) for c in self.counts_per_rev)
-            if len(counts) != 4 or not all(math.isfinite(c) and c >= 1 for c in counts):
-                raise StateError(f"counts_per_rev must be 4 numbers of at least 1 (an encoder has at least one "
-                                 f"count per turn), got {self.counts_per_rev!r}")
+            counts = _four(self.counts_per_rev, "counts_per_rev", lambda c: c >= 1,
+                           "4 numbers of at least 1 (an encoder has at least one count per turn)")
             object.__setattr__(self, "counts_per_rev", counts)
-        noise = tuple(float(s) for s in self.noise_std)
-        if len(noise) != 4 or not all(math.isfinite(s) and s >= 0 for s in noise):
-            raise StateError(f"noise_std must be 4 non-negative numbers (rad), got {self.noise_std!r}")
-        object.__setattr__(self, "noise_std", noise)
-        if self.velocity not in ("true", "filtered"):
-            raise StateError(f"velocity must be 'true' or 'filtered', got {self.velocity!r}")
-        if not (math.isfinite(self.cutoff_hz) and self.cutoff_hz > 0):
-            raise StateError(f"cutoff_hz must be a positive frequency (Hz), got {self.cutoff_hz!r}")
+        object.__setattr__(self, "noise_std", _four(self.noise_std, "noise_std", lambda s: s >= 0,
+                                                    "4 non-negative numbers (rad)"))
+        if not (isinstance(self.velocity, str) and self.velocity in ("true", "filtered")):
+            raise SettingsError(f"velocity must be 'true' or 'filtered', got {self.velocity!r}", ("velocity",))
+        if not (is_real(self.cutoff_hz) and self.cutoff_hz > 0):
+            raise SettingsError(f"cutoff_hz must be a positive frequency (Hz), got {self.cutoff_hz!r}",
+                                ("cutoff_hz",))
+        if not (isinstance(self.seed, numbers.Integral) and not isinstance(self.seed, bool)
+                and 0 <= self.seed < 2**63):
+            raise SettingsError(f"seed must be an integer in [0, 2**63), got {self.seed!r}", ("seed",))
 
     @property
     def steps(self) -> np.ndarray:
@@ -74,8 +104,8 @@ class Sensors:
         return 2.0 * math.pi / np.asarray(self.counts_per_rev)
 
     def alpha(self, dt: float) -> float:
-        """Gain of the discrete first-order filter, ``1 - exp(-2 pi f_c dt)``."""
-        return 1.0 - math.exp(-2.0 * math.pi * self.cutoff_hz * dt)
+        """Gain of the discrete first-order filter at period ``dt`` (s): :func:`filter_gain`."""
+        return filter_gain(self.cutoff_hz, dt)
 
     def noise(self, n_samples: int) -> np.ndarray:
         """The angle noise of a run, shape (n_samples, 4), rad (zeros when noise_std is 0)."""
@@ -89,5 +119,3 @@ class Sensors:
         """True when the controller sees the true state."""
         return self.counts_per_rev is None and not any(self.noise_std) and self.velocity == "true"
 
-
-assert S.N_Q == 4

@@ -8,6 +8,7 @@ let run in parallel.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -17,11 +18,19 @@ from typing import Callable
 import numpy as np
 
 from . import state as S
-from .controllers import LQRController
+from ._checks import is_real
+from .control.controllers import LQRController
+from .disturbances import knock_arm
 from .dynamics import SIPFBM
-from .errors import StateError
-from .simulate import FALL_LIMIT, SINGULARITY_LIMIT, check_samples
-from .trajectory import SETTLING_BAND
+from .errors import SettingsError, StateError
+from .dynamics import check_start
+from .simulation import FALL_LIMIT, SINGULARITY_LIMIT, check_settings
+from .stops import StopCode
+from .trajectory import settling_index, tilt
+
+
+#: Most runs in one sweep (each keeps a few numbers; the runs' states are made up front).
+MAX_RUNS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -29,7 +38,7 @@ class SweepResult:
     """Per-run outcomes of a sweep (arrays of length ``runs``)."""
 
     z0: np.ndarray  #: (runs, 8) initial states
-    code: np.ndarray  #: (runs,) 0 completed, 10 fell, 11 near a singularity, other: kernel status
+    code: np.ndarray  #: (runs,) a :class:`~sipfbm.stops.StopCode` per run (0: completed)
     t_end: np.ndarray  #: (runs,) time the run ended, s
     settling_time: np.ndarray  #: (runs,) s; NaN if it never settled within 0.5 deg
     peak_tilt: np.ndarray  #: (runs,) rad
@@ -40,7 +49,7 @@ class SweepResult:
     @property
     def balanced(self) -> np.ndarray:
         """Runs that completed and ended within the settling band."""
-        return (self.code == 0) & np.isfinite(self.settling_time)
+        return (self.code == StopCode.OK) & np.isfinite(self.settling_time)
 
     def summary(self) -> dict:
         """JSON-ready figures of the sweep."""
@@ -48,8 +57,8 @@ class SweepResult:
         return {
             "runs": int(len(self.code)),
             "balanced": int(self.balanced.sum()),
-            "fell": int((self.code == 10).sum()),
-            "other_stops": int(((self.code != 0) & (self.code != 10)).sum()),
+            "fell": int((self.code == StopCode.FELL).sum()),
+            "other_stops": int(((self.code != StopCode.OK) & (self.code != StopCode.FELL)).sum()),
             "settling_time_median_s": float(np.median(st)) if st.size else None,
             "settling_time_p95_s": float(np.percentile(st, 95)) if st.size else None,
             "peak_tilt_max_deg": float(np.degrees(self.peak_tilt.max())),
@@ -63,6 +72,12 @@ class SweepResult:
 def random_tilts(runs: int, max_tilt: float, seed: int = 0, z_eq=None) -> np.ndarray:
     """``runs`` initial states at ``z_eq`` (default the paper's) with phi, theta uniform in
     [-max_tilt, max_tilt] rad, drawn with ``seed``; shape (runs, 8)."""
+    if not (isinstance(runs, numbers.Integral) and not isinstance(runs, bool) and 1 <= runs <= MAX_RUNS):
+        raise SettingsError(f"runs must be an integer in [1, {MAX_RUNS:.0e}], got {runs!r}", ("runs",))
+    if not (is_real(max_tilt) and 0 < max_tilt <= math.pi / 2):
+        raise SettingsError(f"max_tilt must be a tilt in (0, pi/2] rad, got {max_tilt!r}", ("max_tilt",))
+    if not (isinstance(seed, numbers.Integral) and not isinstance(seed, bool) and 0 <= seed < 2**63):
+        raise SettingsError(f"seed must be an integer in [0, 2**63), got {seed!r}", ("seed",))
     rng = np.random.default_rng(seed)
     z0 = np.tile(S.PAPER_EQUILIBRIUM if z_eq is None else np.asarray(z_eq, float), (runs, 1))
     z0[:, S.PHI] = rng.uniform(-max_tilt, max_tilt, runs)
@@ -72,7 +87,7 @@ def random_tilts(runs: int, max_tilt: float, seed: int = 0, z_eq=None) -> np.nda
 
 def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, dt: float = 1e-3, *,
           workers: int | None = None, fall_limit: float = FALL_LIMIT,
-          progress: Callable[[int], None] | None = None) -> SweepResult:
+          progress: Callable[[int], None] | None = None, dry_run: bool = False) -> SweepResult | None:
     """Run the sampled LQR loop from each initial state in ``z0s``.
 
     Parameters
@@ -89,18 +104,38 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
         A run stops when |phi| or |theta| exceeds this, rad.
     progress : callable, optional
         Called with the number of runs finished since the last call.
+    dry_run : bool
+        Check every argument (and that the starts assemble), run nothing, return None.
+
+    Raises
+    ------
+    SettingsError
+        A bad setting, named in ``exc.settings``.
+    StateError, KinematicsError
+        Bad or unassemblable initial states.
     """
     from . import _simloop
 
+    if not isinstance(model, SIPFBM):
+        raise SettingsError(f"model must be a sipfbm.SIPFBM, got {type(model).__name__}", ("model",))
     if not isinstance(controller, LQRController):
-        raise StateError("sweep takes an LQRController (a linear state feedback)")
-    z0s = np.ascontiguousarray(z0s, dtype=float)
-    if z0s.ndim != 2 or z0s.shape[1] != S.N_STATE or not np.all(np.isfinite(z0s)):
+        raise SettingsError("sweep takes an LQRController (a linear state feedback)", ("controller",))
+    try:
+        z0s = np.ascontiguousarray(z0s, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise StateError("z0s must be a finite real (runs, 8) array") from None
+    if z0s.ndim != 2 or z0s.shape[1] != S.N_STATE or z0s.shape[0] < 1 or not np.all(np.isfinite(z0s)):
         raise StateError(f"z0s must be a finite (runs, 8) array, got shape {z0s.shape}")
-    if not (math.isfinite(t_final) and t_final > 0 and math.isfinite(dt) and 0 < dt <= t_final):
-        raise StateError(f"need 0 < dt <= t_final, got dt = {dt!r}, t_final = {t_final!r}")
+    if dt is None:
+        raise SettingsError("sweep runs sampled control: dt must be a sampling period, got None", ("dt",))
+    check_settings(t_final, dt, fall_limit=fall_limit)
+    if workers is not None and not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
+        raise SettingsError(f"workers must be a positive integer, got {workers!r}", ("workers",))
+    for z0 in (z0s[0], z0s[-1]):
+        check_start(model, z0)
+    if dry_run:
+        return None
     runs = z0s.shape[0]
-    check_samples(t_final, dt)
     n = int(round(t_final / dt))
     workers = workers or os.cpu_count() or 1
     code = np.zeros(runs, dtype=np.int64)
@@ -118,18 +153,16 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
         Y = np.empty((n + 1, 8))
         done, c = _simloop.run_linear(z0s[i], model._p, model.branch, dt, 1, controller.K, controller.z_eq,
                                       controller.tau_limit, 0, steps, zero_noise, False, 0.0, zero_force,
-                                      2.0 * model.params.lcp, fall_limit, SINGULARITY_LIMIT, Z, TAU, Y)
+                                      knock_arm((), model.params.lcp), fall_limit, SINGULARITY_LIMIT, Z, TAU, Y)
         done = int(done)
         code[i] = int(c)
         t_end[i] = done * dt
-        tilt = np.maximum(np.abs(Z[: done + 1, S.PHI]), np.abs(Z[: done + 1, S.THETA]))
-        peak_tilt[i] = tilt.max()
+        tilts = tilt(Z[: done + 1])
+        peak_tilt[i] = tilts.max()
         peak_tau[i] = np.abs(TAU[:done]).max() if done else 0.0
-        outside = np.flatnonzero(tilt > SETTLING_BAND)
-        if outside.size == 0:
-            settle[i] = 0.0
-        elif outside[-1] < done:
-            settle[i] = (outside[-1] + 1) * dt
+        settled = settling_index(tilts)
+        if settled is not None:
+            settle[i] = settled * dt
 
     t0 = time.perf_counter()
     with ThreadPoolExecutor(max_workers=workers) as pool:

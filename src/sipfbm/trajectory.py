@@ -18,6 +18,43 @@ CSV_COLUMNS = ("t",) + S.STATE_NAMES + ("beta1", "beta2", "tau1", "tau2", "xb", 
 SETTLING_BAND = math.radians(0.5)
 
 
+def tilt(z: np.ndarray) -> np.ndarray:
+    """The pendulum's tilt, ``max(|phi|, |theta|)``, rad.
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (8,) or (n, 8)
+        State(s), see :mod:`sipfbm.state`.
+
+    Returns
+    -------
+    numpy.ndarray, shape () or (n,)
+    """
+    z = np.asarray(z)
+    return np.maximum(np.abs(z[..., S.PHI]), np.abs(z[..., S.THETA]))
+
+
+def settling_index(tilts: np.ndarray, band: float = SETTLING_BAND) -> int | None:
+    """The first sample from which the tilt stays within ``band`` to the end; None if the last is outside.
+
+    Parameters
+    ----------
+    tilts : numpy.ndarray, shape (n,)
+        Tilt at each sample, rad (:func:`tilt`).
+    band : float
+        Tilt band, rad.
+
+    Returns
+    -------
+    int or None
+    """
+    outside = np.flatnonzero(np.asarray(tilts) > band)
+    if outside.size == 0:
+        return 0
+    last = int(outside[-1])
+    return None if last == len(tilts) - 1 else last + 1
+
+
 def read_numeric_csv(path: str | Path, columns: int) -> np.ndarray:
     """The numeric rows of a CSV file with one header line, as an (n, columns) array.
 
@@ -148,18 +185,19 @@ class Trajectory:
 
     @property
     def tilt(self) -> np.ndarray:
-        """max(|phi|, |theta|) at each time, rad, shape (n,)."""
-        return np.maximum(np.abs(self.z[:, S.PHI]), np.abs(self.z[:, S.THETA]))
+        """max(|phi|, |theta|) at each time, rad, shape (n,): :func:`tilt`."""
+        return tilt(self.z)
 
     def settling_time(self, band: float = SETTLING_BAND) -> float | None:
-        """First time after which the tilt stays within ``band`` (rad), s; None if it never settles."""
-        outside = np.flatnonzero(self.tilt > band)
-        if outside.size == 0:
-            return float(self.t[0])
-        last = outside[-1]
-        if last == len(self.t) - 1:
-            return None
-        return float(self.t[last + 1])
+        """First time after which the tilt stays within ``band`` (rad), s; None if it never settles.
+
+        Parameters
+        ----------
+        band : float
+            Tilt band, rad (default 0.5 deg).
+        """
+        i = settling_index(self.tilt, band)
+        return None if i is None else float(self.t[i])
 
     def summary(self) -> dict[str, Any]:
         """The figures a lab reads first, as a JSON-ready dict (angles in degrees)."""

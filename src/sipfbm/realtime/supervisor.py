@@ -23,8 +23,9 @@ import numpy as np
 
 from .._checks import is_real
 from .. import state as S
-from ..errors import StateError
+from ..errors import SettingsError
 from ..params import Parameters
+from ..stops import StopCode
 
 
 @dataclass(frozen=True)
@@ -64,9 +65,11 @@ class Limits:
         for name in ("tau_limit", "tilt_limit", "singularity_limit", "read_timeout"):
             v = getattr(self, name)
             if not (is_real(v) and v > 0):
-                raise StateError(f"limit {name!r} must be a positive number, got {v!r}")
-        if not (isinstance(self.max_late_periods, int) and self.max_late_periods >= 1):
-            raise StateError(f"limit 'max_late_periods' must be a positive integer, got {self.max_late_periods!r}")
+                raise SettingsError(f"limit {name!r} must be a positive number, got {v!r}", (name,))
+        if not (isinstance(self.max_late_periods, int) and not isinstance(self.max_late_periods, bool)
+                and self.max_late_periods >= 1):
+            raise SettingsError(f"limit 'max_late_periods' must be a positive integer, got "
+                                f"{self.max_late_periods!r}", ("max_late_periods",))
 
 
 @dataclass
@@ -91,20 +94,18 @@ class Supervisor:
     clipped_count: int = 0
 
     def __post_init__(self) -> None:
-        from .._simloop import check_events
+        from .._events import check_events
 
         self._events = check_events  # compiled: the same checks as the simulator's events
         self._p = self.params.as_array()
         self._beta = np.empty(2)
 
     def _reason(self, code: int, y, t: float) -> str:
-        from .._simloop import EVENT_FELL, EVENT_NEAR_SINGULAR
-
-        if code == EVENT_FELL:
+        if code == StopCode.FELL:
             tilt = max(abs(y[S.PHI]), abs(y[S.THETA]))
             return (f"tilt {math.degrees(tilt):.2f} deg past the limit "
                     f"{math.degrees(self.limits.tilt_limit):.1f} deg at t = {t:.3f} s")
-        if code == EVENT_NEAR_SINGULAR:
+        if code == StopCode.NEAR_SINGULAR:
             return (f"five-bar within {self.limits.singularity_limit:g} of a parallel singularity "
                     f"at q1 = {y[S.Q1]:.4f}, q2 = {y[S.Q2]:.4f} rad, t = {t:.3f} s")
         return f"five-bar out of its workspace at q1 = {y[S.Q1]:.4f}, q2 = {y[S.Q2]:.4f} rad, t = {t:.3f} s"

@@ -463,4 +463,4 @@ def reduced_coriolis(c, m, Jb, Jbd, *, p=1) -> dict[str, sp.Expr]:
 
 # ------------------------------------------ linearization (Sec. 4.2.1)
 # The printed closed form (h1..h4, a53 .. b82) is kept once, numerically, as
-# sipfbm.linearize.paper_closed_form; tests/test_errata.py compares with it.
+# sipfbm.linearization.paper_closed_form; tests/test_errata.py compares with it.

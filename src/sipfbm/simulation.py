@@ -23,26 +23,26 @@ import math
 import numbers
 import time
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from typing import Sequence
 
 import numpy as np
 
 from ._checks import is_real
 from . import state as S
-from .controllers import LQRController, check_torque
-from .dynamics import SIPFBM, _k
-from .errors import StateError
+from .control.controllers import LQRController, check_torque
+from .disturbances import Knock, as_knocks, force_schedule, knock_arm
+from .dynamics import SIPFBM, _k, check_start
+from .errors import SettingsError, StateError
 from .sensors import Sensors
+from .stops import FALL_LIMIT, SINGULARITY_LIMIT, StopCode
 from .trajectory import Trajectory
 
-#: Default fall limit on |phi| and |theta|, rad (30 deg).
-FALL_LIMIT = math.radians(30.0)
-#: Default limit on the parallel-singularity measure |sin(psi2 - psi1)|.
-SINGULARITY_LIMIT = 0.02
 #: Longest run, in samples (sampled control) or output points (continuous): about
 #: 2 GB of results; longer runs should be split.
 MAX_SAMPLES = 10_000_000
+#: Smallest fall limit, rad (0.0057 deg, below a 4096-count encoder's step): a smaller one means nothing.
+MIN_FALL_LIMIT = 1e-4
 #: Most RK4 steps per sample.
 MAX_SUBSTEPS = 1000
 #: Budget of right-hand-side evaluations per simulated second for solve_ivp: a
@@ -51,121 +51,13 @@ MAX_SUBSTEPS = 1000
 MAX_EVALS_PER_SECOND = 200_000
 
 
-#: Largest knock force per component, N, and lever arm, m: far past any hand on a rig of this size,
-#: small enough that the arithmetic cannot overflow (Parameters bounds its fields the same way).
-KNOCK_FORCE_MAX, KNOCK_ARM_MAX = 1e4, 1e2
-
-
-@dataclass(frozen=True)
-class Knock:
-    """A horizontal force pulse on the pendulum.
-
-    Attributes
-    ----------
-    t : float
-        Start, s.
-    duration : float
-        Length of the pulse, s. Continuous control integrates it exactly; with
-        sampled control each plant step holds the knock's mean force over that
-        step, which gives the step the knock's exact impulse (see
-        :func:`force_schedule`).
-    force : tuple of 2 floats
-        (Fx, Fy) in the base frame Sigma_0, N.
-    arm : float or None
-        Distance from the universal joint to the point of application along
-        the pendulum, m. None: the tip, taken as ``2 lcp`` (Table 1 gives no
-        pendulum length; 2 lcp is the tip of a uniform rod).
-    """
-
-    t: float
-    duration: float
-    force: tuple[float, float]
-    arm: float | None = None
-
-    def __post_init__(self) -> None:
-        force = tuple(float(f) for f in self.force)
-        if len(force) != 2:
-            raise StateError(f"knock force must be (Fx, Fy) in N, got {self.force!r}")
-        object.__setattr__(self, "force", force)
-        for name in ("t", "duration"):
-            v = float(getattr(self, name))
-            if not math.isfinite(v) or v < 0 or (name == "duration" and v == 0):
-                raise StateError(f"knock {name} must be a {'positive' if name == 'duration' else 'non-negative'} "
-                                 f"time in s, got {getattr(self, name)!r}")
-        if not all(math.isfinite(f) and abs(f) <= KNOCK_FORCE_MAX for f in force):
-            raise StateError(f"knock force must be finite and at most {KNOCK_FORCE_MAX:g} N per component, "
-                             f"got {self.force!r}")
-        if self.arm is not None and not (math.isfinite(self.arm) and 0 < self.arm <= KNOCK_ARM_MAX):
-            raise StateError(f"knock arm must be a positive distance of at most {KNOCK_ARM_MAX:g} m, "
-                             f"got {self.arm!r}")
-
-    def impulse(self) -> np.ndarray:
-        """The applied impulse (Fx, Fy, 0) * duration, N s."""
-        return np.array([*self.force, 0.0]) * self.duration
-
-
-def _arm(knocks: Sequence[Knock], model: SIPFBM) -> float:
-    arms = {k.arm if k.arm is not None else 2.0 * model.params.lcp for k in knocks}
-    if len(arms) > 1:
-        raise StateError(f"all knocks of a run must act at the same point; got arms {sorted(arms)} m")
-    return arms.pop() if arms else 2.0 * model.params.lcp
-
-
-def force_schedule(knocks: Sequence[Knock], t: np.ndarray, dt: float | None = None) -> np.ndarray:
-    """Total knock force (Fx, Fy, 0), N, shape (len(t), 3): at each time in ``t``, or averaged over steps.
-
-    Parameters
-    ----------
-    knocks : sequence of Knock
-    t : numpy.ndarray, shape (n,)
-        Times, s.
-    dt : float, optional
-        With a step ``dt`` (s), the force held over ``[t_i, t_i + dt)`` is the
-        knock's force times the fraction of the step it covers, so that each
-        step receives exactly the knock's impulse over it, whatever the knock's
-        alignment and length (a knock shorter than a step is not lost).
-        Without, the force at the instant ``t_i``.
-    """
-    t = np.asarray(t, dtype=float)
-    F = np.zeros((len(t), 3))
-    for k in knocks:
-        if dt is None:
-            share = ((t >= k.t - 1e-12) & (t < k.t + k.duration - 1e-12)).astype(float)
-        else:
-            overlap = np.minimum(t + dt, k.t + k.duration) - np.maximum(t, k.t)
-            share = np.clip(overlap / dt, 0.0, 1.0)
-            # A knock edge that meets a step's edge up to rounding covers all or none of the step
-            # (an aligned knock gives exactly its force, as the quantized loop is sensitive to 1e-16).
-            share[share < 1e-9] = 0.0
-            share[share > 1.0 - 1e-9] = 1.0
-        F[:, 0] += k.force[0] * share
-        F[:, 1] += k.force[1] * share
-    return F
-
-
-_STATUS_WORDS = {1: "non-finite", 2: "unreachable", 3: "singular", 4: "singular", 10: "fell", 11: "singular",
-                 12: "stiff"}
-_STIFF = 12
 #: Length of the chunks a continuous run is integrated in, s.
 _CHUNK = 0.1
 
 
 def _event_message(code: int, t: float, fall_limit: float, singularity_limit: float) -> str:
-    if code == 10:
-        return f"the pendulum fell past {math.degrees(fall_limit):g} deg at t = {t:.4f} s"
-    if code == 11:
-        return (f"the five-bar came within |sin(psi2 - psi1)| < {singularity_limit:g} of a parallel "
-                f"singularity at t = {t:.4f} s")
-    if code == 2:
-        return f"the five-bar left its workspace at t = {t:.4f} s"
-    if code in (3, 4):
-        return f"the five-bar reached a singular configuration at t = {t:.4f} s"
-    if code == 1:
-        return f"the state became non-finite at t = {t:.4f} s"
-    if code == _STIFF:
-        return (f"the closed loop is too stiff to integrate (more than {MAX_EVALS_PER_SECOND} evaluations per "
-                f"simulated second) at t = {t:.4f} s")
-    return f"stopped with code {code} at t = {t:.4f} s"
+    return StopCode(code).message(t, fall_limit=fall_limit, singularity_limit=singularity_limit,
+                                  evals_per_second=MAX_EVALS_PER_SECOND)
 
 
 def check_samples(t_final: float, step: float) -> None:
@@ -178,32 +70,59 @@ def check_samples(t_final: float, step: float) -> None:
 
     Raises
     ------
-    StateError
+    SettingsError
         If ``t_final / step`` exceeds :data:`MAX_SAMPLES`.
     """
     samples = t_final / step
     if samples > MAX_SAMPLES:
-        raise StateError(f"a run of {t_final:g} s at {step:g} s is {samples:.3g} samples; "
-                         f"at most {MAX_SAMPLES:.0e} (split the run)")
+        raise SettingsError(f"a run of {t_final:g} s at {step:g} s is {samples:.3g} samples; "
+                         f"at most {MAX_SAMPLES:.0e} (split the run)", ("t_final", "dt"))
 
 
-def _validate(model, controller, z0, t_final, dt, substeps):
-    if not isinstance(model, SIPFBM):
-        raise StateError(f"model must be a sipfbm.SIPFBM, got {type(model).__name__}")
-    if not callable(controller):
-        raise StateError(f"controller must be callable as controller(t, y), got {controller!r}")
-    z0 = np.array(z0, dtype=float)
-    if z0.shape != (S.N_STATE,) or not np.all(np.isfinite(z0)):
-        raise StateError(f"z0 must be a finite state of shape (8,), got {z0!r}")
-    if not (is_real(t_final) and t_final > 0):
-        raise StateError(f"t_final must be a positive number of seconds, got {t_final!r}")
-    if dt is not None and not (is_real(dt) and 0 < dt <= t_final):
-        raise StateError(f"dt must be None (continuous) or a sampling period in (0, t_final] s, got {dt!r}")
-    if not (isinstance(substeps, numbers.Integral) and not isinstance(substeps, bool)
-            and 1 <= substeps <= MAX_SUBSTEPS):
-        raise StateError(f"substeps must be an integer in [1, {MAX_SUBSTEPS}], got {substeps!r}")
-    model.forward_dynamics(z0, np.zeros(2))  # raises UnreachableError / SingularityError on a bad start
-    return z0
+def _setting(ok: bool, name: str, what: str, value) -> None:
+    if not ok:
+        text = repr(value)
+        raise SettingsError(f"{name} must be {what}, got {text if len(text) <= 80 else text[:77] + '...'}", (name,))
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
+
+
+def check_settings(t_final, dt, *, substeps=1, delay=0, method="fast", fall_limit=FALL_LIMIT,
+                   singularity_limit=SINGULARITY_LIMIT, rtol=1e-10, atol=1e-12, output_dt=1e-3,
+                   sensors=None) -> None:
+    """Refuse settings :func:`simulate` cannot run; the arguments are :func:`simulate`'s.
+
+    Parameters
+    ----------
+    t_final, dt, substeps, delay, method, fall_limit, singularity_limit, rtol, atol, output_dt, sensors
+        As for :func:`simulate`.
+
+    Raises
+    ------
+    SettingsError
+        Naming the setting at fault in ``exc.settings``.
+    """
+    _setting(is_real(t_final) and t_final > 0, "t_final", "a positive number of seconds", t_final)
+    _setting(dt is None or (is_real(dt) and 0 < dt <= t_final), "dt",
+             "None (continuous) or a sampling period in (0, t_final] s", dt)
+    _setting(_is_int(substeps) and 1 <= substeps <= MAX_SUBSTEPS, "substeps", f"an integer in [1, {MAX_SUBSTEPS}]",
+             substeps)
+    _setting(_is_int(delay) and delay in (0, 1), "delay", "0 or 1 samples", delay)
+    _setting(isinstance(method, str) and method in ("fast", "reference"), "method", "'fast' or 'reference'", method)
+    _setting(is_real(fall_limit) and MIN_FALL_LIMIT <= fall_limit <= math.pi, "fall_limit",
+             f"a tilt in [{MIN_FALL_LIMIT:g}, pi] rad", fall_limit)
+    _setting(is_real(singularity_limit) and 0 <= singularity_limit < 1, "singularity_limit",
+             "a number in [0, 1) (a limit on |sin(psi2 - psi1)|)", singularity_limit)
+    _setting(is_real(rtol) and 1e-14 <= rtol < 1, "rtol", "a relative tolerance in [1e-14, 1)", rtol)
+    _setting(is_real(atol) and 0 < atol < 1, "atol", "an absolute tolerance in (0, 1)", atol)
+    _setting(is_real(output_dt) and output_dt > 0, "output_dt", "a positive number of seconds", output_dt)
+    _setting(sensors is None or isinstance(sensors, Sensors), "sensors", "a sipfbm.Sensors or None", sensors)
+    check_samples(float(t_final), float(output_dt if dt is None else dt))
+    if dt is None and ((sensors is not None and not sensors.ideal) or delay):
+        raise SettingsError("continuous control (dt=None) takes no sensor model or delay; give a sampling period",
+                            ("dt", "sensors" if sensors is not None and not sensors.ideal else "delay"))
 
 
 def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1e-3, *,
@@ -216,7 +135,7 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
     Parameters
     ----------
     model : SIPFBM
-    controller : callable ``controller(t, y) -> tau`` (see :mod:`sipfbm.controllers`)
+    controller : callable ``controller(t, y) -> tau`` (see :mod:`sipfbm.control.controllers`)
     z0 : array_like, shape (8,)
         Initial state.
     t_final : float
@@ -250,25 +169,23 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
         Up to the end, or up to the event that stopped the run (its
         ``status``, ``message`` and ``t_event`` say which and when).
     """
-    z0 = _validate(model, controller, z0, t_final, dt, substeps)
-    if not (is_real(output_dt) and output_dt > 0):
-        raise StateError(f"output_dt must be a positive number of seconds, got {output_dt!r}")
+    if not isinstance(model, SIPFBM):
+        raise SettingsError(f"model must be a sipfbm.SIPFBM, got {type(model).__name__}", ("model",))
+    if not callable(controller):
+        raise SettingsError(f"controller must be callable as controller(t, y), got {controller!r}", ("controller",))
+    check_settings(t_final, dt, substeps=substeps, delay=delay, method=method, fall_limit=fall_limit,
+                   singularity_limit=singularity_limit, rtol=rtol, atol=atol, output_dt=output_dt, sensors=sensors)
+    z0 = check_start(model, z0)
     t_final, output_dt = float(t_final), float(output_dt)  # NumPy scalars are welcome; from here on, floats
     dt = None if dt is None else float(dt)
-    check_samples(t_final, output_dt if dt is None else dt)
+    fall_limit, singularity_limit, rtol, atol = float(fall_limit), float(singularity_limit), float(rtol), float(atol)
     sensors = sensors or Sensors()
-    if delay not in (0, 1):
-        raise StateError(f"delay must be 0 or 1 samples, got {delay!r}")
-    if method not in ("fast", "reference"):
-        raise StateError(f"method must be 'fast' or 'reference', got {method!r}")
-    knocks = tuple(knocks)
-    arm = _arm(knocks, model)
+    knocks = as_knocks(knocks)
+    arm = knock_arm(knocks, model.params.lcp)
     if hasattr(controller, "reset"):
         controller.reset()
     wall0 = time.perf_counter()
     if dt is None:
-        if not sensors.ideal or delay:
-            raise StateError("continuous control (dt=None) takes no sensor model or delay; give a sampling period")
         traj = _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singularity_limit,
                            rtol, atol, output_dt)
     else:
@@ -278,7 +195,7 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
         "wall_time_s": time.perf_counter() - wall0,
         "dt": dt, "method": "solve_ivp" if dt is None else method, "substeps": substeps, "delay": delay,
         "controller": repr(controller), "sensors": asdict(sensors),
-        "knocks": [{"t": k.t, "duration": k.duration, "force": list(k.force), "arm": arm} for k in knocks],
+        "knocks": [dict(k.to_dict(), arm=arm) for k in knocks],
         "fall_limit_deg": math.degrees(fall_limit),
     })
     return traj
@@ -327,7 +244,7 @@ def _advance_reference(model, z, tau, force, arm, t0, t1, rtol, atol):
     def rhs(_t, zz):
         budget[0] -= 1
         if budget[0] < 0:
-            raise _Stop(_STIFF)
+            raise _Stop(int(StopCode.STIFF))
         k.dynamics_rows(zz.reshape(1, 8), trow, frow, arm, model._p, model.branch, 0.0, 0, out, st, work)
         if st[0]:
             raise _Stop(int(st[0]))
@@ -335,7 +252,7 @@ def _advance_reference(model, z, tau, force, arm, t0, t1, rtol, atol):
 
     sol = solve_ivp(rhs, (t0, t1), z, method="DOP853", rtol=rtol, atol=atol)
     if not sol.success:
-        raise _Stop(1)
+        raise _Stop(StopCode.NONFINITE)
     return sol.y[:, -1]
 
 
@@ -346,7 +263,8 @@ class _Stop(Exception):
 
 def _sampled_python(model, controller, z0, dt, n, delay, steps, noise, filtered, alpha, force, arm,
                     fall_limit, singularity_limit, method, substeps, rtol, atol, Z, TAU, Y):
-    from . import _simloop
+    from ._events import check_events
+    from ._sensing import measure
 
     k = _k()
     z = z0.copy()
@@ -359,7 +277,7 @@ def _sampled_python(model, controller, z0, dt, n, delay, steps, noise, filtered,
     work = k.new_work()
     Z[0] = z
     for i in range(n):
-        _simloop.measure(z, steps, noise[i], filtered, alpha, dt, i == 0, y_prev, v, y)
+        measure(z, steps, noise[i], filtered, alpha, dt, i == 0, y_prev, v, y)
         Y[i] = y
         u = check_torque(controller(i * dt, y.copy()), i * dt, controller)
         if delay:
@@ -380,7 +298,7 @@ def _sampled_python(model, controller, z0, dt, n, delay, steps, noise, filtered,
             except _Stop as stop:
                 return i, stop.code
         Z[i + 1] = z
-        code = _simloop.check_events(z, model._p, model.branch, fall_limit, singularity_limit, np.empty(2))
+        code = check_events(z, model._p, model.branch, fall_limit, singularity_limit, np.empty(2))
         if code:
             return i + 1, int(code)
     return n, 0
@@ -398,8 +316,8 @@ def _assemble(model, t, Z, TAU, Y, done, code, dt, fall_limit, singularity_limit
         TAU[-1] = 0.0
     status, message, t_event = "completed", f"completed {t[-1]:.4f} s", None
     if code:
-        status = _STATUS_WORDS.get(code, "stopped")
-        t_event = float(t[-1]) if code >= 10 else float(t[-1] + (dt or 0.0))
+        status = StopCode(code).word
+        t_event = float(t[-1]) if StopCode(code).is_event else float(t[-1] + (dt or 0.0))
         message = _event_message(code, t_event, fall_limit, singularity_limit)
     return _trajectory(model, t, Z, TAU, Y, status, message, t_event)
 
@@ -415,7 +333,7 @@ def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singula
                 output_dt) -> Trajectory:
     from scipy.integrate import solve_ivp
 
-    from . import _simloop
+    from ._events import check_events
 
     k = _k()
     p, branch = model._p, model.branch
@@ -437,9 +355,9 @@ def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singula
         def rhs(t, z):
             budget[0] -= 1
             if budget[0] < 0:
-                raise _Stop(_STIFF)
+                raise _Stop(int(StopCode.STIFF))
             if not np.all(np.isfinite(z)):  # the solver tried a blown-up state: the plant's fault, not the controller's
-                raise _Stop(1)
+                raise _Stop(StopCode.NONFINITE)
             tau = check_torque(controller(t, z.copy()), t, controller)
             k.dynamics_rows(z.reshape(1, 8), tau.reshape(1, 2), frow, arm, p, branch, 0.0, 0, out, st, work)
             if st[0]:
@@ -454,8 +372,8 @@ def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singula
     fell.terminal = True
 
     def near_singular(t, z):
-        code = _simloop.check_events(z, p, branch, np.inf, singularity_limit, np.empty(2))
-        return -1.0 if code == _simloop.EVENT_NEAR_SINGULAR else 1.0
+        code = check_events(z, p, branch, np.inf, singularity_limit, np.empty(2))
+        return -1.0 if code == StopCode.NEAR_SINGULAR else 1.0
 
     near_singular.terminal = True
 
@@ -486,10 +404,10 @@ def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singula
             t_event = float(sol.t_events[fired][0])
             ts.append(np.array([t_event]))
             zs.append(sol.y_events[fired][:1])
-            code = 10 if fired == 0 else 11
+            code = StopCode.FELL if fired == 0 else StopCode.NEAR_SINGULAR
             break
         if not sol.success:
-            code = 1
+            code = StopCode.NONFINITE
             break
         z = sol.y[:, -1]
     t = np.concatenate(ts)
@@ -497,7 +415,7 @@ def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singula
     TAU = np.array([controller(ti, zi.copy()) for ti, zi in zip(t, Z)], dtype=float).reshape(-1, 2)
     status, message = "completed", f"completed {t[-1]:.4f} s"
     if code:
-        status = _STATUS_WORDS.get(code, "stopped")
+        status = StopCode(code).word
         t_event = float(t[-1]) if t_event is None else t_event
         message = _event_message(code, t_event, fall_limit, singularity_limit)
     return _trajectory(model, t, Z, TAU, Z.copy(), status, message, t_event)

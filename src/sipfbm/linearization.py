@@ -21,7 +21,7 @@ import numpy as np
 
 from . import _generated as gen
 from . import state as S
-from .dynamics import evaluate
+from ._evaluate import evaluate
 from .errors import StateError
 from .kinematics import passive_angles
 from .params import Parameters

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import StateError
+from sipfbm import SettingsError, StateError
 from sipfbm import state as S
-from sipfbm.controllers import LQRController, ZeroController
+from sipfbm.control import LQRController, ZeroController
 from sipfbm.dynamics import SIPFBM
 from sipfbm.sensors import Sensors
-from sipfbm.simulate import Knock, simulate
+from sipfbm.disturbances import Knock
+from sipfbm.simulation import simulate
 from sipfbm.trajectory import CSV_COLUMNS, Trajectory
 
 MODEL = SIPFBM()
@@ -184,7 +185,7 @@ def test_a_knock_changes_the_generalized_momentum_by_the_applied_impulse():
 
 @pytest.mark.parametrize("t0, duration", [(0.1, 0.02), (0.1003, 0.0005), (0.10025, 0.0012), (0.0, 1e-3)])
 def test_each_step_receives_exactly_the_knock_impulse_over_it(t0, duration):
-    from sipfbm.simulate import force_schedule
+    from sipfbm.disturbances import force_schedule
 
     dt = 1e-3
     t = np.arange(300) * dt
@@ -198,7 +199,7 @@ def test_each_step_receives_exactly_the_knock_impulse_over_it(t0, duration):
 def test_an_aligned_knock_gives_exactly_its_force_on_exactly_its_samples():
     # The paper-experiment knocks: 7.2 / 0.001 etc. are not exact in binary; each covered sample must
     # still get exactly the force (the quantized closed loop amplifies a 1e-16 difference).
-    from sipfbm.simulate import force_schedule
+    from sipfbm.disturbances import force_schedule
 
     dt = 1e-3
     t = np.arange(12001) * dt
@@ -271,14 +272,22 @@ def test_a_controller_that_returns_nan_is_named():
     [
         (dict(t_final=-1.0), "t_final"),
         (dict(dt=0.0), "dt"),
-        (dict(z0=np.r_[Z0[:7], np.nan]), "z0"),
         (dict(delay=2), "delay"),
         (dict(method="euler"), "method"),
         (dict(substeps=0), "substeps"),
+        (dict(fall_limit=1e-300), "fall_limit"),
+        (dict(rtol=0.0), "rtol"),
+        (dict(knocks=[{"t": 0}]), "duration"),
     ],
 )
-def test_bad_arguments_are_named(kwargs, words):
+def test_bad_settings_are_settings_errors_that_name_the_setting(kwargs, words):
     args = dict(model=MODEL, controller=PAPER, z0=Z0, t_final=1.0, dt=1e-3)
     args.update(kwargs)
-    with pytest.raises(StateError, match=words):
+    with pytest.raises(SettingsError, match=words) as info:
         simulate(**args)
+    assert words in info.value.settings
+
+
+def test_a_bad_start_is_a_state_error():
+    with pytest.raises(StateError, match="z0"):
+        simulate(MODEL, PAPER, np.r_[Z0[:7], np.nan], 1.0, 1e-3)

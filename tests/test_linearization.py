@@ -8,7 +8,7 @@ import pytest
 from sipfbm import Parameters, StateError
 from sipfbm import state as S
 from sipfbm.dynamics import SIPFBM
-from sipfbm.linearize import paper_closed_form
+from sipfbm.linearization import paper_closed_form
 
 
 def _assert_matches_closed_form(A, B, Ap, Bp):

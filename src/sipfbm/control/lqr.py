@@ -18,8 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from . import state as S
-from .errors import SettingsError
+from .. import state as S
+from .._checks import is_real
+from ..errors import SettingsError
 
 #: The paper's state weight Q = diag(7, 6, 6, 7, 1e-4, 1e-4, 1e-4, 1e-4) (Sec. 4.3.1).
 PAPER_Q = np.diag([7.0, 6.0, 6.0, 7.0, 1e-4, 1e-4, 1e-4, 1e-4])
@@ -69,11 +70,28 @@ class LQRDesign:
     dt: float | None = None
 
 
+def _matrix(value, name: str, shape: tuple[int, int]) -> np.ndarray:
+    """``value`` as a finite real matrix of ``shape``, else a SettingsError naming ``name``."""
+    try:
+        if np.iscomplexobj(value):
+            raise TypeError("complex")
+        M = np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        M = None
+    if M is None or M.shape != shape or not np.all(np.isfinite(M)):
+        got = "a complex or non-numeric array" if M is None else f"shape {M.shape}" if M.shape != shape \
+            else "non-finite entries"
+        raise SettingsError(f"{name} must be {shape}, a finite real matrix; got {got}", (name,))
+    return M
+
+
+def _model(A, B) -> tuple[np.ndarray, np.ndarray]:
+    return _matrix(A, "A", (S.N_STATE, S.N_STATE)), _matrix(B, "B", (S.N_STATE, S.N_INPUT))
+
+
 def _weights(Q, G):
-    Q = np.asarray(PAPER_Q if Q is None else Q, dtype=float)
-    G = np.asarray(PAPER_G if G is None else G, dtype=float)
-    if Q.shape != (S.N_STATE, S.N_STATE) or G.shape != (S.N_INPUT, S.N_INPUT):
-        raise SettingsError(f"Q must be (8, 8) and G (2, 2); got {Q.shape} and {G.shape}")
+    Q = _matrix(PAPER_Q if Q is None else Q, "Q", (S.N_STATE, S.N_STATE))
+    G = _matrix(PAPER_G if G is None else G, "G", (S.N_INPUT, S.N_INPUT))
     return Q, G
 
 
@@ -109,7 +127,7 @@ def lqr(A, B, Q=None, G=None, *, z_eq=None) -> LQRDesign:
     -------
     LQRDesign
     """
-    A, B = np.asarray(A, float), np.asarray(B, float)
+    A, B = _model(A, B)
     Q, G = _weights(Q, G)
     P = _riccati(scipy.linalg.solve_continuous_are, A, B, Q, G, "continuous")
     K = np.linalg.solve(G, B.T @ P)
@@ -123,9 +141,10 @@ def zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
     Computed with the matrix exponential of the augmented matrix ``[[A, B], [0, 0]] dt``.
     """
-    if not (np.isfinite(dt) and dt > 0):
-        raise SettingsError(f"sampling period dt must be a positive number of seconds, got {dt!r}")
-    A, B = np.asarray(A, float), np.asarray(B, float)
+    if not (is_real(dt) and dt > 0):
+        raise SettingsError(f"sampling period dt must be a positive number of seconds, got {dt!r}", ("dt",))
+    dt = float(dt)
+    A, B = _model(A, B)
     n, m = B.shape
     aug = np.zeros((n + m, n + m))
     aug[:n, :n] = A

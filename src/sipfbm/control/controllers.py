@@ -16,8 +16,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from . import state as S
-from .errors import StateError
+from .. import state as S
+from ..errors import SettingsError, StateError
 
 
 @runtime_checkable
@@ -29,6 +29,26 @@ class Controller(Protocol):
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         """Torques [tau1, tau2], N m, for the measurement ``y`` (8,) at time ``t`` s."""
+
+
+def _real_array(value, name: str, shape: tuple[int, ...], *, broadcast: bool = False,
+                allow_inf: bool = False) -> np.ndarray:
+    """``value`` as a float array of ``shape`` (finite unless ``allow_inf``), else a SettingsError naming ``name``."""
+    try:
+        if np.iscomplexobj(value):
+            raise TypeError("complex")
+        arr = np.array(value, dtype=float)
+        if broadcast:
+            arr = np.broadcast_to(arr, shape).copy()
+    except (TypeError, ValueError, OverflowError):
+        arr = None
+    ok = arr is not None and arr.shape == shape and not np.any(np.isnan(arr))
+    ok = ok and (allow_inf or bool(np.all(np.isfinite(arr))))
+    if not ok:
+        text = repr(value)
+        text = text if len(text) <= 80 else text[:77] + "..."
+        raise SettingsError(f"{name} must be a finite real array of shape {shape}, got {text}", (name,))
+    return arr
 
 
 class LQRController:
@@ -52,18 +72,14 @@ class LQRController:
     """
 
     def __init__(self, K, z_eq=None, tau_limit=None) -> None:
-        K = np.array(K, dtype=float)
-        if K.shape != (S.N_INPUT, S.N_STATE) or not np.all(np.isfinite(K)):
-            raise StateError(f"K must be a finite (2, 8) array, got shape {K.shape}")
-        z_eq = S.PAPER_EQUILIBRIUM.copy() if z_eq is None else np.array(z_eq, dtype=float)
-        if z_eq.shape != (S.N_STATE,) or not np.all(np.isfinite(z_eq)):
-            raise StateError(f"z_eq must be a finite (8,) array, got {z_eq!r}")
+        K = _real_array(K, "K", (S.N_INPUT, S.N_STATE))
+        z_eq = S.PAPER_EQUILIBRIUM.copy() if z_eq is None else _real_array(z_eq, "z_eq", (S.N_STATE,))
         if tau_limit is None:
             limit = np.full(S.N_INPUT, np.inf)
         else:
-            limit = np.broadcast_to(np.asarray(tau_limit, dtype=float), (S.N_INPUT,)).copy()
-            if not np.all(limit > 0) or np.any(np.isnan(limit)):
-                raise StateError(f"tau_limit must be positive (N m), got {tau_limit!r}")
+            limit = _real_array(tau_limit, "tau_limit", (S.N_INPUT,), broadcast=True, allow_inf=True)
+            if not np.all(limit > 0):
+                raise SettingsError(f"tau_limit must be positive (N m), got {tau_limit!r}", ("tau_limit",))
         self.K = K
         self.z_eq = z_eq
         self.tau_limit = limit
@@ -77,6 +93,8 @@ class LQRController:
         y = np.asarray(y, dtype=float)
         if y.shape != (S.N_STATE,):
             raise StateError(f"the measured state y must have shape (8,), got {y.shape}")
+        if not np.all(np.isfinite(y)):
+            raise StateError(f"the measured state y has non-finite entries: {y.tolist()}")
         tau = -self.K @ (y - self.z_eq)
         return np.clip(tau, -self.tau_limit, self.tau_limit)
 

@@ -1,0 +1,13 @@
+"""Control: LQR design (:mod:`.lqr`), the controller objects the simulator and the loop call
+(:mod:`.controllers`), and the named designs of scenarios and commands (:mod:`.design`)."""
+
+from __future__ import annotations
+
+from .controllers import Controller, LQRController, ZeroController, check_torque
+from .design import GAINS, design_controller
+from .lqr import PAPER_G, PAPER_K, PAPER_Q, LQRDesign, dlqr, gain_comparison, lqr, zoh
+
+__all__ = [
+    "Controller", "GAINS", "LQRController", "LQRDesign", "PAPER_G", "PAPER_K", "PAPER_Q", "ZeroController",
+    "check_torque", "design_controller", "dlqr", "gain_comparison", "lqr", "zoh",
+]
