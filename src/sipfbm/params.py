@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Final, Mapping
 
 import numpy as np
 
+from ._checks import real
 from .errors import ParameterError
 
 #: Order of the parameters in the flat array passed to the generated kernels.
@@ -79,32 +79,14 @@ class Parameters:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise ParameterError(
-                    f"parameter {f.name!r} must be a number ({_UNITS[f.name]}), got {value!r} "
-                    f"of type {type(value).__name__}"
-                )
-            try:
-                value = float(value)
-            except OverflowError:
-                raise ParameterError(
-                    f"parameter {f.name!r} is too large: an integer of {len(str(abs(value)))} digits"
-                ) from None
+            unit = _UNITS[f.name]
+            value = real(getattr(self, f.name), f"parameter {f.name!r}", error=ParameterError, unit=unit,
+                         positive=f.name != "g", minimum=0.0 if f.name == "g" else None)
             object.__setattr__(self, f.name, value)
-            if not math.isfinite(value):
-                raise ParameterError(f"parameter {f.name!r} must be finite, got {value!r}")
-            if f.name == "g":
-                if value < 0.0:
-                    raise ParameterError(f"parameter 'g' must be >= 0 m/s^2, got {value!r}")
-            elif value <= 0.0:
+            upper = _UPPER[unit]
+            if value > upper:  # plausibility, not a number check: its own message
                 raise ParameterError(
-                    f"parameter {f.name!r} must be positive ({_UNITS[f.name]}), got {value!r}"
-                )
-            upper = _UPPER[_UNITS[f.name]]
-            if value > upper:
-                raise ParameterError(
-                    f"parameter {f.name!r} = {value!r} {_UNITS[f.name]} is implausibly large (at most {upper:g})"
+                    f"parameter {f.name!r} = {value!r} {unit} is implausibly large (at most {upper:g})"
                 )
         for name in _LINK_COM:
             value = getattr(self, name)

@@ -51,6 +51,7 @@ from typing import Any, Final, Mapping, NamedTuple
 
 import numpy as np
 
+from .._checks import real
 from ..errors import SipfbmError, StateError
 
 #: Encoders in the order of :attr:`sipfbm.realtime.plant.Reading.angles`.
@@ -96,29 +97,16 @@ class CalibrationError(SipfbmError, ValueError):
 
 
 # ----------------------------------------------------------------- validation
+def _calibration_error(key: str, detail: str) -> CalibrationError:
+    return CalibrationError(detail, key=key)
+
+
 def _integer(value: Any, key: str, *, minimum: int | None = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise CalibrationError(f"must be an integer, got {value!r} of type {type(value).__name__}", key=key)
-    value = int(value)
-    if minimum is not None and value < minimum:
-        raise CalibrationError(f"must be >= {minimum}, got {value!r}", key=key)
-    return value
+    return real(value, key, error=_calibration_error, integer=True, minimum=minimum)
 
 
 def _number(value: Any, key: str, unit: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise CalibrationError(
-            f"must be a number ({unit}), got {value!r} of type {type(value).__name__}", key=key
-        )
-    try:
-        value = float(value)
-    except OverflowError:
-        raise CalibrationError(f"is too large ({unit})", key=key) from None
-    if not math.isfinite(value):
-        raise CalibrationError(f"must be finite ({unit}), got {value!r}", key=key)
-    if positive and value <= 0.0:
-        raise CalibrationError(f"must be positive ({unit}), got {value!r}", key=key)
-    return value
+    return real(value, key, error=_calibration_error, unit=unit, positive=positive)
 
 
 def _sign(value: Any, key: str) -> int:
