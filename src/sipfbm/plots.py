@@ -9,7 +9,7 @@ key of :func:`figures`  content                                     paper
 ``base_path``          path of the pendulum base in the plane, mm  --
 =====================  ==========================================  ==================
 
-Errors are the paper's, desired minus actual (:attr:`Trajectory.errors`).
+Errors are the paper's, desired minus actual (:attr:`sipfbm.trajectory.Trajectory.errors`; any :class:`PlottableRun` can be plotted).
 On the time plots, the event that stopped a run (``traj.t_event``) is drawn
 as a vertical line, and knocks listed in ``traj.meta["knocks"]`` (dicts with
 ``"t"`` and ``"duration"``, s) are shaded.
@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Final
+from typing import Any, Final, Protocol
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -36,7 +36,51 @@ from . import kinematics
 from . import state as S
 from .errors import KinematicsError, SettingsError
 from .params import Parameters
-from .trajectory import Trajectory
+
+class PlottableRun(Protocol):
+    """What the figures read from a run: a :class:`sipfbm.trajectory.Trajectory` fits.
+
+    A structural type, so that this module does not import :mod:`sipfbm.trajectory`
+    (whose ``Trajectory.plot`` imports this one): any object with these read-only
+    attributes can be plotted.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (n,)
+        Time, s.
+    errors : numpy.ndarray, shape (n, 4)
+        Position errors ``z_eq - z`` of q1, phi, theta, q2, rad.
+    tau : numpy.ndarray, shape (n, 2)
+        Applied torques, N m.
+    base : numpy.ndarray, shape (n, 2)
+        Pendulum base (xb, yb), m.
+    z_eq : numpy.ndarray, shape (8,)
+        The set point, see :mod:`sipfbm.state`.
+    status : str
+        Why the run ended, e.g. ``"completed"`` or ``"fell"``.
+    t_event : float or None
+        Time of the event that stopped the run, s.
+    meta : Mapping
+        Description of the run; ``meta["knocks"]`` is shaded on the time plots.
+    """
+
+    @property
+    def t(self) -> np.ndarray: ...
+    @property
+    def errors(self) -> np.ndarray: ...
+    @property
+    def tau(self) -> np.ndarray: ...
+    @property
+    def base(self) -> np.ndarray: ...
+    @property
+    def z_eq(self) -> np.ndarray: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def t_event(self) -> float | None: ...
+    @property
+    def meta(self) -> Mapping[str, Any]: ...
+
 
 #: Keys of the dict returned by :func:`figures`, in the order :func:`save` writes them.
 FIGURE_KEYS: Final = ("joint_errors", "pendulum_errors", "torques", "base_path")
@@ -66,12 +110,12 @@ def _axes(ax: Axes | None, figsize: tuple[float, float]) -> Axes:
     return fig.add_subplot()
 
 
-def _error_deg(traj: Trajectory, index: int) -> np.ndarray:
+def _error_deg(traj: PlottableRun, index: int) -> np.ndarray:
     """Position error of the coordinate at state index ``index``, deg, shape (n,)."""
     return np.degrees(traj.errors[:, index - S.POS.start])
 
 
-def _knocks(traj: Trajectory) -> list[tuple[float, float]]:
+def _knocks(traj: PlottableRun) -> list[tuple[float, float]]:
     """``(start, end)`` of each knock in ``traj.meta["knocks"]``, s.
 
     Raises
@@ -100,12 +144,12 @@ def _knocks(traj: Trajectory) -> list[tuple[float, float]]:
     return spans
 
 
-def _marker(traj: Trajectory) -> str | None:
+def _marker(traj: PlottableRun) -> str | None:
     """A dot for a run of a single sample (a line through one point draws nothing)."""
     return "o" if len(traj.t) == 1 else None
 
 
-def _decorate_time_axes(ax: Axes, traj: Trajectory, ylabel: str) -> None:
+def _decorate_time_axes(ax: Axes, traj: PlottableRun, ylabel: str) -> None:
     """Knock shading, event line, labels, grid and legend of a time plot."""
     for i, (start, end) in enumerate(_knocks(traj)):
         ax.axvspan(start, end, label="knock" if i == 0 else "_nolegend_", **_KNOCK_STYLE)
@@ -126,7 +170,20 @@ def _compose_title(title: str | None, content: str) -> str:
 
 # --------------------------------------------------------------------------- plots
 
-def plot_joint_errors(traj: Trajectory, ax: Axes | None = None) -> Axes:
+def _plot_errors(traj: PlottableRun, ax: Axes | None,
+                 lines: tuple[tuple[int, str, str], tuple[int, str, str]]) -> Axes:
+    """Position errors in deg of two coordinates vs time, with the decorations of a time plot.
+
+    ``lines`` holds ``(state index, label, colour)`` of each line, drawn in that order.
+    """
+    ax = _axes(ax, TIME_FIGSIZE)
+    for index, label, color in lines:
+        ax.plot(traj.t, _error_deg(traj, index), label=label, color=color, marker=_marker(traj))
+    _decorate_time_axes(ax, traj, "position error (deg)")
+    return ax
+
+
+def plot_joint_errors(traj: PlottableRun, ax: Axes | None = None) -> Axes:
     """Position errors of the actuated joints vs time, as in Figs. 6 and 8 of the paper.
 
     Parameters
@@ -142,14 +199,11 @@ def plot_joint_errors(traj: Trajectory, ax: Axes | None = None) -> Axes:
         Two lines, q1~ and q2~ (desired minus actual) in deg vs t in s, in
         that order, plus the event line and knock shading if the run has them.
     """
-    ax = _axes(ax, TIME_FIGSIZE)
-    ax.plot(traj.t, _error_deg(traj, S.Q1), label=r"$\tilde{q}_1$", color="tab:blue", marker=_marker(traj))
-    ax.plot(traj.t, _error_deg(traj, S.Q2), label=r"$\tilde{q}_2$", color="tab:orange", marker=_marker(traj))
-    _decorate_time_axes(ax, traj, "position error (deg)")
-    return ax
+    return _plot_errors(traj, ax, ((S.Q1, r"$\tilde{q}_1$", "tab:blue"),
+                                   (S.Q2, r"$\tilde{q}_2$", "tab:orange")))
 
 
-def plot_pendulum_errors(traj: Trajectory, ax: Axes | None = None) -> Axes:
+def plot_pendulum_errors(traj: PlottableRun, ax: Axes | None = None) -> Axes:
     """Position errors of the pendulum angles vs time, as in Figs. 7 and 9 of the paper.
 
     Parameters
@@ -165,14 +219,11 @@ def plot_pendulum_errors(traj: Trajectory, ax: Axes | None = None) -> Axes:
         Two lines, phi~ and theta~ (desired minus actual) in deg vs t in s,
         in that order, plus the event line and knock shading if set.
     """
-    ax = _axes(ax, TIME_FIGSIZE)
-    ax.plot(traj.t, _error_deg(traj, S.PHI), label=r"$\tilde{\phi}$", color="tab:green", marker=_marker(traj))
-    ax.plot(traj.t, _error_deg(traj, S.THETA), label=r"$\tilde{\theta}$", color="tab:purple", marker=_marker(traj))
-    _decorate_time_axes(ax, traj, "position error (deg)")
-    return ax
+    return _plot_errors(traj, ax, ((S.PHI, r"$\tilde{\phi}$", "tab:green"),
+                                   (S.THETA, r"$\tilde{\theta}$", "tab:purple")))
 
 
-def plot_torques(traj: Trajectory, ax: Axes | None = None) -> Axes:
+def plot_torques(traj: PlottableRun, ax: Axes | None = None) -> Axes:
     """Applied torques vs time, as in Figs. 10 and 11 of the paper.
 
     The torque is drawn as steps (``drawstyle="steps-post"``): each sample is
@@ -200,7 +251,7 @@ def plot_torques(traj: Trajectory, ax: Axes | None = None) -> Axes:
     return ax
 
 
-def set_point_base(traj: Trajectory, params: Parameters | None = None) -> tuple[float, float] | None:
+def set_point_base(traj: PlottableRun, params: Parameters | None = None) -> tuple[float, float] | None:
     """The pendulum base at the set point ``traj.z_eq``, m; None if the five-bar cannot reach it.
 
     Parameters
@@ -225,7 +276,7 @@ def set_point_base(traj: Trajectory, params: Parameters | None = None) -> tuple[
     return float(xb), float(yb)
 
 
-def plot_base_path(traj: Trajectory, ax: Axes | None = None, *,
+def plot_base_path(traj: PlottableRun, ax: Axes | None = None, *,
                    params: Parameters | None = None) -> Axes:
     """Path of the pendulum base in the plane of the five-bar, mm, equal aspect.
 
@@ -269,7 +320,7 @@ def plot_base_path(traj: Trajectory, ax: Axes | None = None, *,
 
 # --------------------------------------------------------------------------- figures
 
-def figures(traj: Trajectory, title: str | None = None, *,
+def figures(traj: PlottableRun, title: str | None = None, *,
             params: Parameters | None = None) -> dict[str, Figure]:
     """The four figures of a run, each on its own constrained-layout Figure.
 
