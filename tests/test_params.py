@@ -96,3 +96,11 @@ def test_malformed_toml_and_missing_file(tmp_path):
 
 def test_parameter_error_is_a_value_error():
     assert issubclass(ParameterError, ValueError)
+
+
+@pytest.mark.parametrize("bad", [{"L": 0.2}, "rig.toml", 0.127, None.__class__])
+def test_the_model_refuses_params_of_a_wrong_type_with_a_parameter_error(bad):
+    from sipfbm import SIPFBM
+
+    with pytest.raises(ParameterError, match=rf"'params' must be a sipfbm.Parameters, got {type(bad).__name__}"):
+        SIPFBM(params=bad)

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import state as S
 from ._evaluate import evaluate
-from .errors import SettingsError, SingularityError, StateError, UnreachableError
+from .errors import ParameterError, SettingsError, SingularityError, StateError, UnreachableError
 from .params import Parameters
 from .stops import StopCode
 
@@ -110,6 +110,14 @@ class SIPFBM:
         Assembly branch of the five-bar used to recover the passive angles from
         (q1, q2): the sign of sin(psi2 - psi1). The paper's configuration is +1.
 
+    Raises
+    ------
+    ParameterError
+        If ``params`` is not a :class:`~sipfbm.params.Parameters` (a dict, a
+        path, ...); the message names its type.
+    SettingsError
+        If ``branch`` is not +1 or -1.
+
     Notes
     -----
     State ``z`` and input ``tau`` follow :mod:`sipfbm.state`:
@@ -132,7 +140,7 @@ class SIPFBM:
         if params is None:
             params = Parameters()
         if not isinstance(params, Parameters):
-            raise TypeError(f"params must be a sipfbm.Parameters, got {type(params).__name__}")
+            raise ParameterError(f"SIPFBM: argument 'params' must be a sipfbm.Parameters, got {type(params).__name__}")
         if branch not in (1, -1):
             raise SettingsError(f"branch must be +1 or -1, got {branch!r}")
         self.params = params
