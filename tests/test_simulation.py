@@ -291,3 +291,22 @@ def test_bad_settings_are_settings_errors_that_name_the_setting(kwargs, words):
 def test_a_bad_start_is_a_state_error():
     with pytest.raises(StateError, match="z0"):
         simulate(MODEL, PAPER, np.r_[Z0[:7], np.nan], 1.0, 1e-3)
+
+
+@pytest.mark.parametrize("t0, duration", [(0.7, 0.02), (6.0, 0.02), (0.1234567, 0.0013), (0.3, 1e-4)])
+def test_a_continuous_run_with_a_knock_completes_on_its_output_grid(t0, duration):
+    # A knock edge within round-off of an output time put that time outside both pieces' spans
+    # (solve_ivp: "Values in t_eval are not within t_span"): 72 of 499 start times failed.
+    t_final = max(1.0, t0 + 0.5)
+    run = simulate(MODEL, PAPER, Z0, t_final, None, knocks=[Knock(t0, duration, (0.1, 0.0))])
+    assert run.status == "completed"
+    np.testing.assert_allclose(run.t, np.linspace(0.0, t_final, len(run.t)), atol=1e-12)
+    assert len(run.t) == int(round(t_final / 1e-3)) + 1
+
+
+@pytest.mark.parametrize("dt", [None, 1e-3])
+def test_a_start_past_the_fall_limit_is_reported_at_t_0_in_both_paths(dt):
+    # Continuous runs reported 'fell' at 0.83 s, when the tilt came back under the limit.
+    run = simulate(MODEL, PAPER, Z0, 1.0, dt, fall_limit=math.radians(1.0))
+    assert run.status == "fell" and run.t_event == 0.0 and len(run.t) == 1
+    assert "1 deg" in run.message

@@ -185,7 +185,10 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
     if hasattr(controller, "reset"):
         controller.reset()
     wall0 = time.perf_counter()
-    if dt is None:
+    start = _start_event(model, z0, fall_limit, singularity_limit)
+    if start is not None:
+        traj = start
+    elif dt is None:
         traj = _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singularity_limit,
                            rtol, atol, output_dt)
     else:
@@ -199,6 +202,19 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
         "fall_limit_deg": math.degrees(fall_limit),
     })
     return traj
+
+
+def _start_event(model, z0, fall_limit, singularity_limit) -> Trajectory | None:
+    """A start already past the fall limit (or too near a singularity) ends the run at t = 0, in both paths."""
+    from ._events import check_events
+
+    code = int(check_events(z0, model._p, model.branch, fall_limit, singularity_limit, np.empty(2)))
+    if not code:
+        return None
+    stop = StopCode(code)
+    Z = z0[None, :].copy()
+    return _trajectory(model, np.zeros(1), Z, np.zeros((1, 2)), Z.copy(), stop.word,
+                       _event_message(stop, 0.0, fall_limit, singularity_limit), 0.0)
 
 
 # ------------------------------------------------------------------ sampled
@@ -329,6 +345,25 @@ def _trajectory(model, t, Z, TAU, Y, status, message, t_event) -> Trajectory:
 
 
 # --------------------------------------------------------------- continuous
+def _breaks(t_grid: np.ndarray, knocks: Sequence[Knock]) -> list[float]:
+    """The ends of the pieces a continuous run is integrated in: chunks of :data:`_CHUNK` and every knock edge.
+
+    An edge within round-off of an output time is moved onto it, so that each output time lies
+    in exactly one piece ``(a, b]`` (a knock edge 1e-13 s past an output time had put that time
+    outside both of its neighbours' spans).
+    """
+    t_final = float(t_grid[-1])
+    raw = [*np.arange(0.0, t_final, _CHUNK)[1:].tolist(),
+           *[b for kn in knocks for b in (kn.t, kn.t + kn.duration) if 0 < b < t_final]]
+    snapped = {0.0, t_final}
+    tol = 1e-9 * (t_grid[1] - t_grid[0])
+    for b in raw:
+        i = int(np.clip(np.searchsorted(t_grid, b), 1, len(t_grid) - 1))
+        near = min((t_grid[i - 1], t_grid[i]), key=lambda g: abs(g - b))
+        snapped.add(float(near) if abs(near - b) <= tol else b)
+    return sorted(snapped)
+
+
 def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singularity_limit, rtol, atol,
                 output_dt) -> Trajectory:
     from scipy.integrate import solve_ivp
@@ -342,10 +377,8 @@ def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singula
     work = k.new_work()
     # Integrate in chunks (and at every knock edge), so that a run stopped by a
     # failure inside solve_ivp keeps all but its last chunk.
-    chunks = np.arange(0.0, t_final, _CHUNK)[1:]
-    breaks = sorted({0.0, t_final, *chunks.tolist(),
-                     *[b for kn in knocks for b in (kn.t, kn.t + kn.duration) if 0 < b < t_final]})
     t_grid = np.linspace(0.0, t_final, max(1, int(round(t_final / output_dt))) + 1)  # at least [0, t_final]
+    breaks = _breaks(t_grid, knocks)
 
     budget = [max(1000, int(MAX_EVALS_PER_SECOND * t_final))]
 
@@ -381,11 +414,10 @@ def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singula
     z, code, t_event = z0.copy(), 0, None
     for a, b in zip(breaks[:-1], breaks[1:]):
         F = force_schedule(knocks, np.array([a]))[0]
-        inside = t_grid[(t_grid > a + 1e-12) & (t_grid <= b + 1e-12)]
+        inside = t_grid[(t_grid > a) & (t_grid <= b)]
         # The piece must end with its end point b, to continue from; a piece between two output
         # times (a short knock) has no grid point of its own, and b is evaluated but not output.
-        ends_on_grid = inside.size > 0 and abs(inside[-1] - b) <= 1e-12
-        t_eval = inside if ends_on_grid else np.append(inside, b)
+        t_eval = inside if inside.size and inside[-1] == b else np.append(inside, b)
         try:
             with np.errstate(all="ignore"), warnings.catch_warnings():  # a blow-up ends in a status, not warnings
                 warnings.simplefilter("ignore", RuntimeWarning)
