@@ -5,7 +5,6 @@ Every error the user can cause prints one line on stderr and exits with status 2
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -14,6 +13,7 @@ import numpy as np
 
 from . import state as S
 from .errors import SipfbmError
+from .outputs import dumps, prepare_directory
 from .params import Parameters
 
 
@@ -78,7 +78,7 @@ def gains(params_file: str | None, dt: float, as_json: bool) -> None:
             "paper_K": PAPER_K.tolist(),
             "comparison": comparison,
         }
-        click.echo(json.dumps(out, indent=2))
+        click.echo(dumps(out, indent=2))
         return
     click.echo("Linearization at z_e = [0, 0, 0, pi/2, 0, 0, 0, 0]  (state: " + ", ".join(S.STATE_NAMES) + ")")
     click.echo("A =\n" + _fmt_matrix(A))
@@ -141,7 +141,7 @@ def inverse(xb: float, yb: float, mode: str, params_file: str | None, as_json: b
 
 def _print_result(result: dict, as_json: bool, units: dict) -> None:
     if as_json:
-        click.echo(json.dumps(result))
+        click.echo(dumps(result))
         return
     for key, value in result.items():
         click.echo(f"{key:6s} = {value:+.9f} {units[key]}")
@@ -189,26 +189,12 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
     from . import scenario as sc
 
     sc_obj = sc.load(scenario)
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".sipfbm-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise CLIError(f"cannot write to output directory {str(out)!r}: {exc.strerror or exc}") from None
+    prepare_directory(out_dir)  # before the run: a bad --out is found at once
     traj = sc.run(sc_obj, gains=gains, t_final=t_final)
-    files = [str(traj.to_csv(out / "trajectory.csv"))]
-    summary = traj.summary()
-    summary.update({"scenario": sc_obj.name, "gains": gains or sc_obj.gains, "dt": sc_obj.dt})
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    files.append(str(out / "summary.json"))
-    if not no_figures:
-        title = Path(sc_obj.name).stem
-        files += [str(f) for f in traj.plot(out, title=title)]
-    summary["files"] = files
+    summary, files = traj.save(out_dir, figures=not no_figures, title=Path(sc_obj.name).stem,
+                               extra={"scenario": sc_obj.name, "gains": gains or sc_obj.gains, "dt": sc_obj.dt})
     if as_json:
-        click.echo(json.dumps(summary, indent=2))
+        click.echo(dumps(summary, indent=2))
     else:
         click.echo(f"scenario          {sc_obj.name} (gains: {gains or sc_obj.gains}, "
                    f"{'continuous' if sc_obj.dt is None else f'dt = {sc_obj.dt:g} s'})")
@@ -223,7 +209,7 @@ def scenarios(as_json: bool) -> None:
 
     shipped = sc.shipped()
     if as_json:
-        click.echo(json.dumps(shipped, indent=2))
+        click.echo(dumps(shipped, indent=2))
         return
     width = max(len(n) for n in shipped)
     for name, description in shipped.items():
@@ -262,7 +248,7 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
     summary = result.summary()
     summary.update({"t_final_s": t_final, "dt_s": dt, "max_tilt_deg": max_tilt_deg, "gains": gains, "seed": seed})
     if as_json:
-        click.echo(json.dumps(summary, indent=2))
+        click.echo(dumps(summary, indent=2))
         return
     for key, value in summary.items():
         click.echo(f"{key:24s} {value}")
@@ -330,7 +316,7 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
     if plant_kind == "sim":
         summary["plant"] = "sim"
     if as_json:
-        click.echo(json.dumps(summary, indent=2))
+        click.echo(dumps(summary, indent=2))
     else:
         _print_run(summary, getattr(result, "timing_warning", lambda: None)())
     if result.stop_reason != "completed":
@@ -397,23 +383,15 @@ def _print_run(summary: dict, warning: str | None) -> None:
               help="Directory for the figures (default: beside the log, in LOG-figures/).")
 def plot(log: str, out_dir: str | None) -> None:
     """Draw the figures of `sipfbm simulate` from a run log (or a trajectory.csv)."""
-    from .realtime.log import read_log
-    from .trajectory import CSV_COLUMNS, Trajectory
+    from .readers import read_run
 
     path = Path(log)
     try:
-        header = path.open(encoding="utf-8").readline().strip()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CLIError(f"cannot read {log!r}: {getattr(exc, 'strerror', None) or exc}") from None
-    try:
-        traj = Trajectory.from_csv(path) if header == ",".join(CSV_COLUMNS) else read_log(path)
-    except ValueError as exc:
-        raise CLIError(f"cannot read {log!r}: {exc}") from None
+        traj = read_run(path)
+    except ValueError as exc:  # every reader's message names the file
+        raise CLIError(str(exc)) from None
     out = Path(out_dir) if out_dir else path.with_name(path.stem + "-figures")
-    try:
-        files = traj.plot(out, title=path.stem)
-    except OSError as exc:
-        raise CLIError(f"cannot write figures to {str(out)!r}: {exc.strerror or exc}") from None
+    files = traj.plot(out, title=path.stem)
     for f in files:
         click.echo(f"wrote {f}")
 

@@ -222,15 +222,82 @@ class Trajectory:
         }
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write the trajectory as CSV with the header :data:`CSV_COLUMNS`; returns the path."""
+        """Write the trajectory as CSV with the header :data:`CSV_COLUMNS`; returns the path.
+
+        The file is written under a temporary name and renamed into place: a
+        failed write leaves the file that was there intact.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Raises
+        ------
+        OutputError
+            The file cannot be written (the message names it).
+        """
+        from .outputs import Staged
+
         path = Path(path)
-        data = np.column_stack([self.t, self.z, self.beta, self.tau, self.base])
-        with path.open("w", newline="", encoding="utf-8") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(CSV_COLUMNS)
-            for row in data:
-                writer.writerow([repr(float(v)) for v in row])
+        with Staged(path.parent) as staged:
+            staged.write(path.name, self._write_csv)
+            staged.commit()
         return path
+
+    def _write_csv(self, fh) -> None:
+        data = np.column_stack([self.t, self.z, self.beta, self.tau, self.base])
+        writer = csv.writer(fh)
+        writer.writerow(CSV_COLUMNS)
+        for row in data:
+            writer.writerow([repr(float(v)) for v in row])
+
+    def save(self, outdir: str | Path, *, figures: bool = True, title: str | None = None,
+             extra: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[Path]]:
+        """Write ``trajectory.csv``, ``summary.json`` and (optionally) the figures into ``outdir``, all or none.
+
+        Every file is staged under a temporary name and renamed into place only
+        when all were written; a run that fails to write leaves the previous
+        run's files in ``outdir`` intact and consistent. Without figures, the
+        figures of an earlier run there are removed (they would not be this run's).
+
+        Parameters
+        ----------
+        outdir : str or Path
+            Created if missing.
+        figures : bool
+            Draw the figures of :meth:`plot`.
+        title : str, optional
+            Title in front of each figure's.
+        extra : dict, optional
+            Added to the summary (e.g. the scenario's name).
+
+        Returns
+        -------
+        summary : dict
+            :meth:`summary` with ``extra`` and ``files``.
+        files : list of Path
+
+        Raises
+        ------
+        OutputError
+            A file cannot be written (the message names it).
+        """
+        from . import plots
+        from .outputs import Staged, dumps
+
+        summary = {**self.summary(), **(extra or {})}
+        names = ["trajectory.csv", "summary.json"] + ([f"{k}.png" for k in plots.FIGURE_KEYS] if figures else [])
+        summary["files"] = [str(Path(outdir) / n) for n in names]
+        with Staged(outdir) as staged:
+            staged.write("trajectory.csv", self._write_csv)
+            staged.write_text("summary.json", dumps({k: v for k, v in summary.items() if k != "files"},
+                                                    indent=2) + "\n")
+            if figures:
+                for key, fig in plots.figures(self, title=title).items():
+                    staged.write(f"{key}.png", lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=plots.DPI),
+                                 binary=True)
+            files = staged.commit(remove=() if figures else tuple(f"{k}.png" for k in plots.FIGURE_KEYS))
+        return summary, files
 
     @classmethod
     def from_csv(cls, path: str | Path, z_eq=None) -> "Trajectory":
@@ -257,8 +324,13 @@ class Trajectory:
         returns the matplotlib figures. See :mod:`sipfbm.plots`.
         """
         from . import plots
+        from .outputs import Staged
 
         figs = plots.figures(self, title=title)
         if outdir is None:
             return figs
-        return plots.save(figs, outdir)
+        with Staged(outdir) as staged:
+            for key, fig in figs.items():
+                staged.write(f"{key}.png", lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=plots.DPI),
+                             binary=True)
+            return staged.commit()

@@ -1,0 +1,97 @@
+"""No output is lost or left half-written: staged writes, renamed into place all together."""
+
+import errno
+import json
+import os
+import subprocess
+import uuid
+
+import numpy as np
+import pytest
+
+from sipfbm.cli import main
+from sipfbm.outputs import OutputError, Staged, dumps, write_text
+from sipfbm.trajectory import Trajectory
+
+
+def cli(capsys, *args):
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def snapshot(directory):
+    return {p.name: p.read_bytes() for p in sorted(directory.iterdir())}
+
+
+def test_a_failed_write_leaves_the_previous_run_intact_and_names_the_file(capsys, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    code, _, err = cli(capsys, "simulate", "--out", out, "--t-final", "0.5")
+    assert code == 0, err
+    before = snapshot(out)
+
+    def full_disk(self, fh):  # half a file, then the disk is full
+        fh.write("t,q1\n0.0,")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(Trajectory, "_write_csv", full_disk)
+    code, _, err = cli(capsys, "simulate", "--out", out, "--t-final", "1.0")
+    assert code == 2 and err.count("\n") == 1
+    assert "trajectory.csv" in err and "No space left on device" in err
+    assert snapshot(out) == before  # same files, same bytes, no temporary left behind
+
+
+def test_without_figures_the_old_figures_do_not_stay_beside_the_new_run(capsys, tmp_path):
+    out = tmp_path / "out"
+    assert cli(capsys, "simulate", "--out", out, "--t-final", "0.3")[0] == 0
+    assert len(list(out.glob("*.png"))) == 4
+    assert cli(capsys, "simulate", "--out", out, "--t-final", "0.2", "--no-figures")[0] == 0
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.csv"]
+    assert json.loads((out / "summary.json").read_text())["duration_s"] == pytest.approx(0.2)
+
+
+def test_staged_files_appear_only_on_commit(tmp_path):
+    (tmp_path / "a.txt").write_text("old")
+    with Staged(tmp_path) as staged:
+        staged.write_text("a.txt", "new")
+        staged.write_text("b.txt", "new")
+        assert (tmp_path / "a.txt").read_text() == "old" and not (tmp_path / "b.txt").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]  # left without commit: discarded
+    write_text(tmp_path / "a.txt", "new")
+    assert (tmp_path / "a.txt").read_text() == "new"
+
+
+def test_json_never_holds_nan_or_infinity():
+    text = dumps({"a": float("inf"), "b": [float("nan"), 1.0], "c": np.float64(2.5).item()})
+    assert json.loads(text) == {"a": None, "b": [None, 1.0], "c": 2.5}
+
+
+@pytest.fixture
+def tiny_filesystem(tmp_path):
+    """A 200 kB tmpfs: a real disk that fills up mid-write (needs root, as CI and these machines have)."""
+    mount = tmp_path / f"tiny-{uuid.uuid4().hex[:8]}"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(mount)], capture_output=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here ({done.stderr.decode().strip()}); "
+                    "the injected-ENOSPC test covers the same path")
+    yield mount
+    subprocess.run(["umount", str(mount)], capture_output=True)
+
+
+def test_a_disk_that_fills_up_keeps_the_previous_run(capsys, tiny_filesystem):
+    out = tiny_filesystem / "out"
+    code, _, err = cli(capsys, "simulate", "--out", out, "--t-final", "0.2", "--no-figures")
+    assert code == 0, err
+    before = snapshot(out)
+    code, _, err = cli(capsys, "simulate", "--out", out, "--t-final", "5.0", "--no-figures")
+    assert code == 2 and err.count("\n") == 1 and "No space left on device" in err
+    assert "trajectory.csv" in err or "summary.json" in err
+    assert snapshot(out) == before
+
+
+def test_output_error_is_a_sipfbm_error():
+    from sipfbm import SipfbmError
+
+    with pytest.raises(SipfbmError):
+        raise OutputError("x")
