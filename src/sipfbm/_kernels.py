@@ -55,6 +55,22 @@ def passive_angles(q1, q2, L, branch, out):
     vectors of its two links, so it lands in (-pi, pi] without wrapping. The
     angles do not depend on ``L`` (all four links have that length); ``L`` is
     accepted for the callers' uniform signature.
+
+    Parameters
+    ----------
+    q1, q2 : float
+        Actuated angles, rad.
+    L : float
+        Link length, m (unused, see above).
+    branch : {1, -1}
+        Assembly branch, as in :func:`sipfbm.kinematics.direct`.
+    out : numpy.ndarray, shape (2,)
+        Receives ``beta1, beta2``, rad, when the status is STATUS_OK.
+
+    Returns
+    -------
+    int
+        STATUS_OK, STATUS_UNREACHABLE or STATUS_SINGULAR.
     """
     c1 = math.cos(q1)
     s1 = math.sin(q1)

@@ -30,7 +30,17 @@ def _k() -> ModuleType:
 
 
 class ReducedMatrices(NamedTuple):
-    """The reduced model (13) at a state: ``Mbar qdd + Cbar qd + gbar = taubar``."""
+    """The reduced model (13) at a state: ``Mbar qdd + Cbar qd + gbar = taubar``.
+
+    Attributes
+    ----------
+    Mbar : numpy.ndarray, shape (4, 4)
+        Reduced inertia matrix ``R^T M R``, kg m^2 (mixed units).
+    Cbar : numpy.ndarray, shape (4, 4)
+        Reduced Coriolis/centrifugal matrix ``R^T (C R + M Rdot)``.
+    gbar : numpy.ndarray, shape (4,)
+        Reduced gravity vector ``R^T g``, N m.
+    """
 
     Mbar: np.ndarray  #: (4, 4) reduced inertia matrix, kg m^2 (mixed units)
     Cbar: np.ndarray  #: (4, 4) reduced Coriolis/centrifugal matrix
@@ -38,7 +48,19 @@ class ReducedMatrices(NamedTuple):
 
 
 class Observables(NamedTuple):
-    """Quantities derived from states (rows), see :meth:`SIPFBM.observables`."""
+    """Quantities derived from states (rows), see :meth:`SIPFBM.observables`.
+
+    Attributes
+    ----------
+    rho_rhod : numpy.ndarray, shape (N, 12)
+        ``[q1, beta1, phi, theta, q2, beta2]`` (rad) and their rates (rad/s).
+    energy : numpy.ndarray, shape (N,)
+        Total energy K + U, J.
+    closure : numpy.ndarray, shape (N,)
+        Loop-closure residual ``max|gamma(rho)|``, m.
+    base : numpy.ndarray, shape (N, 2)
+        Pendulum base position (xb, yb), m.
+    """
 
     rho_rhod: np.ndarray  #: (N, 12) [q1, beta1, phi, theta, q2, beta2] (rad) and their rates (rad/s)
     energy: np.ndarray  #: (N,) total energy K + U, J
@@ -47,7 +69,25 @@ class Observables(NamedTuple):
 
 
 class FullMatrices(NamedTuple):
-    """The full-coordinate model (7) at ``rho, rhod``."""
+    """The full-coordinate model (7) at ``rho, rhod``.
+
+    Attributes
+    ----------
+    M : numpy.ndarray, shape (6, 6)
+        Inertia matrix.
+    C : numpy.ndarray, shape (6, 6)
+        Coriolis matrix (Christoffel symbols).
+    g : numpy.ndarray, shape (6,)
+        Gravity vector.
+    D : numpy.ndarray, shape (2, 6)
+        Constraint Jacobian.
+    Ddot_rhod : numpy.ndarray, shape (2,)
+        Velocity term of the acceleration-level constraint.
+    R : numpy.ndarray, shape (6, 4)
+        Projection matrix.
+    Rdot : numpy.ndarray, shape (6, 4)
+        Its time derivative.
+    """
 
     M: np.ndarray  #: (6, 6) inertia matrix
     C: np.ndarray  #: (6, 6) Coriolis matrix (Christoffel symbols)
@@ -265,7 +305,17 @@ class SIPFBM:
 
     # ------------------------------------------------------- model matrices
     def full_matrices(self, z) -> FullMatrices:
-        """The full-coordinate matrices of eq. (7) at the state ``z`` (shape (8,))."""
+        """The full-coordinate matrices of eq. (7) at a state.
+
+        Parameters
+        ----------
+        z : array_like, shape (8,)
+            State, see :mod:`sipfbm.state`.
+
+        Returns
+        -------
+        FullMatrices
+        """
         from . import _generated as gen
 
         rr = self.full_coordinates(z)
@@ -282,7 +332,17 @@ class SIPFBM:
         )
 
     def reduced_matrices(self, z) -> ReducedMatrices:
-        """Mbar, Cbar, gbar of the reduced model (13) at the state ``z`` (shape (8,))."""
+        """Mbar, Cbar, gbar of the reduced model (13) at a state.
+
+        Parameters
+        ----------
+        z : array_like, shape (8,)
+            State, see :mod:`sipfbm.state`.
+
+        Returns
+        -------
+        ReducedMatrices
+        """
         f = self.full_matrices(z)
         Mbar = f.R.T @ f.M @ f.R
         Cbar = f.R.T @ f.C @ f.R + f.R.T @ f.M @ f.Rdot
@@ -299,6 +359,11 @@ class SIPFBM:
 
     def linearize(self, z_eq=None):
         """A, B of ``zd = A (z - z_eq) + B tau`` at an upright equilibrium (Sec. 4.2.1).
+
+        Parameters
+        ----------
+        z_eq : array_like, shape (8,), optional
+            The equilibrium; default the paper's.
 
         See :func:`sipfbm.linearization.linearize`.
         """

@@ -107,13 +107,39 @@ class Parameters:
         return np.array([getattr(self, name) for name in PARAM_NAMES], dtype=float)
 
     def replace(self, **changes: float) -> "Parameters":
-        """A copy with the fields in ``changes`` changed (validated like the constructor)."""
+        """A copy with some fields changed, validated like the constructor.
+
+        Parameters
+        ----------
+        **changes : float
+            New values by field name, SI units (see the class docstring).
+
+        Returns
+        -------
+        Parameters
+
+        Raises
+        ------
+        ParameterError
+            On an unknown field or an invalid value.
+        """
         return Parameters.from_dict({**asdict(self), **changes})
 
     # -------------------------------------------------------------------- TOML
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "parameters") -> "Parameters":
         """Build from a mapping; missing keys keep Table 1's values.
+
+        Parameters
+        ----------
+        data : Mapping
+            ``{field name: value}``, SI units.
+        source : str, optional
+            Where ``data`` came from (a file name), put in front of error messages.
+
+        Returns
+        -------
+        Parameters
 
         Raises
         ------
@@ -139,6 +165,15 @@ class Parameters:
         The file holds ``name = value`` pairs at top level, or in a
         ``[parameters]`` table; fields it does not set keep Table 1's values.
 
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The TOML file.
+
+        Returns
+        -------
+        Parameters
+
         Raises
         ------
         ParameterError
@@ -159,5 +194,11 @@ class Parameters:
         return "\n".join(lines) + "\n"
 
     def save_toml(self, path: str | Path) -> None:
-        """Write :meth:`to_toml` to ``path``."""
+        """Write :meth:`to_toml` to a file.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file, overwritten (UTF-8).
+        """
         Path(path).write_text(self.to_toml(), encoding="utf-8")

@@ -89,7 +89,19 @@ class CalibrationError(SipfbmError, ValueError):
         super().__init__(text)
 
     def within(self, prefix: str | None = None, source: str | None = None) -> "CalibrationError":
-        """The same error with its key placed under ``prefix`` and its origin set."""
+        """The same error with its key placed under ``prefix`` and its origin set.
+
+        Parameters
+        ----------
+        prefix : str, optional
+            Dotted name of the table the key sits in (``"encoders.q2"``).
+        source : str, optional
+            The file the calibration came from; default the error's own.
+
+        Returns
+        -------
+        CalibrationError
+        """
         key = self.key
         if prefix is not None:
             key = prefix if key is None else f"{prefix}.{key}"
@@ -181,6 +193,11 @@ class Encoder:
     def from_dict(cls, data: Mapping[str, Any]) -> "Encoder":
         """Build from a table with keys ``subdevice, channel, counts_per_rev, sign, offset``.
 
+        Parameters
+        ----------
+        data : Mapping
+            The table, as parsed from TOML.
+
         Raises
         ------
         CalibrationError
@@ -226,7 +243,18 @@ class EnableLine:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "EnableLine":
-        """Build from a table with keys ``subdevice, channel`` and optional ``active_level``."""
+        """Build from a table with keys ``subdevice, channel`` and optional ``active_level``.
+
+        Parameters
+        ----------
+        data : Mapping
+            The table, as parsed from TOML.
+
+        Raises
+        ------
+        CalibrationError
+            On a missing, unknown or invalid key (the error's ``key`` names it).
+        """
         data = _table(data, None)
         _check_keys(data, ("subdevice", "channel"), ("active_level",))
         return cls(**dict(data))
@@ -308,6 +336,11 @@ class Drive:
     def from_dict(cls, data: Mapping[str, Any]) -> "Drive":
         """Build from a table (see the module docstring for the keys).
 
+        Parameters
+        ----------
+        data : Mapping
+            The table, as parsed from TOML.
+
         Raises
         ------
         CalibrationError
@@ -359,17 +392,44 @@ class Calibration:
         _no_shared_channel("drives", DRIVE_NAMES, drives)
 
     def encoder(self, name: str) -> Encoder:
-        """The encoder of coordinate ``name`` (one of :data:`ENCODER_NAMES`)."""
+        """The encoder of a coordinate.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`ENCODER_NAMES`.
+
+        Returns
+        -------
+        Encoder
+        """
         return self.encoders[ENCODER_NAMES.index(name)]
 
     def drive(self, name: str) -> Drive:
-        """The drive ``name`` (one of :data:`DRIVE_NAMES`)."""
+        """A drive by name.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`DRIVE_NAMES`.
+
+        Returns
+        -------
+        Drive
+        """
         return self.drives[DRIVE_NAMES.index(name)]
 
     # -------------------------------------------------------------------- TOML
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "calibration") -> "Calibration":
         """Build from a mapping shaped like the TOML file.
+
+        Parameters
+        ----------
+        data : Mapping
+            Tables ``encoders`` and ``drives`` and an optional ``device``.
+        source : str, optional
+            Where ``data`` came from (a file name), for error messages.
 
         Raises
         ------
@@ -410,6 +470,11 @@ class Calibration:
     @classmethod
     def from_toml(cls, path: str | Path) -> "Calibration":
         """Load from a TOML file (keys as in the module docstring and ``docs/comedi.md``).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The calibration file.
 
         Raises
         ------

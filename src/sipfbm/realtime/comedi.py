@@ -527,6 +527,11 @@ class ComediPlant:
         Both commands are converted (and checked) before either is written.
         Clipping by the voltage limits is reported in :attr:`last_command`.
 
+        Parameters
+        ----------
+        tau : numpy.ndarray, shape (2,)
+            ``[tau1, tau2]``, N m.
+
         Raises
         ------
         StateError

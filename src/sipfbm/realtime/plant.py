@@ -55,10 +55,26 @@ class Plant(Protocol):
         """Connect to the rig (drives stay disabled)."""
 
     def read(self, timeout_s: float) -> Reading:
-        """Read the encoders; raise :class:`PlantTimeout` if nothing arrives in time."""
+        """Read the encoders; raise :class:`PlantTimeout` if nothing arrives in time.
+
+        Parameters
+        ----------
+        timeout_s : float
+            How long to wait for the reading, s.
+
+        Returns
+        -------
+        Reading
+        """
 
     def write(self, tau: np.ndarray) -> None:
-        """Command the torques [tau1, tau2], N m (only after the supervisor has checked them)."""
+        """Command the torques, only after the supervisor has checked them.
+
+        Parameters
+        ----------
+        tau : numpy.ndarray, shape (2,)
+            ``[tau1, tau2]``, N m.
+        """
 
     def enable(self) -> None:
         """Enable the drives."""

@@ -62,6 +62,11 @@ def direct_kinematics(s: int = 1) -> tuple[sp.Expr, sp.Expr]:
     Extraction: "xb = L/2 (2 + C(q1) + C(q2)) ± L/2 (S(q1) − S(q2)) sqrt(...)",
     "yb = L/2 (S(q1) + S(q2)) ± L/2 (C(q2) − C(q1) + 2) sqrt(...)" with the radicand
     "C(q1 − q2) + 2C(q1) − 2C(q2) − 1 / C(q1 − q2) + 2C(q1) − 2C(q2) − 3".
+
+    Parameters
+    ----------
+    s : {1, -1}, optional
+        The sign chosen for the printed ``±`` (default ``+``).
     """
     a = C(q1 - q2) + 2 * C(q1) - 2 * C(q2)
     root = sp.sqrt((a - 1) / (a - 3))
@@ -70,7 +75,13 @@ def direct_kinematics(s: int = 1) -> tuple[sp.Expr, sp.Expr]:
 
 
 def direct_kinematics_fixed(s: int = 1) -> tuple[sp.Expr, sp.Expr]:
-    """Eq. (15) with the radicand ``(a - 1)/(3 - a)`` (non-negative on the workspace)."""
+    """Eq. (15) with the radicand ``(a - 1)/(3 - a)`` (non-negative on the workspace).
+
+    Parameters
+    ----------
+    s : {1, -1}, optional
+        The sign chosen for the printed ``±`` (default ``+``).
+    """
     a = C(q1 - q2) + 2 * C(q1) - 2 * C(q2)
     root = sp.sqrt((a - 1) / (3 - a))
     return (L / 2 * (2 + C(q1) + C(q2)) + s * L / 2 * (S(q1) - S(q2)) * root,
@@ -104,7 +115,12 @@ def inverse_kinematics(s: int = 1, *, atan2: bool = False) -> dict[str, sp.Expr]
     "q2 = tan^-1( yb/(xb - 2L) ) m cos^-1( sqrt((xb - 2L)^2 + yb^2) / 2L )",
     "b2 = m2cos^-1( sqrt((xb - 2L)^2 + yb^2) / 2L )" (∓ again).
 
-    ``atan2=True`` replaces the printed one-argument ``tan^-1`` by ``atan2``.
+    Parameters
+    ----------
+    s : {1, -1}, optional
+        The upper (``1``, default) or lower (``-1``) sign of the printed ``∓``/``±``.
+    atan2 : bool, optional
+        Replace the printed one-argument ``tan^-1`` by ``atan2`` (default False).
     """
     a1 = sp.atan2(yb, xb) if atan2 else sp.atan(yb / xb)
     a2 = sp.atan2(yb, xb - 2 * L) if atan2 else sp.atan(yb / (xb - 2 * L))
@@ -113,7 +129,13 @@ def inverse_kinematics(s: int = 1, *, atan2: bool = False) -> dict[str, sp.Expr]
 
 
 def inverse_kinematics_fixed(s: int = 1) -> dict[str, sp.Expr]:
-    """Fixed: ``atan2``, and ``beta2 = ±2 acos(...)`` (paired with ``q2 = ... ∓ acos``)."""
+    """Fixed: ``atan2``, and ``beta2 = ±2 acos(...)`` (paired with ``q2 = ... ∓ acos``).
+
+    Parameters
+    ----------
+    s : {1, -1}, optional
+        The upper (``1``, default) or lower (``-1``) sign.
+    """
     out = inverse_kinematics(s, atan2=True)
     out["beta2"] = s * 2 * sp.acos(r2 / (2 * L))
     return out
@@ -181,7 +203,13 @@ R_p = sp.Matrix([[r11, r12, r13], [r21, r22, r23], [r31, r32, r33]])
 
 
 def skew(v: sp.Matrix) -> sp.Matrix:
-    """S(v) as printed: "[0 -v3 v2; v3 0 -v1; -v2 v1 0]"."""
+    """S(v) as printed: "[0 -v3 v2; v3 0 -v1; -v2 v1 0]".
+
+    Parameters
+    ----------
+    v : sympy.Matrix, shape (3, 1)
+        The vector.
+    """
     return sp.Matrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
 
 
@@ -260,7 +288,13 @@ def mass_matrix(entries: dict | None = None, *, layout_fixed: bool = False) -> s
 
     The extraction's column 5 reads "0 0 0 0 m55 m55": the (6, 5) entry is
     printed as m55 (symmetry needs m56). ``layout_fixed=True`` puts m56 there.
-    ``entries`` overrides any of the module-level m_ij (e.g. the ``*_fixed``).
+
+    Parameters
+    ----------
+    entries : dict, optional
+        Overrides of any of the module-level m_ij by name (e.g. the ``*_fixed``).
+    layout_fixed : bool, optional
+        Put m56 at (6, 5), where the extraction prints m55 (default False).
     """
     e = {"m11": m11, "m12": m12, "m13": m13, "m14": m14, "m22": m22, "m23": m23,
          "m24": m24, "m33": m33, "m34": m34, "m44": m44, "m55": m55, "m56": m56, "m66": m66}
@@ -329,6 +363,11 @@ def coriolis_entries(a: dict | None = None) -> dict[str, sp.Expr]:
     "c34 = a12(q1 + β1) + a13ϕ = − c43", "c41 = − a3q1 − a8β1 − a12ϕ",
     "c42 = − a8(q1 + β1) − a12ϕ", "c44 = 0", "c55 = − m3 L lc3S(β2)β2",
     "c56 = − m3 L lc3S(β2)(q2 + β2)", "c65 = m3 L lc3S(β2)q2", "c66 = 0".
+
+    Parameters
+    ----------
+    a : dict, optional
+        Overrides of a1..a13 by name (e.g. ``{"a10": a10_fixed}``).
     """
     A = {f"a{i}": v for i, v in enumerate(
         (a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13), start=1)}
@@ -361,7 +400,13 @@ def coriolis_entries(a: dict | None = None) -> dict[str, sp.Expr]:
 
 
 def coriolis_matrix(a: dict | None = None) -> sp.Matrix:
-    """C(rho, rhod) in the printed layout (zeros outside the two blocks)."""
+    """C(rho, rhod) in the printed layout (zeros outside the two blocks).
+
+    Parameters
+    ----------
+    a : dict, optional
+        Overrides of a1..a13, as in :func:`coriolis_entries`.
+    """
     c = coriolis_entries(a)
     Cm = sp.zeros(6, 6)
     for i, j in [(i, j) for i in range(4) for j in range(4)] + [(4, 4), (4, 5), (5, 4), (5, 5)]:
@@ -392,6 +437,13 @@ def reduced_mass(m, Jb) -> dict[str, sp.Expr]:
     "mr13 = m14 + Jβ11m24", "mr14 = Jβ21m56 + Jβ12(m12 + Jβ11m22) + Jβ21 Jβ22m66",
     "mr22 = m33", "mr23 = m34", "mr24 = Jβ12m23", "mr33 = m44", "mr34 = Jβ12m24",
     "mr44 = m66 Jβ22^2 + m22 Jβ12^2 + 2m56 Jβ11 + m55".
+
+    Parameters
+    ----------
+    m : sympy.Matrix or numpy.ndarray, shape (6, 6)
+        The inertia matrix M, indexable ``m[i, j]`` (0-based).
+    Jb : sympy.Matrix or numpy.ndarray, shape (2, 2)
+        The passive-rate Jacobian J_beta.
     """
     M_ = lambda i, j: m[i - 1, j - 1]  # noqa: E731  (1-based, as the paper)
     J11, J12, J21, J22 = Jb[0, 0], Jb[0, 1], Jb[1, 0], Jb[1, 1]
@@ -410,7 +462,13 @@ def reduced_mass(m, Jb) -> dict[str, sp.Expr]:
 
 
 def reduced_mass_fixed(m, Jb) -> dict[str, sp.Expr]:
-    """As :func:`reduced_mass` with ``2 m56 Jβ22`` in m_r44."""
+    """As :func:`reduced_mass` with ``2 m56 Jβ22`` in m_r44.
+
+    Parameters
+    ----------
+    m, Jb : sympy.Matrix or numpy.ndarray
+        M (6, 6) and J_beta (2, 2), as in :func:`reduced_mass`.
+    """
     out = reduced_mass(m, Jb)
     out["mr44"] = m[5, 5] * Jb[1, 1] ** 2 + m[1, 1] * Jb[0, 1] ** 2 + 2 * m[4, 5] * Jb[1, 1] + m[4, 4]
     return out
@@ -432,6 +490,15 @@ def reduced_coriolis(c, m, Jb, Jbd, *, p=1) -> dict[str, sp.Expr]:
 
     ``p`` is the stray "p" of c_r44 (``p=1`` drops it; no symbol p is defined there,
     in Sec. 2 p is the number of constraints, 2).
+
+    Parameters
+    ----------
+    c, m : sympy.Matrix or numpy.ndarray, shape (6, 6)
+        C and M, indexable ``[i, j]`` (0-based).
+    Jb, Jbd : sympy.Matrix or numpy.ndarray, shape (2, 2)
+        J_beta and its time derivative.
+    p : sympy.Expr or float, optional
+        The stray factor of c_r44 (default 1, which drops it).
     """
     M_ = lambda i, j: m[i - 1, j - 1]  # noqa: E731
     c_ = lambda i, j: c[i - 1, j - 1]  # noqa: E731
