@@ -18,12 +18,13 @@ def read_toml(path: str | Path, error: type[Exception], what: str) -> dict[str, 
     what : str
         What the file is, for the message ("parameter file", ...).
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"cannot read {what} {str(path)!r}: {exc}") from None
+    from ._files import MAX_TOML_BYTES, read_text
+
+    text = read_text(path, MAX_TOML_BYTES, error, what)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{what} {str(path)!r} is not valid TOML for sipfbm: its arrays or tables are nested too "
+                    "deeply") from None

@@ -443,8 +443,26 @@ def codegen(check: bool) -> None:
     click.echo(f"wrote {path}")
 
 
+#: Longest error line the CLI prints, characters (a 5 MB value in a file would otherwise be one 5 MB line).
+MESSAGE_MAX = 500
+
+
+def _error_line(text: str) -> str:
+    """``sipfbm: <text>`` on one line of at most about :data:`MESSAGE_MAX` characters."""
+    text = " ".join(str(text).split())
+    if len(text) > MESSAGE_MAX:
+        text = text[: MESSAGE_MAX - 40] + f" ... [{len(text) - MESSAGE_MAX + 40} characters cut]"
+    return f"sipfbm: {text}"
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``sipfbm`` console script; returns the exit status."""
+    """Entry point of the ``sipfbm`` console script; returns the exit status.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+    """
     try:
         cli.main(args=argv, prog_name="sipfbm", standalone_mode=False)
     except click.exceptions.Exit as exc:
@@ -454,17 +472,11 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("sipfbm: aborted", err=True)
         return 2
-    except click.UsageError as exc:
-        click.echo(f"sipfbm: {exc.format_message()}", err=True)
+    except click.ClickException as exc:  # usage errors included
+        click.echo(_error_line(exc.format_message()), err=True)
         return 2
-    except click.ClickException as exc:
-        click.echo(f"sipfbm: {exc.format_message()}", err=True)
-        return 2
-    except SipfbmError as exc:
-        click.echo(f"sipfbm: {exc}", err=True)
-        return 2
-    except OSError as exc:
-        click.echo(f"sipfbm: {exc}", err=True)
+    except (SipfbmError, OSError) as exc:
+        click.echo(_error_line(str(exc)), err=True)
         return 2
     return 0
 

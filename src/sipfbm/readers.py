@@ -24,7 +24,9 @@ def read_run(path: str | Path, params=None) -> Trajectory:
     """
     from .realtime.log import read_log
 
-    path = Path(path)
+    from ._files import MAX_CSV_BYTES, check_regular
+
+    path = check_regular(path, MAX_CSV_BYTES, StateError, "the run")
     try:
         with path.open(encoding="utf-8-sig") as fh:
             header = fh.readline().strip()

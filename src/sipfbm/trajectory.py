@@ -70,25 +70,50 @@ def read_numeric_csv(path: str | Path, columns: int) -> np.ndarray:
         If a row has another number of values or a value is not a number (the
         message names the line), or the file has no rows.
     """
+    from ._files import MAX_CSV_BYTES, check_regular
     from .errors import StateError
 
+    path = check_regular(path, MAX_CSV_BYTES, StateError, "the CSV file")
     rows = []
-    with Path(path).open(encoding="utf-8", newline="") as fh:
-        reader = csv.reader(fh)
-        next(reader, None)
-        for line, row in enumerate(reader, start=2):
-            if not row:
-                continue
-            if len(row) != columns:
-                raise StateError(f"{path}: line {line} has {len(row)} values, the header {columns}")
-            try:
-                rows.append([float(v) for v in row])
-            except ValueError:
-                bad = next(v for v in row if not _is_number(v))
-                raise StateError(f"{path}: line {line}: {bad[:20]!r} is not a number") from None
+    line = 1
+    try:
+        with path.open(encoding="utf-8-sig", newline="") as fh:
+            reader = csv.reader(fh)
+            next(reader, None)
+            for line, row in enumerate(reader, start=2):
+                if row:
+                    rows.append(_numbers(row, columns, path, line))
+    except csv.Error as exc:
+        raise StateError(f"{path}: line {line + 1} is not CSV ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise StateError(f"{path} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise StateError(f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
     if not rows:
         raise StateError(f"{path} has no rows")
     return np.array(rows, dtype=float)
+
+
+#: Largest magnitude of a value read from a CSV: far past any angle, rate, time or torque of a run;
+#: beyond it a plot's axes cannot be drawn.
+CSV_VALUE_MAX = 1e12
+
+
+def _numbers(row: list[str], columns: int, path: Path, line: int) -> list[float]:
+    from .errors import StateError
+
+    if len(row) != columns:
+        raise StateError(f"{path}: line {line} has {len(row)} values, the header {columns}")
+    try:
+        values = [float(v) for v in row]
+    except ValueError:
+        bad = next(v for v in row if not _is_number(v))
+        raise StateError(f"{path}: line {line}: {bad[:20]!r} is not a number") from None
+    for v, text in zip(values, row):
+        if not (math.isfinite(v) and abs(v) <= CSV_VALUE_MAX):
+            raise StateError(f"{path}: line {line}: {text[:20]!r} is not a finite number of at most "
+                             f"{CSV_VALUE_MAX:g} in magnitude")
+    return values
 
 
 def _is_number(text: str) -> bool:

@@ -121,7 +121,7 @@ def read_log(path: str | Path, params=None, z_eq=None):
     from ..trajectory import Trajectory, read_numeric_csv
 
     path = Path(path)
-    with path.open(encoding="utf-8") as fh:
+    with path.open(encoding="utf-8-sig") as fh:
         header = fh.readline().strip().split(",")
     missing = [c for c in ("t",) + S.Q_NAMES + ("tau1", "tau2") if c not in header]
     if missing:
