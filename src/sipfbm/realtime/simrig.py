@@ -10,9 +10,15 @@ its first line of stdout.
 The pendulum is held at its start state until the drives are first enabled
 (as a rig is held by hand until its controller runs); from then on the physics
 runs, and the rig's clock counts from that moment. It applies torque only while
-enabled; "disable" zeroes the torque first. It
-keeps statistics (commands received, the last torque applied, whether any
-torque beyond ``report_limit`` ever arrived) that tests query with ``S``.
+enabled; "disable" zeroes the torque first. It keeps statistics (commands
+received, the last torque applied, whether any torque beyond ``report_limit``
+ever arrived) that tests query with ``S``.
+
+Three pieces: :class:`RigPhysics` (the model, the torque held, the knocks, the
+encoders; no sockets, no clock: it advances when told, so it is tested in
+process), :class:`RigServer` (the socket, real time, packet loss and latency,
+and one handler per datagram kind of :mod:`.protocol`, in a dispatch table),
+and :class:`SimPlant` (the loop's side).
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -36,7 +43,33 @@ from .plant import PlantError, PlantTimeout, Reading
 
 @dataclass
 class RigConfig:
-    """Configuration of the simulated rig (JSON-serializable)."""
+    """Configuration of the simulated rig (JSON-serializable).
+
+    Attributes
+    ----------
+    z0 : list of 8 floats
+        Start state in the order of :mod:`sipfbm.state`, rad and rad/s; held
+        until the drives are first enabled.
+    params : dict
+        The rig's :class:`~sipfbm.params.Parameters` as a dict (empty: Table 1).
+    counts_per_rev : list of 4 floats or None
+        Encoder counts per revolution of q1, phi, theta, q2 (None: exact angles).
+    tick_s : float
+        The physics' step, s.
+    latency_s : float
+        Delay of each answer, s.
+    loss : float
+        Probability that a read or write request, or a read's answer, is lost.
+    seed : int
+        Seed of the packet loss.
+    knocks : list of dict
+        Knocks in :meth:`sipfbm.disturbances.Knock.to_dict` form, times in s
+        on the rig's clock (from the first enable); all at one arm.
+    report_limit : float
+        Torques beyond this (N m) are counted in the statistics' ``over_limit``.
+    max_runtime_s : float
+        The rig process exits after this long, s, so that an orphan cannot linger.
+    """
 
     z0: list = field(default_factory=lambda: [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0])
     params: dict = field(default_factory=dict)
@@ -45,9 +78,9 @@ class RigConfig:
     latency_s: float = 0.0
     loss: float = 0.0
     seed: int = 0
-    knocks: list = field(default_factory=list)  # dicts: t, duration, force [Fx, Fy], arm
+    knocks: list = field(default_factory=list)
     report_limit: float = math.inf
-    max_runtime_s: float = 600.0  # the rig process exits after this long, so that an orphan cannot linger
+    max_runtime_s: float = 600.0
 
     @classmethod
     def for_scenario(cls, scenario, *, duration_s: float, latency_s: float = 0.0, loss: float = 0.0,
@@ -57,169 +90,413 @@ class RigConfig:
         Parameters
         ----------
         scenario : Scenario
+            Gives the start ``z0``, the parameters, the encoders and the knocks.
         duration_s : float
             Length of the run the rig serves, s; the rig lives a minute longer.
-        latency_s, loss, seed
-            Answer latency (s), packet-loss probability, and its seed.
+        latency_s : float
+            Answer latency, s.
+        loss : float
+            Packet-loss probability, in [0, 1).
+        seed : int
+            Seed of the packet loss.
         """
         p = scenario.params
         return cls(z0=np.asarray(scenario.z0, dtype=float).tolist(),
                    params={k: getattr(p, k) for k in p.__dataclass_fields__},
                    counts_per_rev=list(scenario.sensors.counts_per_rev or (4096.0,) * 4),
                    latency_s=latency_s, loss=loss, seed=seed, max_runtime_s=duration_s + 60.0,
-                   knocks=[{"t": k.t, "duration": k.duration, "force": list(k.force), "arm": k.arm}
-                           for k in scenario.knocks])
+                   knocks=[k.to_dict() for k in scenario.knocks])
 
 
-def _serve(cfg: RigConfig) -> None:
-    import sipfbm
-    from sipfbm import _kernels as K
-    from sipfbm.simulate import Knock, force_schedule
+class RigPhysics:
+    """The simulated rig's physics, without sockets or clocks: it advances one tick per :meth:`step`.
 
-    params = sipfbm.Parameters.from_dict(cfg.params)
-    model = sipfbm.SIPFBM(params)
-    p = params.as_array()
-    z = np.asarray(cfg.z0, dtype=float).reshape(1, 8).copy()
-    tau = np.zeros((1, 2))
-    out = np.empty((1, 8))
-    status = np.zeros(1, dtype=np.int64)
-    work = K.new_work()
-    knocks = [Knock(k["t"], k["duration"], tuple(k["force"]), k.get("arm")) for k in cfg.knocks]
-    arm = knocks[0].arm if knocks and knocks[0].arm else 2.0 * params.lcp
-    steps = (2 * math.pi / np.asarray(cfg.counts_per_rev)) if cfg.counts_per_rev else np.zeros(4)
-    rng = random.Random(cfg.seed)
-    K.dynamics_rows(z, tau, np.zeros((1, 3)), arm, p, model.branch, cfg.tick_s, 1, out, status, work)  # compile
+    Holds the state (held at ``z0`` until the first :meth:`enable`), the torque
+    last commanded while enabled (zero while disabled), the knocks' force for
+    each tick (precomputed: tick ``i``, the time ``[i tick_s, (i + 1) tick_s)``,
+    holds each knock's mean force over it by
+    :func:`~sipfbm.disturbances.force_schedule`'s rule, so that it gets the
+    knock's exact impulse; only a knock's first and last ticks can be partial),
+    and the encoders (:meth:`angles`, quantized).
 
-    # Knock forces per tick, precomputed: tick i (time i * tick_s) holds each knock's mean force over
-    # it, by simulate.force_schedule's rule, so a tick gets a knock's exact impulse whatever the
-    # knock's alignment and length. Only a knock's first and last ticks can be partial.
-    F_zero = np.zeros((1, 3))
-    F_tick = np.zeros((1, 3))
-    knock_ticks = []  # (first tick, last tick, share of the first, share of the last, Fx, Fy)
-    for k in knocks:
-        first = int(math.floor(k.t / cfg.tick_s))
-        last = max(first, int(math.ceil((k.t + k.duration) / cfg.tick_s)) - 1)
-        edges = force_schedule([Knock(k.t, k.duration, (1.0, 0.0))], np.array([first, last]) * cfg.tick_s,
-                               cfg.tick_s)[:, 0]
-        knock_ticks.append((first, last, float(edges[0]), float(edges[1]), k.force[0], k.force[1]))
+    Parameters
+    ----------
+    config : RigConfig
+        Start, parameters, encoders, tick and knocks (the network settings are
+        :class:`RigServer`'s).
+
+    Raises
+    ------
+    SettingsError
+        A knock that is not valid, or knocks at different arms.
+    """
+
+    def __init__(self, config: RigConfig) -> None:
+        from .. import _kernels as kernels
+        from ..disturbances import Knock, edge_shares, knock_arm
+        from ..dynamics import SIPFBM
+        from ..params import Parameters
+
+        params = Parameters.from_dict(config.params)
+        model = SIPFBM(params)
+        self._kernels = kernels
+        self._p, self._branch = params.as_array(), model.branch
+        self.tick_s = float(config.tick_s)
+        self._z = np.asarray(config.z0, dtype=float).reshape(1, 8).copy()
+        self._tau = np.zeros((1, 2))
+        self._out = np.empty((1, 8))
+        self._status = np.zeros(1, dtype=np.int64)
+        self._work = kernels.new_work()
+        self.knocks = tuple(Knock.from_dict(k) for k in config.knocks)
+        self.arm = knock_arm(self.knocks, params.lcp)
+        # (first tick, last tick, share of the first, share of the last, Fx, Fy) per knock
+        self._knock_ticks = [(*edge_shares(k, self.tick_s), k.force[0], k.force[1]) for k in self.knocks]
+        self._F_zero, self._F = np.zeros((1, 3)), np.zeros((1, 3))
+        counts = config.counts_per_rev
+        self._steps = 2 * math.pi / np.asarray(counts, dtype=float) if counts else None
+        self.enabled = False
+        self.started = False  # the pendulum is held at z0 until the drives are first enabled
+        self.tick = 0  # ticks simulated since then
+        self.status = "ok"
+        kernels.dynamics_rows(self._z, self._tau, self._F_zero, self.arm, self._p, self._branch, self.tick_s, 1,
+                              self._out, self._status, self._work)  # compile (or load) before the first request
+
+    @property
+    def z(self) -> np.ndarray:
+        """The true state, shape (8,), in the order of :mod:`sipfbm.state` (a copy)."""
+        return self._z[0].copy()
+
+    @property
+    def tau(self) -> np.ndarray:
+        """The torque held, [tau1, tau2], N m (a copy; zero while disabled)."""
+        return self._tau[0].copy()
+
+    @property
+    def t(self) -> float:
+        """The rig's time, s since the first enable (``tick x tick_s``)."""
+        return self.tick * self.tick_s
+
+    def enable(self) -> bool:
+        """Enable the drives; the first enable releases the pendulum and starts the rig's clock.
+
+        Returns
+        -------
+        bool
+            True if this enable started the physics (the first one).
+        """
+        first = not self.started
+        self.enabled = self.started = True
+        return first
+
+    def disable(self) -> None:
+        """Zero the torque, then disable the drives."""
+        self._tau[:] = 0.0
+        self.enabled = False
+
+    def command(self, tau1: float, tau2: float) -> bool:
+        """Hold the torques [tau1, tau2], N m, if the drives are enabled; ignore them if not.
+
+        Parameters
+        ----------
+        tau1 : float
+            Torque on the joint of q1, N m.
+        tau2 : float
+            Torque on the joint of q2, N m.
+
+        Returns
+        -------
+        bool
+            True if applied, False if ignored (drives disabled).
+        """
+        if not self.enabled:
+            return False
+        self._tau[0, 0], self._tau[0, 1] = tau1, tau2
+        return True
+
+    def set_tilt(self, phi: float, theta: float) -> None:
+        """Fault injection: set the pendulum's tilt.
+
+        Parameters
+        ----------
+        phi : float
+            The tilt phi, rad.
+        theta : float
+            The tilt theta, rad.
+        """
+        self._z[0, 1], self._z[0, 2] = phi, theta
+
+    def force(self, tick: int) -> np.ndarray:
+        """The knocks' force held over tick ``tick``, (1, 3): (Fx, Fy, 0) in Sigma_0, N.
+
+        Parameters
+        ----------
+        tick : int
+            Tick index; tick ``i`` is ``[i tick_s, (i + 1) tick_s)`` on the rig's clock.
+        """
+        F = self._F_zero
+        for first, last, share_first, share_last, fx, fy in self._knock_ticks:
+            if first <= tick <= last:
+                share = share_first if tick == first else share_last if tick == last else 1.0
+                if F is self._F_zero:
+                    F = self._F
+                    F[0, 0] = F[0, 1] = 0.0
+                F[0, 0] += share * fx
+                F[0, 1] += share * fy
+        return F
+
+    def step(self) -> None:
+        """Advance one tick with the torque and the tick's knock force held (nothing before the first enable).
+
+        A failure of the model (e.g. the five-bar out of its workspace) freezes
+        the state and is reported in :attr:`status`.
+        """
+        if not self.started:
+            return
+        if self.status == "ok":
+            self._kernels.dynamics_rows(self._z, self._tau, self.force(self.tick), self.arm, self._p, self._branch,
+                                        self.tick_s, 1, self._out, self._status, self._work)
+            if self._status[0]:
+                self.status = f"plant stopped: kernel status {int(self._status[0])}"
+            else:
+                self._z[:] = self._out
+        self.tick += 1
+
+    def angles(self) -> tuple[float, float, float, float]:
+        """What the encoders read: q1, phi, theta, q2, rad, quantized to the counts per revolution."""
+        a = self._z[0, :4]
+        if self._steps is not None:
+            a = self._steps * np.round(a / self._steps)
+        return tuple(float(v) for v in a)
+
+
+class RigServer:
+    """The simulated rig's network side: real time, the socket, packet loss, latency, statistics.
+
+    Each datagram is handled by the entry of its kind in :attr:`handlers` (see
+    :mod:`.protocol`); a handler returns False to end the rig. Checks that
+    apply to every datagram (the loss today; a run token, a rig-side watchdog
+    later) sit in :meth:`receive`, before the dispatch.
+
+    Parameters
+    ----------
+    config : RigConfig
+        Latency, loss, seed, ``report_limit`` and ``max_runtime_s`` are used here.
+    physics : RigPhysics
+        The rig it serves.
+    """
+
+    #: Requests that the simulated network can lose.
+    LOSSY = frozenset((P.READ, P.WRITE))
+
+    def __init__(self, config: RigConfig, physics: RigPhysics) -> None:
+        self.config, self.physics = config, physics
+        self.rng = random.Random(config.seed)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+        self.stats = {"commands": 0, "reads": 0, "dropped_in": 0, "dropped_out": 0, "last_tau": [0.0, 0.0],
+                      "max_abs_tau": 0.0, "over_limit": 0, "torques_after_disable": 0}
+        self.pending: list[tuple[int, bytes, tuple]] = []  # delayed answers: (due, ns; payload; address)
+        self.tick_ns = int(round(physics.tick_s * 1e9))
+        self.t0 = time.perf_counter_ns()  # the rig's clock origin; reset at the first enable
+        self.next_tick = self.t0 + self.tick_ns
+        self.end_ns = self.t0 + int(config.max_runtime_s * 1e9)
+        self.handlers: dict[bytes, Callable[[bytes, tuple], bool]] = {
+            P.READ: self.on_read, P.WRITE: self.on_write, P.ENABLE: self.on_enable, P.DISABLE: self.on_disable,
+            P.TILT: self.on_tilt, P.STATS: self.on_stats, P.QUIT: self.on_quit}
+
+    @property
+    def port(self) -> int:
+        """The UDP port the rig listens on (127.0.0.1)."""
+        return self.sock.getsockname()[1]
+
+    def serve(self) -> None:
+        """Run until a quit request or ``max_runtime_s``: advance the physics in real time, answer requests."""
+        physics = self.physics
+        while True:
+            now = time.perf_counter_ns()
+            if now > self.end_ns:
+                return
+            if not physics.started:
+                self.next_tick = now + self.tick_ns
+            while now >= self.next_tick:  # advance to the present in whole ticks, torque held
+                physics.step()
+                self.next_tick += self.tick_ns
+            if self.pending:
+                self._send_due(now)
+            wait = (min([self.next_tick] + [d for d, _, _ in self.pending]) - time.perf_counter_ns()) / 1e9
+            ready, _, _ = select.select([self.sock], [], [], max(0.0, wait))
+            if ready and not self.receive():
+                return
+
+    def _send_due(self, now: int) -> None:
+        keep = []
+        for due, payload, addr in self.pending:
+            if due <= now:
+                self.sock.sendto(payload, addr)
+            else:
+                keep.append((due, payload, addr))
+        self.pending = keep
+
+    def receive(self) -> bool:
+        """Handle every datagram waiting on the socket; False if one asked the rig to quit."""
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(256)
+            except OSError:  # BlockingIOError: nothing left
+                return True
+            kind = data[:1]
+            if kind in self.LOSSY and self.config.loss and self.rng.random() < self.config.loss:
+                self.stats["dropped_in"] += 1
+                continue
+            handler = self.handlers.get(kind)
+            if handler is not None and not handler(data, addr):
+                return False
+
+    def reply(self, payload: bytes, addr: tuple, *, delay: bool = False) -> None:
+        """Send ``payload`` to ``addr``, after the configured latency if ``delay``.
+
+        Parameters
+        ----------
+        payload : bytes
+            The datagram.
+        addr : tuple
+            (host, port) of the requester.
+        delay : bool
+            Hold the answer for ``latency_s`` (encoder answers).
+        """
+        if delay and self.config.latency_s:
+            self.pending.append((time.perf_counter_ns() + int(self.config.latency_s * 1e9), payload, addr))
+        else:
+            self.sock.sendto(payload, addr)
+
+    def on_read(self, data: bytes, addr: tuple) -> bool:
+        """``R``: answer with the quantized angles (the answer may be lost, or delayed).
+
+        Parameters
+        ----------
+        data : bytes
+            The request.
+        addr : tuple
+            Its sender.
+        """
+        self.stats["reads"] += 1
+        if self.config.loss and self.rng.random() < self.config.loss:
+            self.stats["dropped_out"] += 1
+            return True
+        self.reply(P.measurement(P.parse_seq(data), time.perf_counter_ns() - self.t0, self.physics.angles()), addr,
+                   delay=True)
+        return True
+
+    def on_write(self, data: bytes, addr: tuple) -> bool:
+        """``W``: hold the torques if enabled (a nonzero torque while disabled is counted).
+
+        Parameters
+        ----------
+        data : bytes
+            The request.
+        addr : tuple
+            Its sender.
+        """
+        _, t1, t2 = P.parse_write(data)
+        stats = self.stats
+        stats["commands"] += 1
+        if not self.physics.command(t1, t2):
+            if t1 or t2:
+                stats["torques_after_disable"] += 1
+            return True
+        stats["last_tau"] = [t1, t2]
+        m = max(abs(t1), abs(t2))
+        stats["max_abs_tau"] = max(stats["max_abs_tau"], m)
+        if m > self.config.report_limit:
+            stats["over_limit"] += 1
+        return True
+
+    def on_enable(self, data: bytes, addr: tuple) -> bool:
+        """``E``: enable the drives; the first enable starts the physics and the rig's clock.
+
+        Parameters
+        ----------
+        data : bytes
+            The request.
+        addr : tuple
+            Its sender.
+        """
+        if self.physics.enable():
+            self.t0 = time.perf_counter_ns()
+            self.next_tick = self.t0 + self.tick_ns
+        return True
+
+    def on_disable(self, data: bytes, addr: tuple) -> bool:
+        """``D``: zero the torques and disable the drives.
+
+        Parameters
+        ----------
+        data : bytes
+            The request.
+        addr : tuple
+            Its sender.
+        """
+        self.physics.disable()
+        self.stats["last_tau"] = [0.0, 0.0]
+        return True
+
+    def on_tilt(self, data: bytes, addr: tuple) -> bool:
+        """``T``: fault injection, set the tilt.
+
+        Parameters
+        ----------
+        data : bytes
+            The request.
+        addr : tuple
+            Its sender.
+        """
+        self.physics.set_tilt(*P.parse_tilt(data))
+        return True
+
+    def on_stats(self, data: bytes, addr: tuple) -> bool:
+        """``S``: answer the statistics as ``J`` + JSON.
+
+        Parameters
+        ----------
+        data : bytes
+            The request.
+        addr : tuple
+            Its sender.
+        """
+        physics = self.physics
+        reply = dict(self.stats, enabled=physics.enabled, status=physics.status, t=physics.t, z=physics.z.tolist())
+        self.reply(P.JSON + json.dumps(reply).encode(), addr)
+        return True
+
+    def on_quit(self, data: bytes, addr: tuple) -> bool:
+        """``Q``: end the rig.
+
+        Parameters
+        ----------
+        data : bytes
+            The request.
+        addr : tuple
+            Its sender.
+        """
+        return False
+
+
+def serve(config: RigConfig) -> None:
+    """The rig process: build the physics, print the port on stdout, serve until told to quit.
+
+    Parameters
+    ----------
+    config : RigConfig
+        The rig.
+    """
+    physics = RigPhysics(config)
     gc.collect()
     gc.disable()
     P.measurement(0, 0, (0.0, 0.0, 0.0, 0.0))  # warm the answer path before the first request
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    sock.setblocking(False)
-    print(sock.getsockname()[1], flush=True)
-
-    stats = {"commands": 0, "reads": 0, "dropped_in": 0, "dropped_out": 0, "enabled": False,
-             "last_tau": [0.0, 0.0], "max_abs_tau": 0.0, "over_limit": 0, "status": "ok", "torques_after_disable": 0}
-    enabled = False
-    started = False  # the pendulum is held at z0 until the drives are first enabled
-    pending: list[tuple[int, bytes, tuple]] = []  # (due_ns, payload, addr)
-    t0 = time.perf_counter_ns()
-    tick_ns = int(round(cfg.tick_s * 1e9))
-    next_tick = t0 + tick_ns
-    tick = 0  # ticks simulated since the drives were first enabled
-    deadline_end = t0 + int(cfg.max_runtime_s * 1e9)
-
-    def angles() -> tuple:
-        a = z[0, :4]
-        if cfg.counts_per_rev:
-            a = steps * np.round(a / steps)
-        return tuple(float(v) for v in a)
-
-    while True:
-        now = time.perf_counter_ns()
-        if now > deadline_end:
-            return
-        # physics: advance to the present in whole ticks, torque held
-        if not started:
-            next_tick = now + tick_ns
-        while now >= next_tick:
-            if stats["status"] == "ok":
-                F = F_zero
-                for first, last, share_first, share_last, fx, fy in knock_ticks:
-                    if first <= tick <= last:
-                        share = share_first if tick == first else share_last if tick == last else 1.0
-                        if F is F_zero:
-                            F = F_tick
-                            F[0, 0] = F[0, 1] = 0.0
-                        F[0, 0] += share * fx
-                        F[0, 1] += share * fy
-                K.dynamics_rows(z, tau if enabled else np.zeros((1, 2)), F, arm, p, model.branch, cfg.tick_s, 1,
-                                out, status, work)
-                if status[0]:
-                    stats["status"] = f"plant stopped: kernel status {int(status[0])}"
-                else:
-                    z[:] = out
-            tick += 1
-            next_tick += tick_ns
-        # delayed answers that are due
-        if pending:
-            keep = []
-            for due, payload, addr in pending:
-                if due <= now:
-                    sock.sendto(payload, addr)
-                else:
-                    keep.append((due, payload, addr))
-            pending = keep
-        wait = (min([next_tick] + [d for d, _, _ in pending]) - time.perf_counter_ns()) / 1e9
-        ready, _, _ = select.select([sock], [], [], max(0.0, wait))
-        if not ready:
-            continue
-        while True:
-            try:
-                data, addr = sock.recvfrom(256)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                break
-            kind = data[:1]
-            if kind in (P.READ, P.WRITE) and cfg.loss and rng.random() < cfg.loss:
-                stats["dropped_in"] += 1
-                continue
-            if kind == P.READ:
-                stats["reads"] += 1
-                if cfg.loss and rng.random() < cfg.loss:
-                    stats["dropped_out"] += 1
-                    continue
-                payload = P.measurement(P.parse_seq(data), time.perf_counter_ns() - t0, angles())
-                if cfg.latency_s:
-                    pending.append((time.perf_counter_ns() + int(cfg.latency_s * 1e9), payload, addr))
-                else:
-                    sock.sendto(payload, addr)
-            elif kind == P.WRITE:
-                _, t1, t2 = P.parse_write(data)
-                stats["commands"] += 1
-                if not enabled:
-                    if t1 or t2:
-                        stats["torques_after_disable"] += 1
-                    continue
-                tau[0, 0], tau[0, 1] = t1, t2
-                stats["last_tau"] = [t1, t2]
-                m = max(abs(t1), abs(t2))
-                stats["max_abs_tau"] = max(stats["max_abs_tau"], m)
-                if m > cfg.report_limit:
-                    stats["over_limit"] += 1
-            elif kind == P.ENABLE:
-                enabled = True
-                if not started:
-                    started = True
-                    t0 = time.perf_counter_ns()
-                    next_tick = t0 + tick_ns
-                stats["enabled"] = True
-            elif kind == P.DISABLE:
-                tau[:] = 0.0
-                enabled = False
-                stats["enabled"] = False
-                stats["last_tau"] = [0.0, 0.0]
-            elif kind == P.TILT:
-                phi, theta = P.parse_tilt(data)
-                z[0, 1], z[0, 2] = phi, theta
-            elif kind == P.STATS:
-                reply = dict(stats, t=tick * cfg.tick_s, z=z[0].tolist())
-                sock.sendto(P.JSON + json.dumps(reply).encode(), addr)
-            elif kind == P.QUIT:
-                return
+    server = RigServer(config, physics)
+    print(server.port, flush=True)
+    server.serve()
 
 
 class SimPlant:
@@ -227,8 +504,9 @@ class SimPlant:
 
     Parameters
     ----------
-    config : RigConfig
-        What the rig simulates and how it misbehaves (latency, packet loss).
+    config : RigConfig, optional
+        What the rig simulates and how it misbehaves (latency, packet loss);
+        default :class:`RigConfig`'s.
     """
 
     def __init__(self, config: RigConfig | None = None) -> None:
@@ -238,6 +516,13 @@ class SimPlant:
         self.seq = 0
 
     def open(self) -> None:
+        """Start the rig's process and connect to its port (drives disabled).
+
+        Raises
+        ------
+        PlantError
+            If the rig did not start (its last line of stderr is quoted).
+        """
         self.proc = subprocess.Popen([sys.executable, "-m", "sipfbm.realtime.simrig", json.dumps(asdict(self.config))],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         line = self.proc.stdout.readline()
@@ -256,6 +541,21 @@ class SimPlant:
             raise PlantError(f"the simulated rig is not answering: {exc}") from None
 
     def read(self, timeout_s: float) -> Reading:
+        """Read the encoders.
+
+        Parameters
+        ----------
+        timeout_s : float
+            How long to wait for the answer, s.
+
+        Raises
+        ------
+        PlantTimeout
+            No answer to this request within ``timeout_s`` (late answers to
+            earlier requests are dropped).
+        PlantError
+            The rig is gone (its port refuses), or the plant is not open.
+        """
         self.seq += 1
         self._send(P.read_request(self.seq))
         deadline = time.perf_counter() + timeout_s
@@ -278,12 +578,21 @@ class SimPlant:
             # a late answer to an earlier request: drop it
 
     def write(self, tau: np.ndarray) -> None:
+        """Command the torques.
+
+        Parameters
+        ----------
+        tau : numpy.ndarray, shape (2,)
+            [tau1, tau2], N m (already checked by the supervisor).
+        """
         self._send(P.write_request(self.seq, float(tau[0]), float(tau[1])))
 
     def enable(self) -> None:
+        """Enable the drives (the first enable releases the pendulum and starts the rig's clock)."""
         self._send(P.ENABLE)
 
     def disable(self) -> None:
+        """Send zero torque, then disable the drives; harmless on a closed plant or a dead rig."""
         if self.sock is None:
             return
         try:
@@ -293,7 +602,20 @@ class SimPlant:
             pass  # the rig is gone: nothing left to disable
 
     def stats(self, timeout_s: float = 0.5) -> dict:
-        """The rig's statistics (for tests and summaries)."""
+        """The rig's statistics (for tests and summaries).
+
+        Parameters
+        ----------
+        timeout_s : float
+            How long to wait for the answer, s.
+
+        Returns
+        -------
+        dict
+            ``commands``, ``reads``, ``dropped_in``, ``dropped_out``,
+            ``enabled``, ``last_tau``, ``max_abs_tau``, ``over_limit``,
+            ``torques_after_disable``, ``status``, ``t`` (s) and ``z`` (8,).
+        """
         self._send(P.STATS)
         deadline = time.perf_counter() + timeout_s
         while time.perf_counter() < deadline:
@@ -307,7 +629,15 @@ class SimPlant:
         raise PlantTimeout("the simulated rig did not report its statistics")
 
     def inject_tilt(self, phi: float, theta: float) -> None:
-        """Fault injection: set the pendulum's tilt, rad."""
+        """Fault injection: set the pendulum's tilt.
+
+        Parameters
+        ----------
+        phi : float
+            The tilt phi, rad.
+        theta : float
+            The tilt theta, rad.
+        """
         self._send(P.tilt_request(phi, theta))
 
     def kill(self) -> None:
@@ -317,6 +647,7 @@ class SimPlant:
             self.proc.wait()
 
     def close(self) -> None:
+        """Ask the rig to quit, close the socket, and reap its process (killed after 2 s)."""
         if self.sock is not None:
             try:
                 self.sock.send(P.QUIT)
@@ -337,4 +668,4 @@ class SimPlant:
 
 
 if __name__ == "__main__":  # pragma: no cover - the child process
-    _serve(RigConfig(**json.loads(sys.argv[1])))
+    serve(RigConfig(**json.loads(sys.argv[1])))
