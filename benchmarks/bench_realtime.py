@@ -1,7 +1,9 @@
 """Timing of the 1 kHz loop against the simulated rig, with the controller and the log in the loop.
 
 Run: .venv/bin/python benchmarks/bench_realtime.py [--runs 3] [--duration 10] [--rt-priority 50] [--lock-memory]
-Prints one row per run (the machine is shared and noisy: look at the spread).
+Prints one row per run (the machine is shared and noisy: look at the spread): the timing figures, and
+the run's honest report (deadlines missed: skipped after overruns or lost to read timeouts; the
+effective rate, commands sent per second of elapsed time).
 
 Before the loop it measures the machine itself: a bare busy loop that reads
 ``perf_counter_ns`` as fast as it can and records every gap between two
@@ -24,7 +26,8 @@ import numpy as np
 
 import sipfbm
 from sipfbm.realtime.log import LogWriter
-from sipfbm.realtime.runner import _lock_memory, _restore_policy, _set_fifo, _unlock_memory, run_loop, wait_until
+from sipfbm.realtime.runner import run_loop
+from sipfbm.realtime.scheduling import fifo_scheduling, locked_memory, wait_until
 from sipfbm.realtime.simrig import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor
 
@@ -71,9 +74,8 @@ def baseline(args) -> None:
     for i in range(args.runs):
         worst, n100, n1000 = spin_gaps(args.duration)
         print(f"{i:3d}  {worst:9.0f}us  {n100:12d}  {n1000:10d}")
-    old, policy = _set_fifo(args.rt_priority)
-    locked, note = _lock_memory(args.lock_memory)
-    try:
+    with fifo_scheduling(args.rt_priority) as policy, locked_memory(args.lock_memory) as memory:
+        note = f", {memory}" if memory else ""
         print(f"  empty 1 kHz loop: sleep, then spin the last {args.spin_us:g} us to each deadline; no I/O, no work; "
               f"{policy}{note}")
         print(f"{'run':>3}  {'late p50':>8}  {'late p99':>8}  {'worst late':>10}  {'>1 ms late':>10}")
@@ -81,9 +83,6 @@ def baseline(args) -> None:
             late = empty_loop(args.duration, args.spin_us * 1e-6)
             print(f"{i:3d}  {np.percentile(late, 50):6.1f}us  {np.percentile(late, 99):6.1f}us  "
                   f"{late.max():8.0f}us  {int((late > 1000).sum()):10d}")
-    finally:
-        _restore_policy(old)
-        _unlock_memory(locked)
     print()
 
 
@@ -103,19 +102,20 @@ def main() -> None:
     # Generous watchdog so that a stall is measured, not turned into a stop.
     limits = Limits(read_timeout=0.1, max_late_periods=100)
     print(f"{'run':>3}  {'stop':>9}  {'cycles':>6}  {'period p50':>10}  {'p99 |err|':>9}  {'late p99':>8}  "
-          f"{'worst late':>10}  {'>1 ms late':>10}  {'overruns':>8}  {'lost':>4}  {'ctrl p99':>8}")
+          f"{'worst late':>10}  {'>1 ms late':>10}  {'overruns':>8}  {'lost':>4}  {'missed':>6}  {'rate':>7}  "
+          f"{'ctrl p99':>8}")
     targets = "targets: p99 period error <= 100 us, no cycle later than 1 ms"
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.runs):
             log = LogWriter(Path(tmp) / f"run{i}.csv")
-            r = run_loop(SimPlant(RigConfig(z0=z0)), sipfbm.LQRController(sipfbm.PAPER_K), Supervisor(limits),
+            r = run_loop(SimPlant(RigConfig(z0=z0)), sipfbm.LQRController(sipfbm.PAPER_K), Supervisor(limits, params=sipfbm.Parameters()),
                          duration_s=args.duration, log=log, rt_priority=args.rt_priority,
                          lock_memory=args.lock_memory, spin_s=args.spin_us * 1e-6)
             s = r.summary()
             print(f"{i:3d}  {s['stop_reason'][:9]:>9}  {s['cycles']:6d}  {s['period_p50_us']:8.1f}us  "
                   f"{s['period_error_p99_us']:7.1f}us  {s['late_p99_us']:6.1f}us  {s['worst_late_us']:8.0f}us  "
                   f"{int((r.late_us > 1000).sum()):10d}  {s['overruns']:8d}  {s['packets_lost']:4d}  "
-                  f"{s['compute_p99_us']:6.1f}us")
+                  f"{s['deadlines_missed']:6d}  {s['effective_rate_hz']:5.0f}Hz  {s['compute_p99_us']:6.1f}us")
     print(f"scheduler: {r.scheduler}; {targets}")
 
 

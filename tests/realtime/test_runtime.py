@@ -1,14 +1,21 @@
-"""The real-time loop on loopback: balancing, the log, fault injection, and the supervisor.
+"""The real-time loop on loopback, in real time: the simulated rig in its own process, the CLI.
 
-These tests run in real time against the simulated rig in its own process.
+The loop's logic (watchdog, overruns, signals, supervisor order, the log) is
+tested deterministically against a fake clock in test_loop_logic.py. What is
+left here needs the real plant or the real clock: balancing the rig, a killed
+rig process, the rig's own record of what it received, the CLI.
+
+A shared machine can stall this process for tens of ms, and a loaded one skips
+deadlines. So each test checks in every attempt what holds whatever the timing
+(the drives end disabled with zero torque, the rig never saw an unchecked
+torque, the log matches the report), and decides whatever timing disturbs (the
+stop reason, cycle counts, detection delays, agreement with an offline run)
+by :func:`in_one_of`: it must hold in one of ``ATTEMPTS`` attempts.
 """
 
 import json
 import math
 import os
-import pathlib
-import tempfile
-import re
 import signal
 import subprocess
 import sys
@@ -19,22 +26,39 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.realtime.log import LOG_COLUMNS, LogWriter, read_log
-from sipfbm.realtime.plant import Reading
+from sipfbm.realtime.log import LogWriter, read_log
 from sipfbm.realtime.runner import run_loop
 from sipfbm.realtime.simrig import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor
 from sipfbm.sensors import Sensors
 
 Z0 = [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0]
+PARAMS = sipfbm.Parameters()
 PAPER = sipfbm.LQRController(sipfbm.PAPER_K)
 # This shared VM stalls for tens of ms now and then, which the default watchdog
 # (20 ms) rightly turns into a stop. Tests whose subject is not the watchdog use a
-# generous one, so that they test what they name; the watchdog has its own tests.
+# generous one, so that they test what they name.
 PATIENT = Limits(read_timeout=0.2, max_late_periods=200)
-# For the same reason a bound on timing (or on what timing disturbs) must hold in
-# one of three attempts; everything else must hold in every attempt.
 ATTEMPTS = 3
+
+
+def in_one_of(attempt):
+    """Run ``attempt(i)`` until one returns no misses (at most ``ATTEMPTS`` times); fail with every miss if none held.
+
+    ``attempt`` asserts what must hold in every attempt and returns a list of
+    the timing-dependent bounds it missed.
+    """
+    misses = []
+    for i in range(ATTEMPTS):
+        miss = attempt(i)
+        if not miss:
+            return
+        misses.append(miss)
+    pytest.fail(f"no attempt in {ATTEMPTS} held: {misses}")
+
+
+def patient():
+    return Supervisor(PATIENT, params=PARAMS)
 
 
 class Recording:
@@ -69,8 +93,11 @@ class Recording:
         self.calls.append(("close",))
         self.plant.close()
 
+    def kinds(self):
+        return [c[0] for c in self.calls]
+
     def writes(self):
-        return np.array([c[1] for c in self.calls if c[0] == "write"])
+        return np.array([c[1] for c in self.calls if c[0] == "write"]).reshape(-1, 2)
 
 
 def stats_at_close(sim: SimPlant) -> dict:
@@ -86,364 +113,201 @@ def stats_at_close(sim: SimPlant) -> dict:
     return stats
 
 
-class FakePlant:
-    """An in-process plant holding the pendulum still at a given pose (no physics)."""
+def after_enable(plant: Recording, delay_s: float, action) -> threading.Thread:
+    """Run ``action()`` in a thread ``delay_s`` after the loop enables the plant."""
 
-    def __init__(self, angles):
-        self.angles = np.asarray(angles, dtype=float)
-        self.t0 = time.perf_counter_ns()
+    def run():
+        plant.enabled.wait()
+        time.sleep(delay_s)
+        action()
 
-    def open(self):
-        pass
-
-    def read(self, timeout_s):
-        return Reading(time.perf_counter_ns() - self.t0, self.angles.copy())
-
-    def write(self, tau):
-        pass
-
-    def enable(self):
-        pass
-
-    def disable(self):
-        pass
-
-    def close(self):
-        pass
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread
 
 
+def rig_ended_safely(plant: Recording, stats: dict) -> bool:
+    """The loop's last calls were disable and close, and the rig's drives are off with zero torque held."""
+    return (plant.kinds()[-2:] == ["disable", "close"] and stats["enabled"] is False
+            and stats["last_tau"] == [0.0, 0.0])
+
+
+# ------------------------------------------------------------ balancing
 def test_end_to_end_run_balances_and_its_log_matches_an_offline_simulation(tmp_path):
     """3 s from a 3 deg tilt on the simulated rig; the log follows the offline run of the same loop.
 
     The offline run has the same gains, encoders and velocity filter but ideal
     timing; the rig adds sampling jitter and the command latency. Measured over
-    six runs on this machine: phi, theta within 0.32 deg (RMS 0.11 deg); q1, q2,
+    six runs on an idle machine: phi, theta within 0.32 deg (RMS 0.11 deg); q1, q2,
     which drift slowly on the encoder quantization, within 0.73 deg (RMS 0.32 deg).
     Bounds: about twice that.
     """
     offline = sipfbm.simulate(sipfbm.SIPFBM(), PAPER, np.array(Z0), 3.2, 1e-3,
                               sensors=Sensors(counts_per_rev=(4096,) * 4, velocity="filtered", cutoff_hz=20.0))
     bounds = {"q1": (1.5, 0.6), "phi": (0.6, 0.25), "theta": (0.6, 0.25), "q2": (1.5, 0.6)}  # (max, RMS), deg
-    misses = []
-    for attempt in range(ATTEMPTS):  # a VM stall (torque held for tens of ms) can spoil one run
-        log = tmp_path / f"run{attempt}.csv"
-        result = run_loop(SimPlant(RigConfig(z0=Z0)), PAPER, Supervisor(PATIENT), duration_s=3.0,
-                          log=LogWriter(log))
-        assert result.stop_reason == "completed" and result.balanced
-        assert result.cycles > 2500
-        traj = read_log(log)
+
+    def attempt(i):
+        log = tmp_path / f"run{i}.csv"
+        result = run_loop(SimPlant(RigConfig(z0=Z0)), PAPER, patient(), duration_s=3.0, log=LogWriter(log))
+        traj = read_log(log, params=PARAMS)
+        assert np.all(np.isfinite(traj.z[:, :4]))
+        if result.stop_reason != "completed":
+            return [("stop", result.stop_reason)]
+        assert len(traj.t) == result.cycles and result.cycles + result.deadlines_missed == 3000
+        assert result.elapsed_s >= 3.0
         miss = []
-        if traj.tilt[-1] >= math.radians(0.5):  # an 86 ms VM stall at 2.8 s left 3 deg (seen once in ten runs)
+        if not result.balanced or traj.tilt[-1] >= math.radians(0.5):  # an 86 ms stall at 2.8 s left 3 deg once
             miss.append(("final tilt", float(np.degrees(traj.tilt[-1])), float(result.late_us.max())))
-        for i, name in enumerate(sipfbm.state.Q_NAMES):
-            diff = np.degrees(traj.z[:, i] - np.interp(traj.t, offline.t, offline.z[:, i]))
+        if result.missed_share > 0.1:
+            miss.append(("missed", result.deadlines_missed, result.timing_warning()))
+        for j, name in enumerate(sipfbm.state.Q_NAMES):
+            diff = np.degrees(traj.z[:, j] - np.interp(traj.t, offline.t, offline.z[:, j]))
             if np.abs(diff).max() >= bounds[name][0] or np.sqrt(np.mean(diff**2)) >= bounds[name][1]:
                 miss.append((name, float(np.abs(diff).max()), float(np.sqrt(np.mean(diff**2)))))
-        if not miss:
-            break
-        misses.append(miss)
-    assert len(misses) < ATTEMPTS, misses
+        return miss
 
-
-def test_log_header_and_plot_command(tmp_path, capsys):
-    from sipfbm.cli import main
-
-    log = tmp_path / "run.csv"
-    run_loop(SimPlant(RigConfig(z0=Z0)), PAPER, Supervisor(), duration_s=0.3, log=LogWriter(log))
-    header = log.read_text().splitlines()[0].split(",")
-    assert header[:5] == ["t", "q1", "phi", "theta", "q2"] and "tau1" in header and "tau2" in header
-    assert tuple(header) == LOG_COLUMNS
-    assert main(["plot", str(log), "--out", str(tmp_path / "fig")]) == 0
-    assert len(list((tmp_path / "fig").glob("*.png"))) == 4
-
-
-def _run_and_kill(log):
-    plant = Recording(SimPlant(RigConfig(z0=Z0)))
-    killed = {}
-
-    def killer():
-        plant.enabled.wait()
-        time.sleep(1.0)
-        killed["t"] = time.perf_counter_ns()
-        plant.plant.kill()
-
-    threading.Thread(target=killer, daemon=True).start()
-    # A killed rig's port refuses the next read: detected by the plant, not by the
-    # watchdog's timeout (a silent plant is the watchdog's test, below).
-    result = run_loop(plant, PAPER, Supervisor(PATIENT), duration_s=3.0, log=LogWriter(log))
-    return plant, result, (result.stopped_at_ns - killed["t"]) / 1e6
-
-
-def test_killed_plant_is_detected_within_10_ms_and_the_log_survives(tmp_path):
-    delays = []
-    for attempt in range(ATTEMPTS):
-        log = tmp_path / f"run{attempt}.csv"
-        plant, result, delay_ms = _run_and_kill(log)
-        assert result.stop_reason.startswith("plant failed")
-        kinds = [c[0] for c in plant.calls]
-        assert kinds[-2:] == ["disable", "close"]  # drives disabled (the disable zeroes the outputs first)
-        rows = log.read_text().splitlines()
-        assert 800 < len(rows) - 1 < 1100  # about a second of cycles, all flushed
-        assert np.all(np.isfinite(read_log(log).z))
-        delays.append(delay_ms)
-        if 0 <= delay_ms < 10.0:
-            break
-    assert min(delays) < 10.0, delays
-
-
-class SilentPlant(FakePlant):
-    """Answers for a while, then goes silent (its reads time out) without an error."""
-
-    def __init__(self, angles, answer_for_s):
-        super().__init__(angles)
-        self.until = time.perf_counter_ns() + int(answer_for_s * 1e9)
-        self.silent_since = None
-
-    def read(self, timeout_s):
-        from sipfbm.realtime.plant import PlantTimeout
-
-        if time.perf_counter_ns() > self.until:
-            if self.silent_since is None:
-                self.silent_since = time.perf_counter_ns()
-            time.sleep(timeout_s)
-            raise PlantTimeout("silent")
-        return super().read(timeout_s)
-
-
-def test_the_watchdog_stops_a_silent_plant_within_its_timeout():
-    limits = Limits(read_timeout=8e-3, max_late_periods=200)
-    delays = []
-    for _ in range(ATTEMPTS):
-        plant = SilentPlant(Z0[:4], answer_for_s=0.3)
-        result = run_loop(plant, PAPER, Supervisor(limits), duration_s=2.0)
-        assert result.stop_reason.startswith("watchdog: no reading")
-        delays.append((result.stopped_at_ns - plant.silent_since) / 1e6)
-        if delays[-1] < 8.0 + 2.0:
-            break
-    assert min(delays) < 8.0 + 2.0, delays  # the timeout plus about one cycle
+    in_one_of(attempt)
 
 
 def test_packet_loss_is_counted_and_the_pendulum_still_balances():
-    plant = SimPlant(RigConfig(z0=Z0, loss=0.05, seed=3))
-    result = run_loop(plant, PAPER, Supervisor(PATIENT), duration_s=3.0)
-    assert result.stop_reason == "completed" and result.balanced
-    assert result.packets_lost > 100  # about 10 % of the reads: a request or its answer lost
+    def attempt(i):
+        sim = SimPlant(RigConfig(z0=Z0, loss=0.05, seed=3 + i))
+        stats = stats_at_close(sim)
+        result = run_loop(sim, PAPER, patient(), duration_s=3.0)
+        assert result.packets_lost >= stats["dropped_out"] > 0  # every answer the rig dropped was a lost read
+        assert result.deadlines_missed >= result.packets_lost
+        reads = result.cycles + result.packets_lost
+        miss = [] if result.stop_reason == "completed" and result.balanced else [("stop", result.stop_reason)]
+        if not 0.06 < result.packets_lost / reads < 0.2:  # about 10 %: a request or its answer lost
+            miss.append(("lost", result.packets_lost, reads))
+        return miss
+
+    in_one_of(attempt)
 
 
-def test_a_forced_tilt_trips_the_supervisor_and_disables_the_drives(tmp_path):
-    sim = SimPlant(RigConfig(z0=Z0))
-    plant = Recording(sim)
+def test_a_spinning_loop_with_locked_memory_balances_the_rig_and_reports_the_lock():
+    """The loop never sleeps (spin >= period); what it says of the memory lock is what the kernel shows."""
 
-    def push():
-        plant.enabled.wait()
-        time.sleep(0.5)
-        sim.inject_tilt(math.radians(35.0), 0.0)
+    def attempt(i):
+        seen = []
 
-    threading.Thread(target=push, daemon=True).start()
-    stats = stats_at_close(sim)
-    result = run_loop(plant, PAPER, Supervisor(PATIENT), duration_s=3.0, log=LogWriter(log := tmp_path / "r.csv"))
-    assert "tilt" in result.stop_reason and "past the limit" in result.stop_reason
-    assert stats["enabled"] is False and stats["last_tau"] == [0.0, 0.0]
-    np.testing.assert_array_equal(plant.writes()[-1], [0.0, 0.0])
-    # The tripping cycle is the log's last row: tripped = 1, zero torque sent, the tilt that tripped.
-    rows = np.genfromtxt(log, delimiter=",", names=True)
-    assert rows["tripped"][-1] == 1 and np.all(rows["tripped"][:-1] == 0)
-    assert rows["tau1"][-1] == 0.0 and rows["tau2"][-1] == 0.0
-    assert abs(rows["phi"][-1]) > PATIENT.tilt_limit
-    assert result.max_tilt_deg > math.degrees(PATIENT.tilt_limit)  # the summary counts the reading that tripped
+        def controller(t, y):
+            if len(seen) < 2:  # the warm-up call (before the lock), then the first cycle (inside it)
+                with open("/proc/self/status") as f:
+                    seen.append(next(int(line.split()[1]) for line in f if line.startswith("VmLck:")))
+            return PAPER(t, y)
+
+        result = run_loop(SimPlant(RigConfig(z0=Z0)), controller, patient(), duration_s=1.0, spin_s=2e-3,
+                          lock_memory=True)
+        if result.scheduler.endswith(", memory locked"):
+            assert seen[1] > 0
+        else:
+            assert seen[1] == 0 and "memory not locked (mlockall" in result.scheduler
+        return [] if result.stop_reason == "completed" and result.balanced else [("stop", result.stop_reason)]
+
+    in_one_of(attempt)
 
 
-def test_a_limit_violating_torque_never_reaches_the_plant():
+def test_the_rig_applies_a_knock_shorter_than_its_tick(tmp_path):
+    """A 0.1 ms knock (the rig's tick is 0.25 ms) placed between two ticks still pushes the pendulum,
+    by about what the offline simulation of the same knock says."""
+    knock = sipfbm.Knock(0.3001, 1e-4, (20.0, 0.0))
+    z0 = sipfbm.PAPER_EQUILIBRIUM.tolist()
+    offline = sipfbm.simulate(sipfbm.SIPFBM(), PAPER, np.array(z0), 0.8, 1e-3, knocks=[knock])
+    expected = float(np.degrees(offline.tilt.max()))
+    assert expected > 0.3
+
+    def attempt(i):
+        log = tmp_path / f"r{i}.csv"
+        result = run_loop(SimPlant(RigConfig(z0=z0, counts_per_rev=None, knocks=[knock.to_dict()])), PAPER,
+                          patient(), duration_s=0.8, log=LogWriter(log))
+        traj = read_log(log, params=PARAMS)
+        assert traj.tilt[traj.t < 0.3].max() == 0.0  # upright and untouched before the knock
+        if result.stop_reason != "completed":
+            return [("stop", result.stop_reason)]
+        peak = float(np.degrees(traj.tilt.max()))
+        return [] if 0.5 * expected < peak < 2.0 * expected else [("peak", peak, expected)]
+
+    in_one_of(attempt)
+
+
+# ------------------------------------------------------------ faults on the real plant
+def test_a_killed_rig_is_detected_within_10_ms_and_the_log_survives(tmp_path):
+    def attempt(i):
+        log = tmp_path / f"run{i}.csv"
+        plant = Recording(SimPlant(RigConfig(z0=Z0)))
+        killed = {}
+
+        def kill():
+            killed["t"] = time.perf_counter_ns()
+            plant.plant.kill()
+
+        after_enable(plant, 1.0, kill)
+        # A killed rig's port refuses the next read: detected by the plant, not by the
+        # watchdog's timeout (a silent plant is the watchdog's test, with the fake clock).
+        result = run_loop(plant, PAPER, patient(), duration_s=3.0, log=LogWriter(log))
+        assert plant.kinds()[-2:] == ["disable", "close"]  # drives disabled (the disable zeroes the outputs first)
+        rows = read_log(log, params=PARAMS)
+        assert len(rows.t) == result.cycles and np.all(np.isfinite(rows.z[:, :4]))  # every cycle's row, flushed
+        if not result.stop_reason.startswith("plant failed"):
+            return [("stop", result.stop_reason)]
+        delay_ms = (result.stopped_at_ns - killed["t"]) / 1e6
+        miss = [] if 0 <= delay_ms < 10.0 else [("delay ms", delay_ms)]
+        if not 800 < result.cycles < 1100:  # about a second of cycles
+            miss.append(("cycles", result.cycles))
+        return miss
+
+    in_one_of(attempt)
+
+
+def test_a_forced_tilt_trips_the_supervisor_and_the_rig_ends_disabled(tmp_path):
+    def attempt(i):
+        sim = SimPlant(RigConfig(z0=Z0))
+        plant = Recording(sim)
+        after_enable(plant, 0.5, lambda: sim.inject_tilt(math.radians(35.0), 0.0))
+        stats = stats_at_close(sim)
+        log = tmp_path / f"r{i}.csv"
+        result = run_loop(plant, PAPER, patient(), duration_s=3.0, log=LogWriter(log))
+        assert rig_ended_safely(plant, stats)
+        np.testing.assert_array_equal(plant.writes()[-1], [0.0, 0.0])
+        if not ("tilt" in result.stop_reason and "past the limit" in result.stop_reason):
+            return [("stop", result.stop_reason)]
+        rows = np.genfromtxt(log, delimiter=",", names=True)  # the tripping cycle is the log's last row
+        assert rows["tripped"][-1] == 1 and rows["tau1"][-1] == 0.0 and rows["tau2"][-1] == 0.0
+        assert abs(rows["phi"][-1]) > PATIENT.tilt_limit
+        return []
+
+    in_one_of(attempt)
+
+
+def test_a_limit_violating_torque_never_reaches_the_rig():
     sim = SimPlant(RigConfig(z0=Z0, report_limit=0.2))
     plant = Recording(sim)
     greedy = sipfbm.LQRController(50 * sipfbm.PAPER_K)  # asks for far more than the limit
     stats = stats_at_close(sim)
-    result = run_loop(plant, greedy, Supervisor(Limits(tau_limit=0.2, read_timeout=0.2, max_late_periods=200)),
-                      duration_s=0.5)
+    result = run_loop(plant, greedy, Supervisor(Limits(tau_limit=0.2, read_timeout=0.2, max_late_periods=200),
+                                                params=PARAMS), duration_s=0.5)
     sent = plant.writes()
-    assert sent.size and np.abs(sent).max() <= 0.2 + 1e-15
-    assert result.clipped > 0
-    assert stats["over_limit"] == 0 and stats["max_abs_tau"] <= 0.2 + 1e-15
+    assert sent.size and np.abs(sent).max() <= 0.2 + 1e-15 and result.clipped > 0
+    assert stats["over_limit"] == 0 and 0 < stats["max_abs_tau"] <= 0.2 + 1e-15  # the rig's own record
+    assert rig_ended_safely(plant, stats)
 
 
-def test_a_nan_torque_is_never_sent():
-    plant = Recording(FakePlant(Z0[:4]))
-    result = run_loop(plant, lambda t, y: [math.nan, 0.0], Supervisor(), duration_s=0.2)
-    assert "invalid torque" in result.stop_reason
-    assert np.all(np.isfinite(plant.writes())) and not np.any(plant.writes())
+def test_sigterm_stops_the_rig_with_zero_torque_last():
+    def attempt(i):
+        sim = SimPlant(RigConfig(z0=Z0))
+        plant = Recording(sim)
+        stats = stats_at_close(sim)
+        timer = after_enable(plant, 0.5, lambda: os.kill(os.getpid(), signal.SIGTERM))
+        result = run_loop(plant, PAPER, patient(), duration_s=3.0)
+        timer.join()
+        assert rig_ended_safely(plant, stats)  # whatever stopped it, zero was the rig's last command
+        if result.stop_reason != "stopped by SIGTERM":
+            return [("stop", result.stop_reason)]
+        assert np.any(plant.writes())  # it was balancing when the signal came
+        return []
 
-
-def test_out_of_workspace_readings_trip_before_any_command():
-    plant = Recording(FakePlant([math.pi, 0.0, 0.0, 0.0]))  # elbows more than 2L apart
-    result = run_loop(plant, PAPER, Supervisor(), duration_s=0.2)
-    assert "workspace" in result.stop_reason
-    assert not np.any(plant.writes())
-
-
-def test_sigterm_stops_cleanly_with_zero_torque_last(tmp_path):
-    sim = SimPlant(RigConfig(z0=Z0))
-    plant = Recording(sim)
-    stats = stats_at_close(sim)
-
-    def terminate():
-        plant.enabled.wait()
-        time.sleep(0.5)
-        os.kill(os.getpid(), signal.SIGTERM)
-
-    timer = threading.Thread(target=terminate, daemon=True)
-    timer.start()
-    result = run_loop(plant, PAPER, Supervisor(PATIENT), duration_s=3.0)
-    timer.join()
-    assert result.stop_reason == "stopped by SIGTERM"
-    kinds = [c[0] for c in plant.calls]
-    assert kinds[-2:] == ["disable", "close"]
-    assert np.any(plant.writes())  # it was balancing...
-    assert stats["last_tau"] == [0.0, 0.0] and stats["enabled"] is False  # ...and zero was the last command
-
-
-def test_cli_run_sigterm_exits_1_with_the_reason_and_zero_torque(tmp_path):
-    log = tmp_path / "run.csv"
-    proc = subprocess.Popen([sys.executable, "-m", "sipfbm.cli", "run", "--duration", "5", "--log", str(log),
-                             "--json", "--watchdog-ms", "200"],  # patient: see PATIENT
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60  # start-up (imports, maybe a JIT compile, the rig), then some balancing
-    while time.monotonic() < deadline and (not log.exists() or log.read_text().count("\n") < 300):
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=20)
-    assert proc.returncode == 1, err
-    summary = json.loads(out)
-    assert summary["stop_reason"] == "stopped by SIGTERM"
-    for key in ("balanced", "max_tilt_deg", "period_p50_us", "period_p99_us", "worst_late_us", "overruns",
-                "packets_lost", "stop_reason"):
-        assert key in summary
-    assert log.read_text().count("\n") > 100
-
-
-def test_cli_run_json_summary(tmp_path):
-    from sipfbm.cli import main
-
-    proc = subprocess.run([sys.executable, "-m", "sipfbm.cli", "run", "--duration", "1", "--log",
-                           str(tmp_path / "r.csv"), "--json", "--scenario", "paper-simulation",
-                           "--watchdog-ms", "200"],
-                          capture_output=True, text=True, timeout=60)
-    summary = json.loads(proc.stdout)
-    assert summary["cycles"] > 800
-    assert proc.returncode in (0, 1)
-    assert main(["run", "--loss", "2"]) == 2
-
-
-@pytest.mark.parametrize("bad", [dict(tau_limit=0.0), dict(tilt_limit=-1.0), dict(max_late_periods=0)])
-def test_bad_limits_are_named(bad):
-    with pytest.raises(sipfbm.StateError, match=list(bad)[0]):
-        Limits(**bad)
-
-
-# ------------------------------------------------------------ sleeping, spinning, RT throttling
-def test_rt_throttling_reads_the_kernel_setting(tmp_path):
-    from sipfbm.realtime.runner import rt_throttling
-
-    runtime, period = tmp_path / "sched_rt_runtime_us", tmp_path / "sched_rt_period_us"
-    period.write_text("1000000\n")
-    runtime.write_text("950000\n")  # Linux's default: 50 ms of every second are taken away
-    assert rt_throttling(str(runtime)) == pytest.approx(0.95)
-    runtime.write_text("-1\n")  # throttling off
-    assert rt_throttling(str(runtime)) is None
-    assert rt_throttling(str(tmp_path / "missing_runtime")) is None
-
-
-def test_a_loop_that_never_sleeps_does_not_call_sleep(monkeypatch):
-    from sipfbm.realtime import runner
-
-    sleeps = []
-    real_sleep = runner.time.sleep
-    monkeypatch.setattr(runner.time, "sleep", lambda s: (sleeps.append(s), real_sleep(s)))
-    plant = FakePlant([0.0, 0.0, 0.0, math.pi / 2])
-    result = run_loop(plant, PAPER, Supervisor(PATIENT), duration_s=0.2, spin_s=1e-3)
-    assert result.stop_reason == "completed" and result.cycles > 150
-    assert sleeps == []
-    run_loop(plant, PAPER, Supervisor(PATIENT), duration_s=0.05, spin_s=3e-4)  # the default does sleep
-    assert len(sleeps) > 25
-
-
-def test_spinning_the_whole_period_under_a_throttled_fifo_is_refused(monkeypatch, tmp_path, capsys):
-    from sipfbm.cli import main
-    from sipfbm.realtime import runner
-
-    monkeypatch.setattr(runner, "rt_throttling", lambda: 0.95)
-    plant = Recording(FakePlant([0.0, 0.0, 0.0, math.pi / 2]))
-    with pytest.raises(sipfbm.SettingsError, match="RT throttling would stop the loop for 50 ms"):
-        run_loop(plant, PAPER, Supervisor(PATIENT), duration_s=0.1, spin_s=1e-3, rt_priority=50)
-    assert plant.calls == []  # refused before the plant was touched
-    run_loop(plant, PAPER, Supervisor(PATIENT), duration_s=0.05, spin_s=1e-3, rt_priority=None)  # allowed
-    capsys.readouterr()
-    log = tmp_path / "r.csv"
-    assert main(["run", "--spin-us", "1000", "--log", str(log)]) == 2  # the CLI's default is SCHED_FIFO 50
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--spin-us" in err and "throttling" in err
-    assert not log.exists()
-    assert main(["run", "--spin-us", "-5", "--log", str(log)]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--spin-us must be a non-negative number of us, got -5" in err
-    assert not log.exists()
-    monkeypatch.setattr(runner, "rt_throttling", lambda: None)  # throttling off: allowed
-    runner.check_spin(1e-3, 1e-3, 50)
-    with pytest.raises(sipfbm.SettingsError, match="non-negative"):
-        runner.check_spin(-1e-6, 1e-3, None)
-
-
-def test_a_spinning_loop_with_locked_memory_balances_the_rig():
-    result = run_loop(SimPlant(RigConfig(z0=Z0)), PAPER, Supervisor(PATIENT), duration_s=1.0, spin_s=2e-3,
-                      lock_memory=True)
-    assert result.stop_reason == "completed" and result.balanced
-    assert "memory locked" in result.scheduler or "memory not locked (mlockall" in result.scheduler
-
-
-# ------------------------------------------------------------ the run description beside a log
-def test_the_log_description_carries_the_knocks_and_the_summary(tmp_path):
-    from sipfbm.realtime.log import sidecar_path
-
-    log = tmp_path / "run.csv"
-    knocks = [{"t": 0.1, "duration": 0.05, "force": [0.2, 0.0]}]
-    writer = LogWriter(log, {"plant": "fake", "knocks": knocks})
-    assert json.loads(sidecar_path(log).read_text()) == {"run": {"plant": "fake", "knocks": knocks}}  # at once
-    result = run_loop(FakePlant([0.0, 0.0, 0.0, math.pi / 2]), PAPER, Supervisor(PATIENT), duration_s=0.3,
-                      log=writer)
-    described = json.loads(sidecar_path(log).read_text())
-    assert described["summary"]["stop_reason"] == "completed"
-    assert described["summary"]["cycles"] == result.cycles
-    traj = read_log(log)
-    assert traj.meta["knocks"] == knocks and traj.status == "completed" and traj.t_event is None
-
-
-def test_a_stopped_run_reads_back_as_stopped_at_its_last_row(tmp_path):
-    calls = []
-
-    def failing_controller(t, y):
-        calls.append(t)
-        if len(calls) > 100:
-            raise RuntimeError("encoder cable pulled")
-        return np.zeros(2)
-
-    log = tmp_path / "run.csv"
-    result = run_loop(FakePlant([0.0, 0.0, 0.0, math.pi / 2]), failing_controller, Supervisor(PATIENT),
-                      duration_s=1.0, log=LogWriter(log))
-    assert "encoder cable pulled" in result.stop_reason
-    traj = read_log(log)
-    assert len(traj.t) == len(calls) - 2 == 99  # no row for the warm-up call before the run, nor the failing one
-    assert traj.status == "stopped" and "encoder cable pulled" in traj.message
-    assert traj.t_event == traj.t[-1]
-
-
-def test_a_broken_run_description_is_named(tmp_path):
-    from sipfbm.realtime.log import sidecar_path
-
-    log = tmp_path / "run.csv"
-    run_loop(FakePlant([0.0, 0.0, 0.0, math.pi / 2]), PAPER, Supervisor(PATIENT), duration_s=0.05,
-             log=LogWriter(log))
-    sidecar_path(log).write_text("{not json")
-    with pytest.raises(sipfbm.StateError, match="run.csv.json is not a sipfbm run description"):
-        read_log(log)
+    in_one_of(attempt)
 
 
 @pytest.mark.parametrize("call", [lambda p: p.read(1e-3), lambda p: p.write(np.zeros(2)), lambda p: p.enable(),
@@ -458,28 +322,48 @@ def test_a_simulated_rig_used_before_open_says_so(call):
     plant.close()
 
 
-@pytest.mark.parametrize("duration, period, words", [
-    (1.0, 1e-9, "period must be in [0.0001, 1] s"), (1.0, math.nan, "period must be in"),
-    (1e5, 1e-3, "duration must be in (0, 3600] s"), (-1.0, 1e-3, "duration must be in"),
-    (0.5, 0.8, "longer than the run"),
-])
-def test_impossible_timing_is_refused_before_the_plant_is_touched(duration, period, words):
-    plant = Recording(FakePlant([0.0, 0.0, 0.0, math.pi / 2]))
-    with pytest.raises(sipfbm.SettingsError, match=re.escape(words)):
-        run_loop(plant, PAPER, Supervisor(PATIENT), duration_s=duration, period_s=period)
-    assert plant.calls == []
+# ------------------------------------------------------------ the CLI
+def test_cli_run_sigterm_exits_1_with_the_reason_and_the_report(tmp_path):
+    def attempt(i):
+        log = tmp_path / f"run{i}.csv"
+        proc = subprocess.Popen([sys.executable, "-m", "sipfbm.cli", "run", "--duration", "5", "--log", str(log),
+                                 "--json", "--watchdog-ms", "200"],  # patient: see PATIENT
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60  # start-up (imports, maybe a JIT compile, the rig), then some balancing
+        while (time.monotonic() < deadline and proc.poll() is None
+               and (not log.exists() or log.read_text().count("\n") < 300)):
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+        assert proc.returncode == 1, err
+        summary = json.loads(out)
+        for key in ("balanced", "max_tilt_deg", "period_p50_us", "period_p99_us", "worst_late_us", "overruns",
+                    "packets_lost", "stop_reason", "elapsed_s", "deadlines_missed", "effective_rate_hz"):
+            assert key in summary
+        assert log.read_text().count("\n") - 1 == summary["cycles"]
+        return [] if summary["stop_reason"] == "stopped by SIGTERM" else [("stop", summary["stop_reason"])]
+
+    in_one_of(attempt)
 
 
-def test_the_rig_of_a_scenario_lives_as_long_as_the_run():
-    from sipfbm import scenario as sc
+def test_cli_run_json_summary_accounts_for_every_deadline(tmp_path):
+    from sipfbm.cli import main
 
-    experiment = sc.load("paper-experiment")
-    cfg = RigConfig.for_scenario(experiment, duration_s=3000.0, loss=0.05, seed=4)
-    assert cfg.max_runtime_s > 3000.0  # the default of 600 s would end an hour-long run
-    np.testing.assert_allclose(cfg.z0, experiment.z0)
-    assert [k["t"] for k in cfg.knocks] == [k.t for k in experiment.knocks]
-    assert cfg.params["mp"] == experiment.params.mp and (cfg.loss, cfg.seed) == (0.05, 4)
-    assert cfg.counts_per_rev == list(experiment.sensors.counts_per_rev)
+    def attempt(i):
+        proc = subprocess.run([sys.executable, "-m", "sipfbm.cli", "run", "--duration", "1", "--log",
+                               str(tmp_path / f"r{i}.csv"), "--json", "--scenario", "paper-simulation",
+                               "--watchdog-ms", "200"],
+                              capture_output=True, text=True, timeout=60)
+        summary = json.loads(proc.stdout)
+        assert proc.returncode == (0 if summary["stop_reason"] == "completed" else 1), proc.stderr
+        if summary["stop_reason"] != "completed":
+            return [("stop", summary["stop_reason"])]
+        assert summary["cycles"] + summary["deadlines_missed"] == 1000 and summary["elapsed_s"] >= 1.0
+        assert summary["effective_rate_hz"] == pytest.approx(summary["cycles"] / summary["elapsed_s"])
+        return []
+
+    in_one_of(attempt)
+    assert main(["run", "--loss", "2"]) == 2
 
 
 def test_cli_run_with_almost_every_packet_lost_stops_on_the_watchdog(tmp_path, capsys):
@@ -488,28 +372,26 @@ def test_cli_run_with_almost_every_packet_lost_stops_on_the_watchdog(tmp_path, c
     code = main(["run", "--loss", "0.99", "--duration", "2", "--log", str(tmp_path / "r.csv"), "--json"])
     summary = json.loads(capsys.readouterr().out)
     assert code == 1 and summary["stop_reason"].startswith("watchdog: no reading from the plant")
-    assert not summary["balanced"]
+    assert not summary["balanced"] and summary["deadlines_missed"] >= summary["packets_lost"] > 0
 
 
-def test_the_rig_applies_a_knock_shorter_than_its_tick():
-    """A 0.1 ms knock (the rig's tick is 0.25 ms) placed between two ticks still pushes the pendulum,
-    by about what the offline simulation of the same knock says."""
-    knock = {"t": 0.3001, "duration": 1e-4, "force": [20.0, 0.0], "arm": None}
-    z0 = sipfbm.PAPER_EQUILIBRIUM.tolist()
-    offline = sipfbm.simulate(sipfbm.SIPFBM(), PAPER, np.array(z0), 0.8, 1e-3,
-                              knocks=[sipfbm.Knock(0.3001, 1e-4, (20.0, 0.0))])
-    expected = float(np.degrees(offline.tilt.max()))
-    assert expected > 0.3
-    misses = []
-    for attempt in range(ATTEMPTS):
-        log = LogWriter(tmp := pathlib.Path(tempfile.mkdtemp()) / "r.csv")
-        result = run_loop(SimPlant(RigConfig(z0=z0, counts_per_rev=None, knocks=[knock])), PAPER,
-                          Supervisor(PATIENT), duration_s=0.8, log=log)
-        assert result.stop_reason == "completed"
-        traj = read_log(tmp)
-        assert traj.tilt[traj.t < 0.3].max() == 0.0  # upright and untouched before the knock
-        peak = float(np.degrees(traj.tilt.max()))
-        if 0.5 * expected < peak < 2.0 * expected:
-            break
-        misses.append((peak, expected))
-    assert len(misses) < ATTEMPTS, misses
+def test_cli_refuses_a_spin_that_rt_throttling_would_punish(monkeypatch, tmp_path, capsys):
+    from sipfbm.cli import main
+    from sipfbm.realtime import scheduling
+
+    monkeypatch.setattr(scheduling, "rt_throttling", lambda: 0.95)
+    log = tmp_path / "r.csv"
+    assert main(["run", "--spin-us", "1000", "--log", str(log)]) == 2  # the CLI's default is SCHED_FIFO 50
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--spin-us" in err and "throttling" in err
+    assert not log.exists()
+    assert main(["run", "--spin-us", "-5", "--log", str(log)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--spin-us" in err and "non-negative" in err
+    assert not log.exists()
+
+
+@pytest.mark.parametrize("bad", [dict(tau_limit=0.0), dict(tilt_limit=-1.0), dict(max_late_periods=0)])
+def test_bad_limits_are_named(bad):
+    with pytest.raises(sipfbm.SettingsError, match=list(bad)[0]):
+        Limits(**bad)

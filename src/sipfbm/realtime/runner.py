@@ -1,12 +1,20 @@
 """The fixed-rate control loop: read, estimate, control, supervise, write, log.
 
-Each cycle starts on an absolute deadline ``t0 + k period`` measured with
-:func:`time.perf_counter_ns` (a late cycle does not push the later ones: no
-drift from sleep errors). The loop sleeps until shortly before the deadline
-and spins the rest. It measures its own timing: the period between cycle
-starts, how late each cycle starts, overruns (a cycle still running at the
-next deadline; the missed deadlines are skipped, not caught up), and the
-controller's computation time.
+Each cycle starts on an absolute deadline ``t0 + k period`` read from the
+loop's :class:`~sipfbm.realtime.clock.Clock` (a late cycle does not push the
+later ones: no drift from sleep errors). The loop sleeps until shortly before
+the deadline and spins the rest. It measures its own timing: the period between
+cycle starts, how late each cycle starts, overruns (a cycle still running at
+the next deadline; the missed deadlines are skipped, not caught up), and the
+controller's computation time. Its report (:class:`RunResult`) says what
+happened, not what was planned: the elapsed time on the clock, the deadlines
+missed, the effective rate.
+
+The run is three pieces: setup (checks, buffers, the warm-up), the cycles
+(:class:`_Loop`), and the teardown, an :class:`contextlib.ExitStack` of the
+resources taken for the run (signal handlers, scheduling policy, memory lock,
+the collector, the plant: see :mod:`.scheduling`), which zeroes the outputs and
+disables the drives on every way out.
 
 What Python promises here, on a non-real-time kernel: the mean rate, no drift,
 and a measured, reported jitter; not a bound on the worst case (the scheduler,
@@ -16,27 +24,85 @@ The watchdog turns such a delay into a safe stop rather than a silent one.
 
 from __future__ import annotations
 
-import gc
 import math
-import os
-import signal
-import threading
-import time
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._checks import is_real
 from .. import state as S
+from .._checks import is_real
+from .._sensing import measure
 from ..errors import SettingsError
+from ..sensors import filter_gain
+from .clock import SYSTEM_CLOCK, Clock
 from .log import LogWriter
 from .plant import Plant, PlantError, PlantTimeout
+from .scheduling import (check_spin, collector_paused, fifo_scheduling, locked_memory, rt_throttling,  # noqa: F401
+                         stop_on_signals, wait_until)
 from .supervisor import Supervisor
+
+# check_spin, rt_throttling and wait_until live in .scheduling; importable from here as before.
+__all__ = ["RunResult", "run_loop", "check_timing", "check_spin", "rt_throttling", "wait_until",
+           "MIN_PERIOD_S", "MAX_PERIOD_S", "MAX_DURATION_S", "MAX_MISSED_SHARE"]
+
+#: A run that missed more than this share of its deadlines gets a :meth:`RunResult.timing_warning`.
+MAX_MISSED_SHARE = 0.01
 
 
 @dataclass
 class RunResult:
-    """What a run did, and how well it kept time."""
+    """What a run did, and how well it kept time.
+
+    Attributes
+    ----------
+    stop_reason : str
+        ``"completed"``, or why the run stopped (a trip, the watchdog, a signal).
+    cycles : int
+        Cycles that sent the controller's (supervised) command; the cycle
+        that trips sends zero and is not counted.
+    duration_s : float
+        ``cycles`` x the period, s: the time the commands would have covered
+        had every deadline been met (kept for the existing reports; see
+        ``elapsed_s`` for the time the run took).
+    packets_lost : int
+        Reads that timed out (each loses its deadline).
+    max_tilt_deg : float
+        Largest tilt max(|phi|, |theta|) read, deg.
+    final_tilt_deg : float
+        Last tilt read, deg.
+    balanced : bool
+        Completed, with the final tilt within the run's ``balanced_tilt_deg``.
+    period_us : numpy.ndarray
+        Intervals between successive cycle starts, us.
+    late_us : numpy.ndarray
+        Per cycle started: its start minus its deadline, us.
+    compute_us : numpy.ndarray
+        Per cycle: the controller's time, us.
+    overruns : int
+        Cycles still running at the next deadline.
+    clipped : int
+        Cycles whose torque the supervisor clipped.
+    log : str or None
+        The CSV log's path.
+    stopped_at_ns : int
+        The clock's time when the loop left, ns (before the outputs were zeroed).
+    scheduler : str
+        The scheduling policy the loop ran under, and whether memory was locked.
+    nominal_us : float
+        The sampling period, us.
+    elapsed_s : float
+        Measured on the clock from the first deadline to the stop, s. A
+        completed run holds its last command for its whole period, so that
+        an undisturbed run's ``elapsed_s`` is its duration.
+    deadlines_missed : int
+        Deadlines at which no command was sent on time: skipped after an
+        overrun (``deadlines_skipped``) or lost to a read timeout
+        (``packets_lost``).
+    deadlines_skipped : int
+        Deadlines skipped by the catch-up after an overrun (not caught up).
+    """
 
     stop_reason: str
     cycles: int
@@ -45,17 +111,65 @@ class RunResult:
     max_tilt_deg: float
     final_tilt_deg: float
     balanced: bool
-    period_us: np.ndarray = field(repr=False)  #: start-to-start intervals
-    late_us: np.ndarray = field(repr=False)  #: start minus deadline
-    compute_us: np.ndarray = field(repr=False)  #: controller time per cycle
+    period_us: np.ndarray = field(repr=False)
+    late_us: np.ndarray = field(repr=False)
+    compute_us: np.ndarray = field(repr=False)
     overruns: int = 0
     clipped: int = 0
     log: str | None = None
-    stopped_at_ns: int = 0  #: perf_counter_ns when the loop left (before zeroing the outputs)
-    scheduler: str = "SCHED_OTHER"  #: the scheduling policy the loop ran under
+    stopped_at_ns: int = 0
+    scheduler: str = "SCHED_OTHER"
+    nominal_us: float = 1000.0
+    elapsed_s: float = 0.0
+    deadlines_missed: int = 0
+    deadlines_skipped: int = 0
+
+    @property
+    def effective_rate_hz(self) -> float:
+        """Commands sent per second of the run: ``cycles / elapsed_s``, Hz (0 for a run with no elapsed time)."""
+        return self.cycles / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+    @property
+    def missed_share(self) -> float:
+        """The share of the run's deadlines that were missed: ``missed / (cycles + missed)`` (0 to 1)."""
+        total = self.cycles + self.deadlines_missed
+        return self.deadlines_missed / total if total else 0.0
+
+    def timing_warning(self, max_missed_share: float = MAX_MISSED_SHARE) -> str | None:
+        """One line on the run's timing when it missed more than ``max_missed_share`` of its deadlines, else None.
+
+        Parameters
+        ----------
+        max_missed_share : float
+            The share of deadlines (0 to 1) a run may miss without a warning
+            (default :data:`MAX_MISSED_SHARE`, 1 %).
+
+        Returns
+        -------
+        str or None
+            E.g. ``"timing: 39.0 % of the deadlines missed (1170 of 3000:
+            1100 skipped after overruns, 70 lost to read timeouts); 1830
+            commands in 3.000 s, 610 Hz effective against 1000 Hz nominal"``.
+        """
+        if self.missed_share <= max_missed_share:
+            return None
+        return (f"timing: {100 * self.missed_share:.1f} % of the deadlines missed "
+                f"({self.deadlines_missed} of {self.cycles + self.deadlines_missed}: "
+                f"{self.deadlines_skipped} skipped after overruns, {self.packets_lost} lost to read timeouts); "
+                f"{self.cycles} commands in {self.elapsed_s:.3f} s, {self.effective_rate_hz:.0f} Hz effective "
+                f"against {1e6 / self.nominal_us:.0f} Hz nominal")
 
     def summary(self) -> dict:
-        """JSON-ready summary (``balanced``, ``max_tilt_deg``, timing in us, ``stop_reason``, ...)."""
+        """JSON-ready summary: ``balanced``, ``max_tilt_deg``, ``stop_reason``, timing in us, the honest figures.
+
+        Returns
+        -------
+        dict
+            The keys of the earlier reports (``cycles``, ``duration_s``,
+            ``period_p50_us``, ``worst_late_us``, ``overruns``, ...) and
+            ``elapsed_s``, ``deadlines_missed``, ``deadlines_skipped``,
+            ``effective_rate_hz``.
+        """
 
         def pct(a, q):
             return float(np.percentile(a, q)) if a.size else None
@@ -68,6 +182,10 @@ class RunResult:
             "stop_reason": self.stop_reason,
             "cycles": self.cycles,
             "duration_s": self.duration_s,
+            "elapsed_s": self.elapsed_s,
+            "deadlines_missed": self.deadlines_missed,
+            "deadlines_skipped": self.deadlines_skipped,
+            "effective_rate_hz": self.effective_rate_hz,
             "period_p50_us": pct(self.period_us, 50),
             "period_p99_us": pct(self.period_us, 99),
             "period_error_p99_us": pct(period_err, 99),
@@ -82,119 +200,6 @@ class RunResult:
             "log": self.log,
         }
 
-    nominal_us: float = 1000.0
-
-
-class _StopFlag:
-    def __init__(self) -> None:
-        self.reason: str | None = None
-        self._old: dict = {}
-
-    def install(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            return
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._handler)
-
-    def _handler(self, signum, frame) -> None:
-        self.reason = f"stopped by {signal.Signals(signum).name}"
-
-    def restore(self) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old.clear()
-
-
-def _set_fifo(priority: int | None):
-    """Switch to SCHED_FIFO at ``priority``; returns (previous policy or None, description)."""
-    if priority is None:
-        return None, "SCHED_OTHER"
-    try:
-        old = (os.sched_getscheduler(0), os.sched_getparam(0))
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
-        return old, f"SCHED_FIFO {int(priority)}"
-    except (AttributeError, OSError, ValueError) as exc:
-        return None, f"SCHED_OTHER (SCHED_FIFO {priority} refused: {exc})"
-
-
-def wait_until(deadline_ns: int, spin_ns: int) -> int:
-    """Sleep until ``spin_ns`` before ``deadline_ns`` (``perf_counter_ns`` time), then spin to it.
-
-    ``deadline_ns`` and ``spin_ns`` are in ns.
-
-    The sleep gives the CPU away for most of the period; the spin absorbs the
-    sleep's wake-up error. Returns the time it actually got there, ns (late if
-    the process was not running at the deadline).
-    """
-    now = time.perf_counter_ns()
-    if deadline_ns - now > spin_ns:
-        time.sleep((deadline_ns - now - spin_ns) / 1e9)
-    while time.perf_counter_ns() < deadline_ns:
-        pass
-    return time.perf_counter_ns()
-
-
-_MCL_CURRENT, _MCL_FUTURE = 1, 2  # <sys/mman.h> on Linux
-
-
-def _libc():
-    import ctypes
-    import ctypes.util
-
-    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-
-
-def _lock_memory(lock: bool):
-    """``mlockall(MCL_CURRENT | MCL_FUTURE)`` when asked and permitted; returns (locked, description).
-
-    Locked pages cannot be paged out, so a cycle never waits on a page fault
-    to disk. Needs root or a large enough ``RLIMIT_MEMLOCK``; a refusal is
-    reported, not raised.
-    """
-    if not lock:
-        return False, ""
-    try:
-        import ctypes
-
-        if _libc().mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
-            return False, f", memory not locked (mlockall refused: {os.strerror(ctypes.get_errno())})"
-        return True, ", memory locked"
-    except (OSError, AttributeError) as exc:
-        return False, f", memory not locked (mlockall unavailable: {exc})"
-
-
-def _unlock_memory(locked: bool) -> None:
-    if locked:
-        _libc().munlockall()
-
-
-def rt_throttling(path: str = "/proc/sys/kernel/sched_rt_runtime_us") -> float | None:
-    """The share of each second a SCHED_FIFO task may run before the kernel throttles it, or None.
-
-    Linux's default is 950000 us of every 1000000 us: a real-time task that
-    never sleeps is stopped for the remaining 50 ms of each second. None when
-    throttling is off (-1) or the setting cannot be read (not Linux).
-
-    Parameters
-    ----------
-    path : str
-        The runtime setting; its period is read from the same name with
-        ``period`` for ``runtime``.
-
-    Returns
-    -------
-    float or None
-        ``sched_rt_runtime_us / sched_rt_period_us``, dimensionless.
-    """
-    try:
-        with open(path) as f:
-            runtime = int(f.read())
-        with open(path.replace("runtime", "period")) as f:
-            period = int(f.read())
-    except (OSError, ValueError):
-        return None
-    return None if runtime < 0 or period <= 0 else runtime / period
-
 
 #: Sampling periods the loop accepts, s: 10 kHz (beyond what Python can keep) to 1 Hz.
 MIN_PERIOD_S, MAX_PERIOD_S = 1e-4, 1.0
@@ -207,8 +212,10 @@ def check_timing(duration_s: float, period_s: float) -> None:
 
     Parameters
     ----------
-    duration_s, period_s : float
-        Length of the run and sampling period, s.
+    duration_s : float
+        Length of the run, s.
+    period_s : float
+        Sampling period, s.
 
     Raises
     ------
@@ -224,41 +231,6 @@ def check_timing(duration_s: float, period_s: float) -> None:
     if period_s > duration_s:
         raise SettingsError(f"the period {period_s!r} s is longer than the run ({duration_s!r} s)",
                             ("period_s", "duration_s"))
-
-
-def check_spin(spin_s: float, period_s: float, rt_priority: int | None) -> None:
-    """Refuse a spin that cannot work: negative, or the whole period under a throttled SCHED_FIFO.
-
-    Parameters
-    ----------
-    spin_s, period_s : float
-        The spin before each deadline and the sampling period, s.
-    rt_priority : int or None
-        The SCHED_FIFO priority the loop will ask for (None or 0: none).
-
-    Raises
-    ------
-    SettingsError
-        If ``spin_s`` is negative or not finite, or if ``spin_s >= period_s``
-        with ``rt_priority`` set while :func:`rt_throttling` is on (the loop
-        would be stopped for tens of ms every second).
-    """
-    if not (math.isfinite(spin_s) and spin_s >= 0):
-        raise SettingsError(f"spin must be a non-negative number of seconds, got {spin_s!r}")
-    share = rt_throttling()
-    if rt_priority and spin_s >= period_s and share is not None:
-        raise SettingsError(
-            f"a spin of {spin_s * 1e6:g} us fills the whole period of {period_s * 1e6:g} us: under SCHED_FIFO the "
-            f"kernel's RT throttling would stop the loop for {(1 - share) * 1e3:.0f} ms of every second; "
-            "spin under ordinary scheduling (rt_priority 0), or spin less than the period")
-
-
-def _restore_policy(old) -> None:
-    if old is not None:
-        try:
-            os.sched_setscheduler(0, old[0], old[1])
-        except OSError:
-            pass
 
 
 class _Series:
@@ -290,7 +262,7 @@ def _two_floats(tau) -> tuple[float, float]:
         return math.nan, math.nan
 
 
-def _warm_up(controller, supervisor: Supervisor, measure) -> None:
+def _warm_up(controller, supervisor: Supervisor) -> None:
     """Run every compiled or lazily imported piece once before the drives are enabled,
     so that the first cycles do not pay for JIT loading (hundreds of ms)."""
     y = S.PAPER_EQUILIBRIUM.copy()
@@ -303,34 +275,206 @@ def _warm_up(controller, supervisor: Supervisor, measure) -> None:
         pass
 
 
+@contextmanager
+def _plant_session(plant: Plant) -> Iterator[None]:
+    """Open the plant for the body; on every way out zero its outputs, disable its drives, and close it.
+
+    A plant whose ``open`` failed half-way is disabled and closed too
+    (``disable`` must be safe at any time).
+    """
+    try:
+        plant.open()
+        yield
+    finally:
+        try:
+            plant.disable()  # zero outputs first, then disable the drives
+        finally:
+            plant.close()
+
+
+class _Loop:
+    """One run's cycles and what they measured; :meth:`cycle` is one period of the loop.
+
+    Everything a cycle touches is allocated here, before the run: the
+    per-cycle series are preallocated, so that appending allocates nothing.
+    """
+
+    def __init__(self, plant: Plant, controller: Callable, supervisor: Supervisor, log: LogWriter | None,
+                 clock: Clock, *, period_s: float, n_max: int, cutoff_hz: float, spin_s: float) -> None:
+        limits = supervisor.limits
+        self.plant, self.controller, self.supervisor, self.log, self.clock = plant, controller, supervisor, log, clock
+        self.period_s, self.n_max, self.cutoff_hz = period_s, n_max, cutoff_hz
+        self.period_ns = int(round(period_s * 1e9))
+        self.spin_ns = int(spin_s * 1e9)
+        self.read_timeout = min(limits.read_timeout, 0.8 * period_s)  # a reply later than this misses the cycle
+        self.silence_ns = limits.read_timeout * 1e9
+        self.max_late_periods = limits.max_late_periods
+        self.max_late_ns = limits.max_late_periods * self.period_ns
+        self.alpha = filter_gain(cutoff_hz, period_s)
+        self.zeros4, self.y_prev, self.v = np.zeros(4), np.zeros(4), np.zeros(4)
+        self.z_in, self.y = np.zeros(S.N_STATE), np.zeros(S.N_STATE)
+        self.tau_zero = np.zeros(S.N_INPUT)
+        self.periods, self.lates, self.computes, self.tilts = (_Series(n_max + 1) for _ in range(4))
+        self.lost = self.overruns = self.skipped = self.cycles = 0
+        self.stop_reason = "completed"
+        self.first = True
+        self.t_prev_ns: int | None = None
+        self.start_prev: int | None = None
+        self.t0: int | None = None
+        self.last_good = 0
+        self.stopped_at = 0
+
+    def trip(self, reason: str) -> None:
+        """Trip the supervisor (first reason wins) and stop the run with its reason."""
+        self.supervisor.trip(reason)
+        self.stop_reason = self.supervisor.reason
+
+    def run(self, stop) -> None:
+        """The cycles, on absolute deadlines, until the last deadline, a stop request or a trip."""
+        self.t0 = self.last_good = self.clock.now_ns()
+        k = 0
+        while k < self.n_max:
+            deadline = self.t0 + k * self.period_ns
+            start = wait_until(deadline, self.spin_ns, self.clock)
+            if stop.reason:
+                self.stop_reason = stop.reason
+                return
+            k = self.cycle(k, start, deadline)
+            if k is None:
+                return
+        wait_until(self.t0 + self.n_max * self.period_ns, self.spin_ns, self.clock)  # the last command's period
+
+    def cycle(self, k: int, start: int, deadline: int) -> int | None:
+        """Cycle ``k``, started at ``start`` for ``deadline`` (ns): the next deadline's index, or None to stop."""
+        late = start - deadline
+        self.lates.append(late / 1e3)
+        if self.start_prev is not None:
+            self.periods.append((start - self.start_prev) / 1e3)
+        self.start_prev = start
+        if late > self.max_late_ns:
+            self.trip(f"watchdog: cycle {k} started {late / 1e6:.2f} ms late "
+                      f"(more than {self.max_late_periods} periods)")
+            return None
+        try:
+            reading = self.plant.read(self.read_timeout)
+        except PlantTimeout:
+            return self._lost(k)
+        except PlantError as exc:
+            self.trip(f"plant failed: {exc}")
+            return None
+        self.last_good = self.clock.now_ns()
+        t = self._estimate(reading)
+        c0 = self.clock.now_ns()
+        try:
+            tau_cmd = self.controller(t, self.y.copy())
+        except Exception as exc:  # a user's controller failed: stop safely, say why
+            self.trip(f"controller raised {type(exc).__name__}: {exc}")
+            return None
+        self.computes.append((self.clock.now_ns() - c0) / 1e3)
+        verdict = self.supervisor.check(t, self.y, tau_cmd)  # before the write, always
+        sent = self.tau_zero if verdict.tripped else verdict.tau
+        self.plant.write(sent)
+        self.tilts.append(max(abs(self.y[S.PHI]), abs(self.y[S.THETA])))
+        if self.log is not None:  # the cycle that trips is logged too, with tripped = 1 and zero torque sent
+            cmd1, cmd2 = _two_floats(tau_cmd)
+            self.log.row([t, *self.y.tolist(), float(sent[0]), float(sent[1]), cmd1, cmd2, (start - self.t0) / 1e9,
+                          self.periods.last(), late / 1e3, self.computes.last(), self.lost, int(verdict.tripped)])
+        if verdict.tripped:
+            self.stop_reason = verdict.reason
+            return None
+        self.cycles += 1
+        return self._next_deadline(k + 1)
+
+    def _lost(self, k: int) -> int | None:
+        """A read timed out: deadline ``k`` is lost; trip if the plant has been silent too long."""
+        self.lost += 1
+        silent = self.clock.now_ns() - self.last_good
+        if silent > self.silence_ns:
+            self.trip(f"watchdog: no reading from the plant for {silent / 1e6:.1f} ms")
+            return None
+        return k + 1
+
+    def _estimate(self, reading) -> float:
+        """The measurement ``y`` of a reading (filtered-difference rates over its timestamps); its time, s."""
+        self.z_in[:4] = reading.angles
+        dt = self.period_s if self.t_prev_ns is None else max((reading.t_ns - self.t_prev_ns) / 1e9, 1e-6)
+        alpha = self.alpha if dt == self.period_s else filter_gain(self.cutoff_hz, dt)
+        measure(self.z_in, self.zeros4, self.zeros4, True, alpha, dt, self.first, self.y_prev, self.v, self.y)
+        self.first = False
+        self.t_prev_ns = reading.t_ns
+        return reading.t_ns / 1e9
+
+    def _next_deadline(self, k: int) -> int | None:
+        """After a cycle: ``k``, or past an overrun the first deadline still ahead (the missed ones skipped)."""
+        end = self.clock.now_ns()
+        over = end - (self.t0 + k * self.period_ns)
+        if over <= 0:
+            return k
+        self.overruns += 1
+        if over > self.max_late_ns:
+            self.trip(f"watchdog: cycle {k - 1} overran its deadline by {over / 1e6:.2f} ms "
+                      f"(more than {self.max_late_periods} periods)")
+            return None
+        k_next = -(-(end - self.t0) // self.period_ns)
+        self.skipped += min(k_next, self.n_max) - k
+        return k_next
+
+    def result(self, *, balanced_tilt_deg: float, scheduler: str) -> RunResult:
+        """The run's report."""
+        tilt = np.degrees(self.tilts.array()) if self.tilts.n else np.zeros(1)
+        final = float(tilt[-1])
+        return RunResult(
+            stop_reason=self.stop_reason, cycles=self.cycles, duration_s=self.cycles * self.period_s,
+            packets_lost=self.lost, max_tilt_deg=float(tilt.max()), final_tilt_deg=final,
+            balanced=self.stop_reason == "completed" and final <= balanced_tilt_deg,
+            period_us=self.periods.array(), late_us=self.lates.array(), compute_us=self.computes.array(),
+            overruns=self.overruns, clipped=self.supervisor.clipped_count,
+            log=None if self.log is None else str(self.log.path), stopped_at_ns=self.stopped_at,
+            scheduler=scheduler, nominal_us=self.period_s * 1e6,
+            elapsed_s=0.0 if self.t0 is None else (self.stopped_at - self.t0) / 1e9,
+            deadlines_missed=self.skipped + self.lost, deadlines_skipped=self.skipped)
+
+
 def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: float, period_s: float = 1e-3,
              cutoff_hz: float = 20.0, log: LogWriter | None = None, spin_s: float = 3e-4,
              balanced_tilt_deg: float = 5.0, rt_priority: int | None = None,
-             lock_memory: bool = False) -> RunResult:
+             lock_memory: bool = False, clock: Clock | None = None) -> RunResult:
     """Run the control loop on ``plant`` for ``duration_s`` seconds (or until a stop).
 
-    The plant is opened, enabled, and -- whatever happens, including an
-    exception, Ctrl-C or SIGTERM -- its outputs are zeroed and its drives
-    disabled before this returns; the log is flushed and closed.
+    Each cycle: wait for its deadline; stop if a signal asked; read the plant
+    (a timeout loses the cycle; the watchdog trips after ``read_timeout`` of
+    silence); estimate the rates; call the controller; let the supervisor
+    check the command; write what it allows; log. The plant is opened,
+    enabled, and -- whatever happens, including an exception, Ctrl-C or
+    SIGTERM -- its outputs are zeroed and its drives disabled before this
+    returns; the log is flushed and closed.
 
     Parameters
     ----------
     plant : Plant
-    controller : callable ``controller(t, y) -> tau``
+        The rig's I/O (:class:`~sipfbm.realtime.plant.Plant`).
+    controller : callable
+        ``controller(t, y) -> tau``: t in s, y (8,) the measured state in the
+        order of :mod:`sipfbm.state`, tau (2,) in N m. Its ``reset()``, if
+        any, is called before the run.
     supervisor : Supervisor
         Checks every command before it is sent; its limits include the watchdog.
-    duration_s, period_s : float
-        Length of the run and sampling period, s.
+    duration_s : float
+        Length of the run, s.
+    period_s : float
+        Sampling period, s.
     cutoff_hz : float
         Corner frequency of the filtered-difference velocity estimate, Hz.
     log : LogWriter, optional
+        Gets one row per cycle (the tripping cycle too, with ``tripped = 1``)
+        and the summary; closed on the way out.
     spin_s : float
         The loop sleeps until this long before a deadline, then spins, s. At
         ``spin_s >= period_s`` it never sleeps: on a virtual machine, where
         waking a halted virtual CPU can take milliseconds, that removes most
         late starts at the price of a busy core (see docs/realtime.md). Not
         allowed with ``rt_priority`` while the kernel throttles real-time
-        tasks (:func:`rt_throttling`).
+        tasks (:func:`~sipfbm.realtime.scheduling.rt_throttling`).
     balanced_tilt_deg : float
         The run counts as balanced if it completed (no trip, no stop) with its
         final tilt within this, deg.
@@ -342,145 +486,47 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
         Lock the process's memory (``mlockall``) for the run when the OS
         permits, so that no cycle waits on a page fault; unlocked afterwards.
         ``RunResult.scheduler`` says whether it was obtained.
-    """
-    from .._simloop import measure
+    clock : Clock, optional
+        Where the loop reads the time and how it sleeps (``now_ns()``,
+        ``sleep(seconds)``); default the machine's
+        (:data:`~sipfbm.realtime.clock.SYSTEM_CLOCK`). Tests pass a fake one.
 
+    Returns
+    -------
+    RunResult
+        The stop reason, the tilt, and the timing as it happened
+        (``elapsed_s``, ``deadlines_missed``, ``effective_rate_hz``,
+        :meth:`RunResult.timing_warning`).
+
+    Raises
+    ------
+    SettingsError
+        An impossible duration, period or spin, before the plant is touched.
+    """
     check_timing(duration_s, period_s)
     check_spin(spin_s, period_s, rt_priority)
-    limits = supervisor.limits
-    period_ns = int(round(period_s * 1e9))
-    spin_ns = int(spin_s * 1e9)
-    n_max = int(round(duration_s / period_s))
-    read_timeout = min(limits.read_timeout, 0.8 * period_s)
-    alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * period_s)
-    zeros4 = np.zeros(4)
-    z_in = np.zeros(S.N_STATE)
-    y = np.zeros(S.N_STATE)
-    y_prev = np.zeros(4)
-    v = np.zeros(4)
-    tau_zero = np.zeros(S.N_INPUT)
-    periods, lates, computes, tilts = (_Series(n_max + 1) for _ in range(4))  # preallocated: no growth per cycle
-    lost = overruns = cycles = 0
-    stop = _StopFlag()
-    stop_reason = "completed"
-    first = True
-    t_prev_ns = None
-    start_prev = None
-    _warm_up(controller, supervisor, measure)
+    clock = SYSTEM_CLOCK if clock is None else clock
+    loop = _Loop(plant, controller, supervisor, log, clock, period_s=period_s,
+                 n_max=int(round(duration_s / period_s)), cutoff_hz=cutoff_hz, spin_s=spin_s)
+    _warm_up(controller, supervisor)
     if hasattr(controller, "reset"):
         controller.reset()
-    stop.install()
-    old_policy, scheduler = _set_fifo(rt_priority)
-    locked, lock_note = _lock_memory(lock_memory)
-    scheduler += lock_note
-    gc_was_enabled = gc.isenabled()
-    try:
-        plant.open()
-        gc.collect()
-        gc.disable()  # no collector pauses inside the loop (re-enabled on the way out)
-        plant.enable()
-        t0 = time.perf_counter_ns()
-        last_good = t0
-        k = 0
-        while k < n_max:
-            deadline = t0 + k * period_ns
-            start = wait_until(deadline, spin_ns)
-            if stop.reason:
-                stop_reason = stop.reason
-                break
-            late = start - deadline
-            lates.append(late / 1e3)
-            if start_prev is not None:
-                periods.append((start - start_prev) / 1e3)
-            start_prev = start
-            if late > limits.max_late_periods * period_ns:
-                supervisor.trip(f"watchdog: cycle {k} started {late / 1e6:.2f} ms late "
-                                f"(more than {limits.max_late_periods} periods)")
-                stop_reason = supervisor.reason
-                break
-            try:
-                reading = plant.read(read_timeout)
-            except PlantTimeout:
-                lost += 1
-                if time.perf_counter_ns() - last_good > limits.read_timeout * 1e9:
-                    supervisor.trip(f"watchdog: no reading from the plant for "
-                                    f"{(time.perf_counter_ns() - last_good) / 1e6:.1f} ms")
-                    stop_reason = supervisor.reason
-                    break
-                k += 1
-                continue
-            except PlantError as exc:
-                supervisor.trip(f"plant failed: {exc}")
-                stop_reason = supervisor.reason
-                break
-            last_good = time.perf_counter_ns()
-            z_in[:4] = reading.angles
-            dt = period_s if t_prev_ns is None else max((reading.t_ns - t_prev_ns) / 1e9, 1e-6)
-            measure(z_in, zeros4, zeros4, True, alpha if dt == period_s else 1.0 - math.exp(
-                -2.0 * math.pi * cutoff_hz * dt), dt, first, y_prev, v, y)
-            first = False
-            t_prev_ns = reading.t_ns
-            t = reading.t_ns / 1e9
-            c0 = time.perf_counter_ns()
-            try:
-                tau_cmd = controller(t, y.copy())
-            except Exception as exc:  # a user's controller failed: stop safely, say why
-                supervisor.trip(f"controller raised {type(exc).__name__}: {exc}")
-                stop_reason = supervisor.reason
-                break
-            computes.append((time.perf_counter_ns() - c0) / 1e3)
-            verdict = supervisor.check(t, y, tau_cmd)
-            sent = tau_zero if verdict.tripped else verdict.tau
-            plant.write(sent)
-            tilts.append(max(abs(y[S.PHI]), abs(y[S.THETA])))
-            if log is not None:  # the cycle that trips is logged too, with tripped = 1 and zero torque sent
-                cmd1, cmd2 = _two_floats(tau_cmd)
-                log.row([t, *y.tolist(), float(sent[0]), float(sent[1]), cmd1, cmd2, (start - t0) / 1e9,
-                         periods.last(), late / 1e3, computes.last(), lost, int(verdict.tripped)])
-            if verdict.tripped:
-                stop_reason = verdict.reason
-                break
-            cycles += 1
-            k += 1
-            end = time.perf_counter_ns()
-            over = end - (t0 + k * period_ns)
-            if over > 0:
-                overruns += 1
-                if over > limits.max_late_periods * period_ns:
-                    supervisor.trip(f"watchdog: cycle {k - 1} overran its deadline by {over / 1e6:.2f} ms "
-                                    f"(more than {limits.max_late_periods} periods)")
-                    stop_reason = supervisor.reason
-                    break
-                k = -(-(end - t0) // period_ns)  # skip the deadlines already missed
-    except PlantError as exc:
-        supervisor.trip(f"plant failed: {exc}")
-        stop_reason = supervisor.reason
-    finally:
-        stopped_at = time.perf_counter_ns()
+    with ExitStack() as stack:  # unwound in reverse: drives disabled first, the log closed last
+        if log is not None:
+            stack.callback(log.close)
+        stop = stack.enter_context(stop_on_signals())
+        scheduler = stack.enter_context(fifo_scheduling(rt_priority))
+        memory = stack.enter_context(locked_memory(lock_memory))
+        stack.enter_context(collector_paused())  # no collector pauses inside the loop
         try:
-            plant.disable()  # zero outputs first, then disable the drives
-        finally:
-            try:
-                plant.close()
-            finally:
-                stop.restore()
-                if gc_was_enabled:
-                    gc.enable()
-                _restore_policy(old_policy)
-                _unlock_memory(locked)
-                if log is not None:
-                    log.close()
-    tilt = np.degrees(tilts.array()) if tilts.n else np.zeros(1)
-    final = float(tilt[-1])
-    result = RunResult(
-        stop_reason=stop_reason, cycles=cycles, duration_s=cycles * period_s, packets_lost=lost,
-        max_tilt_deg=float(tilt.max()), final_tilt_deg=final,
-        balanced=stop_reason == "completed" and final <= balanced_tilt_deg,
-        period_us=periods.array(), late_us=lates.array(), compute_us=computes.array(),
-        overruns=overruns, clipped=supervisor.clipped_count, log=None if log is None else str(log.path),
-        stopped_at_ns=stopped_at, scheduler=scheduler,
-    )
-    result.nominal_us = period_s * 1e6
+            stack.enter_context(_plant_session(plant))
+            plant.enable()
+            loop.run(stop)
+        except PlantError as exc:
+            loop.trip(f"plant failed: {exc}")
+        loop.stopped_at = clock.now_ns()
+    result = loop.result(balanced_tilt_deg=balanced_tilt_deg,
+                         scheduler=f"{scheduler}, {memory}" if memory else scheduler)
     if log is not None:
         log.finish(result.summary())
     return result
