@@ -32,12 +32,13 @@ from typing import Any
 
 import numpy as np
 
+from ._checks import real
 from .control.design import GAINS, design_controller
 from .disturbances import Knock
 from .errors import ParameterError, SettingsError, SipfbmError
 from .params import Parameters
 from .sensors import Sensors
-from .stops import FALL_LIMIT
+from .stops import FALL_LIMIT, MIN_FALL_LIMIT
 
 _TOP_KEYS = {"description", "t_final", "dt", "method", "substeps", "gains", "tau_limit", "delay",
              "fall_limit_deg", "z0_deg", "parameters", "sensors", "knocks"}
@@ -69,23 +70,22 @@ class Scenario:
     description: str = ""
 
 
-def _number(data: dict, key: str, where: str, *, positive=False, integer=False, default=None):
+def _number(data: dict, key: str, where: str, *, positive=False, integer=False, default=None,
+            minimum=None, maximum=None):
     if key not in data:
         return default
-    v = data[key]
-    ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
-    if isinstance(v, bool) or not ok_type or not math.isfinite(v) or (positive and v <= 0):
-        kind = "a positive" if positive else "a"
-        raise ScenarioError(f"{where}: key {key!r} must be {kind} {'integer' if integer else 'number'}, got {v!r}")
-    return v
+    return real(data[key], f"{where}: key {key!r}", error=ScenarioError, positive=positive, integer=integer,
+                minimum=minimum, maximum=maximum)
 
 
 def _vector(data: dict, key: str, where: str, n: int):
     v = data.get(key)
-    if (not isinstance(v, list) or len(v) != n
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)):
-        raise ScenarioError(f"{where}: key {key!r} must be a list of {n} finite numbers, got {v!r}")
-    return [float(x) for x in v]
+    if not isinstance(v, list) or len(v) != n:
+        text = repr(v)
+        raise ScenarioError(f"{where}: key {key!r} must be a list of {n} finite numbers, got "
+                            f"{text if len(text) <= 80 else text[:77] + '...'}")
+    return [real(x, f"{where}: key {key!r}[{i}]", error=ScenarioError, maximum=1e12, minimum=-1e12)
+            for i, x in enumerate(v)]
 
 
 def _unknown(data: dict, allowed: set, where: str) -> None:
@@ -135,7 +135,7 @@ def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
         sw = f"{where}: [sensors]"
         counts = _vector(s, "counts_per_rev", sw, 4) if "counts_per_rev" in s else None
         noise = np.radians(_vector(s, "noise_std_deg", sw, 4)) if "noise_std_deg" in s else (0.0,) * 4
-        seed = _number(s, "seed", sw, integer=True, default=0)
+        seed = _number(s, "seed", sw, integer=True, default=0, minimum=0, maximum=2**63 - 1)
         try:
             sensors = Sensors(counts_per_rev=counts, noise_std=tuple(noise), velocity=s.get("velocity", "true"),
                               cutoff_hz=_number(s, "cutoff_hz", sw, positive=True, default=50.0), seed=seed)
@@ -165,7 +165,8 @@ def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
         name=name, z0=z0, t_final=float(t_final), dt=None if dt is None else float(dt), method=method,
         substeps=_number(data, "substeps", where, positive=True, integer=True, default=1), gains=gains,
         tau_limit=_number(data, "tau_limit", where, positive=True), delay=delay,
-        fall_limit=math.radians(_number(data, "fall_limit_deg", where, positive=True, default=30.0)),
+        fall_limit=math.radians(_number(data, "fall_limit_deg", where, default=30.0,
+                                        minimum=math.degrees(MIN_FALL_LIMIT), maximum=180.0)),
         params=params, sensors=sensors, knocks=tuple(knocks), description=description,
     )
 

@@ -35,14 +35,12 @@ from .disturbances import Knock, as_knocks, force_schedule, knock_arm
 from .dynamics import SIPFBM, _k, check_start
 from .errors import SettingsError, StateError
 from .sensors import Sensors
-from .stops import FALL_LIMIT, SINGULARITY_LIMIT, StopCode
+from .stops import FALL_LIMIT, MIN_FALL_LIMIT, SINGULARITY_LIMIT, StopCode
 from .trajectory import Trajectory
 
 #: Longest run, in samples (sampled control) or output points (continuous): about
 #: 2 GB of results; longer runs should be split.
 MAX_SAMPLES = 10_000_000
-#: Smallest fall limit, rad (0.0057 deg, below a 4096-count encoder's step): a smaller one means nothing.
-MIN_FALL_LIMIT = 1e-4
 #: Most RK4 steps per sample.
 MAX_SUBSTEPS = 1000
 #: Budget of right-hand-side evaluations per simulated second for solve_ivp: a

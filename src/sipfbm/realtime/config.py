@@ -27,6 +27,8 @@ from .log import LogWriter, sidecar_path
 from .runner import check_spin, check_timing
 from .supervisor import Limits, Supervisor
 
+#: Longest spin before a deadline, s: the longest period (a spin of at least the period never sleeps).
+MAX_SPIN_S = 1.0
 #: The plants a run can drive.
 PLANTS = ("sim", "comedi")
 #: A reading is waited for at most this share of the period (the loop's read timeout is
@@ -115,6 +117,9 @@ class RunConfig:
                            ("tilt_limit", "rad"), ("watchdog_s", "s")):
             _positive(getattr(self, name), name, unit)
         check_timing(self.duration_s, self.period_s)
+        if not (is_real(self.spin_s) and 0 <= self.spin_s <= MAX_SPIN_S):
+            raise SettingsError(f"spin_s must be in [0, {MAX_SPIN_S:g}] s (at least the period: never sleep), got "
+                                f"{self.spin_s!r}", ("spin_s",))
         check_spin(self.spin_s, self.period_s, self.rt_priority)
         self._check_rig()
         limits = Limits(tau_limit=self.tau_limit, tilt_limit=self.tilt_limit, read_timeout=self.watchdog_s,
