@@ -53,7 +53,7 @@ def dumps(value: Any, **kwargs: Any) -> str:
     Parameters
     ----------
     value : any JSON-like value
-    **kwargs
+    **kwargs : dict
         Passed to :func:`json.dumps` (e.g. ``indent``).
     """
     return json.dumps(finite_json(value), allow_nan=False, **kwargs)

@@ -94,7 +94,7 @@ def check_settings(t_final, dt, *, substeps=1, delay=0, method="fast", fall_limi
 
     Parameters
     ----------
-    t_final, dt, substeps, delay, method, fall_limit, singularity_limit, rtol, atol, output_dt, sensors
+    t_final, dt, substeps, delay, method, fall_limit, singularity_limit, rtol, atol, output_dt, sensors : see simulate
         As for :func:`simulate`.
 
     Raises

@@ -158,6 +158,8 @@ class Trajectory:
         sampled with a measurement model.
     meta : dict
         Free-form description of the run (scenario, gains, dt, wall time, ...).
+    model : SIPFBM or None
+        The model the derived quantities are computed from when they are not given.
 
     Notes
     -----
@@ -328,6 +330,12 @@ class Trajectory:
     def from_csv(cls, path: str | Path, z_eq=None) -> "Trajectory":
         """Read a CSV written by :meth:`to_csv` (energy and closure are not stored: NaN).
 
+        Parameters
+        ----------
+        path : str or Path
+        z_eq : array_like, shape (8,), optional
+            The set point the errors are taken from (default the paper's).
+
         Raises
         ------
         StateError
@@ -345,8 +353,15 @@ class Trajectory:
     def plot(self, outdir: str | Path | None = None, *, title: str | None = None):
         """Figures in the style of the paper (Figs. 6-11) and the base path.
 
-        With ``outdir``, writes PNG files there and returns their paths; without,
-        returns the matplotlib figures. See :mod:`sipfbm.plots`.
+        With ``outdir``, writes PNG files there (staged and renamed into place
+        together) and returns their paths; without, returns the matplotlib
+        figures. See :mod:`sipfbm.plots`.
+
+        Parameters
+        ----------
+        outdir : str or Path, optional
+        title : str, optional
+            Name of the run, in front of each figure's title.
         """
         from . import plots
         from .outputs import Staged

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from .. import state as S
+from ..outputs import dumps
 
 #: Columns of a run log. ``t`` is the plant's clock (s since the drives were
 #: enabled), the angles are the (quantized) readings, the rates the estimates;
@@ -35,7 +36,13 @@ FLUSH_EVERY = 100
 
 
 def sidecar_path(path: str | Path) -> Path:
-    """The run description beside a log: ``LOG.json``."""
+    """The run description beside a log: ``LOG.json``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV log.
+    """
     return Path(str(path) + ".json")
 
 
@@ -65,20 +72,34 @@ class LogWriter:
     def _write_sidecar(self, content: dict) -> None:
         side = sidecar_path(self.path)
         tmp = side.with_name(side.name + ".tmp")
-        tmp.write_text(json.dumps(content, indent=2, default=str) + "\n", encoding="utf-8")
+        tmp.write_text(dumps(content, indent=2, default=str) + "\n", encoding="utf-8")
         os.replace(tmp, side)  # atomic: the file is the old one or the new one, never half of either
 
     def finish(self, summary: Mapping[str, Any]) -> None:
-        """Record the run's summary (``stop_reason``, timing, ...) in the sidecar, beside the run's info."""
+        """Record the run's summary in the sidecar, beside the run's info.
+
+        Parameters
+        ----------
+        summary : mapping
+            JSON-ready (``stop_reason``, timing, ...); non-finite numbers are written as null.
+        """
         self._write_sidecar({"run": self.info, "summary": dict(summary)})
 
     def row(self, values) -> None:
+        """Append one cycle.
+
+        Parameters
+        ----------
+        values : sequence
+            One value per column of :data:`LOG_COLUMNS`, in that order.
+        """
         self._w.writerow([f"{v:.9g}" if isinstance(v, float) else v for v in values])
         self._rows += 1
         if self._rows % FLUSH_EVERY == 0:
             self._fh.flush()
 
     def close(self) -> None:
+        """Flush and close the CSV (the sidecar is complete after each write)."""
         if not self._fh.closed:
             self._fh.flush()
             self._fh.close()

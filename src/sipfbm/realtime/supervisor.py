@@ -74,9 +74,21 @@ class Limits:
 
 @dataclass
 class Verdict:
-    """The supervisor's decision for one cycle."""
+    """The supervisor's decision for one cycle.
 
-    tau: np.ndarray  #: (2,) the torque to send, N m (zero when tripped)
+    Attributes
+    ----------
+    tau : numpy.ndarray, shape (2,)
+        The torque to send, N m (zero when tripped).
+    tripped : bool
+        The supervisor has tripped (now or earlier).
+    reason : str
+        Why it tripped (empty if not).
+    clipped : bool
+        The controller's torque was clipped to the limit this cycle.
+    """
+
+    tau: np.ndarray
     tripped: bool
     reason: str = ""
     clipped: bool = False
@@ -84,7 +96,23 @@ class Verdict:
 
 @dataclass
 class Supervisor:
-    """Checks each command before it is sent; see the module docstring."""
+    """Checks each command before it is sent; see the module docstring.
+
+    Attributes
+    ----------
+    limits : Limits
+        What it checks against.
+    params : Parameters
+        The rig's parameters (for the five-bar's assembly and singularity check).
+    branch : int
+        The five-bar's assembly branch, +1 or -1.
+    tripped : bool
+        Once True, every later command is zero.
+    reason : str
+        The first trip's reason.
+    clipped_count : int
+        Cycles whose torque was clipped to ``limits.tau_limit``.
+    """
 
     limits: Limits = field(default_factory=Limits)
     params: Parameters = field(default_factory=Parameters)
@@ -111,13 +139,33 @@ class Supervisor:
         return f"five-bar out of its workspace at q1 = {y[S.Q1]:.4f}, q2 = {y[S.Q2]:.4f} rad, t = {t:.3f} s"
 
     def trip(self, reason: str) -> None:
-        """Trip (first reason wins): from now on every command is zero."""
+        """Trip (first reason wins): from now on every command is zero.
+
+        Parameters
+        ----------
+        reason : str
+            Why, for the run's stop reason.
+        """
         if not self.tripped:
             self.tripped = True
             self.reason = reason
 
     def check(self, t: float, y: np.ndarray, tau) -> Verdict:
-        """The command to send for the measurement ``y`` (8,) and the controller's ``tau`` (2,)."""
+        """The command to send for this cycle.
+
+        Parameters
+        ----------
+        t : float
+            Time of the measurement, s.
+        y : numpy.ndarray, shape (8,)
+            The measured state, see :mod:`sipfbm.state`.
+        tau : array_like, shape (2,)
+            The controller's torque, N m (anything else trips).
+
+        Returns
+        -------
+        Verdict
+        """
         zero = np.zeros(S.N_INPUT)
         if self.tripped:
             return Verdict(zero, True, self.reason)
