@@ -14,7 +14,7 @@ def evaluate(kernel, shape: tuple[int, ...], *args) -> np.ndarray:
         A function of :mod:`sipfbm._generated` that writes into its last argument.
     shape : tuple of int
         Shape of that output.
-    *args
+    *args : numpy.ndarray
         The kernel's inputs (``rho``, maybe ``rhod``, and ``p``), in its order.
 
     Returns

@@ -20,7 +20,61 @@ def run_linear(z0, p, branch, dt, nsub, K, z_eq, tau_limit, delay, steps, noise,
     Each sample k: measure y_k, tau = clip(-K (y_k - z_eq)), optionally delayed
     by one sample, held while the plant advances ``nsub`` RK4 steps of
     ``dt / nsub`` under the force ``force[k]`` at the pendulum point ``arm``.
-    Fills Z (n+1, 8), TAU (n, 2), Y (n, 8). Returns (samples done, code).
+    The run has ``n = force.shape[0]`` samples. States are in the order of
+    :mod:`sipfbm.state` (rad, rad/s).
+
+    Parameters
+    ----------
+    z0 : numpy.ndarray, shape (8,)
+        Initial state.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch of the five-bar.
+    dt : float
+        Sampling period of the controller, s.
+    nsub : int
+        RK4 steps of the plant per sample, >= 1.
+    K : numpy.ndarray, shape (2, 8)
+        State-feedback gain, N m per unit of the state.
+    z_eq : numpy.ndarray, shape (8,)
+        Operating point of the feedback.
+    tau_limit : numpy.ndarray, shape (2,)
+        Torque saturation of each joint, N m (``inf`` for none).
+    delay : bool
+        Apply each torque one sample late (the first sample applies zero).
+    steps : numpy.ndarray, shape (4,)
+        Encoder quantization step of each angle, rad (0: exact); see
+        :func:`sipfbm._sensing.measure`.
+    noise : numpy.ndarray, shape (n, 4)
+        Angle noise of each sample, rad.
+    filtered : bool
+        Estimate the rates by a filtered difference (else measure them exactly).
+    alpha : float
+        Gain of that filter, :func:`sipfbm.sensors.filter_gain`.
+    force : numpy.ndarray, shape (n, 3)
+        Force on the pendulum in Sigma_0 during each sample, N.
+    arm : float
+        Where it acts: distance along the pendulum's axis from its base, m.
+    fall_limit : float
+        The run stops (``StopCode.FELL``) when ``|phi|`` or ``|theta|`` exceeds this, rad.
+    singularity_limit : float
+        The run stops (``StopCode.NEAR_SINGULAR``) when ``|sin(psi2 - psi1)|`` falls below this.
+    Z : numpy.ndarray, shape (n + 1, 8)
+        Output: the state at each sample time, ``Z[0] = z0``.
+    TAU : numpy.ndarray, shape (n, 2)
+        Output: the torque applied during each sample, N m.
+    Y : numpy.ndarray, shape (n, 8)
+        Output: the measurement at each sample.
+
+    Returns
+    -------
+    done : int
+        Samples done; rows ``Z[:done + 1]``, ``TAU[:done]``, ``Y[:done]`` (at
+        least) are filled.
+    code : int
+        A :class:`sipfbm.stops.StopCode` value: ``OK`` when all ``n`` samples
+        ran, else the event or the kernel status that stopped the run.
     """
     n = force.shape[0]
     z = z0.copy()

@@ -36,6 +36,13 @@ class SettingsError(SipfbmError, ValueError):
 
     ``settings`` names the arguments at fault (empty when the message alone says it), so that a
     caller with other names for them (the CLI's options) can say which.
+
+    Parameters
+    ----------
+    message : str
+        One line naming the setting and its value.
+    settings : tuple of str
+        The library's names of the settings at fault (kept as ``self.settings``).
     """
 
     def __init__(self, message: str, settings: tuple[str, ...] = ()) -> None:

@@ -52,7 +52,41 @@ class ScenarioError(SipfbmError, ValueError):
 
 @dataclass(frozen=True)
 class Scenario:
-    """A run described as data. See the module docstring for the TOML keys."""
+    """A run described as data. See the module docstring for the TOML keys.
+
+    Attributes
+    ----------
+    name : str
+        The scenario's name (a shipped name, or the path of its file).
+    z0 : numpy.ndarray, shape (8,)
+        Initial state, rad and rad/s, in the order of :mod:`sipfbm.state`
+        (the file gives it in deg and deg/s as ``z0_deg``).
+    t_final : float
+        Duration, s.
+    dt : float or None
+        Sampling period of the controller, s; None for continuous control.
+    method : {"fast", "reference"}
+        Plant integrator for sampled control.
+    substeps : int
+        RK4 steps of the plant per sample (``method = "fast"``).
+    gains : str
+        Which controller, one of :data:`sipfbm.control.design.GAINS`.
+    tau_limit : float or None
+        Torque saturation, N m; None for none.
+    delay : {0, 1}
+        Actuation delay, samples.
+    fall_limit : float
+        A run stops when ``|phi|`` or ``|theta|`` exceeds this, rad (the file
+        gives ``fall_limit_deg``).
+    params : Parameters
+        The rig's physical parameters.
+    sensors : Sensors
+        Sensor model (quantization, noise, velocity estimate).
+    knocks : tuple of Knock
+        Impulsive disturbances on the pendulum.
+    description : str
+        One line saying what the run shows.
+    """
 
     name: str
     z0: np.ndarray
@@ -95,7 +129,24 @@ def _unknown(data: dict, allowed: set, where: str) -> None:
 
 
 def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
-    """Build a :class:`Scenario` named ``name`` from ``data`` (parsed TOML), checking every key."""
+    """Build a :class:`Scenario` named ``name`` from ``data`` (parsed TOML), checking every key.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML document; its keys are those of the module docstring.
+    name : str
+        Name of the scenario, used in it and in every error message.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        An unknown, missing or invalid key; the message names it.
+    """
     where = name
     _unknown(data, _TOP_KEYS, where)
     if "z0_deg" not in data:
@@ -184,6 +235,16 @@ def shipped() -> dict[str, str]:
 def load(name_or_path: str | Path) -> Scenario:
     """A shipped scenario by name, or a user's TOML file by path (``name_or_path``).
 
+    Parameters
+    ----------
+    name_or_path : str or pathlib.Path
+        A shipped name (``sipfbm scenarios`` lists them) or the path of a
+        ``.toml`` file.
+
+    Returns
+    -------
+    Scenario
+
     Raises
     ------
     ScenarioError
@@ -223,8 +284,19 @@ def controller_for(scenario: Scenario, gains: str | None = None):
 def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None = None):
     """Simulate a scenario; returns the :class:`~sipfbm.trajectory.Trajectory`.
 
-    ``gains`` overrides the scenario's choice (see :func:`controller_for`),
-    ``t_final`` its duration in s.
+    Parameters
+    ----------
+    scenario : Scenario
+        The run to simulate.
+    gains : str, optional
+        Overrides the scenario's choice of controller (see :func:`controller_for`).
+    t_final : float, optional
+        Overrides the scenario's duration, s.
+
+    Returns
+    -------
+    Trajectory
+        The run, with ``meta`` naming the scenario, its gains and description.
 
     Raises
     ------

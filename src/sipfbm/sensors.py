@@ -104,11 +104,34 @@ class Sensors:
         return 2.0 * math.pi / np.asarray(self.counts_per_rev)
 
     def alpha(self, dt: float) -> float:
-        """Gain of the discrete first-order filter at period ``dt`` (s): :func:`filter_gain`."""
+        """Gain of the discrete first-order filter at period ``dt`` (s): :func:`filter_gain`.
+
+        Parameters
+        ----------
+        dt : float
+            Sampling period, s.
+
+        Returns
+        -------
+        float
+            In (0, 1).
+        """
         return filter_gain(self.cutoff_hz, dt)
 
     def noise(self, n_samples: int) -> np.ndarray:
-        """The angle noise of a run, shape (n_samples, 4), rad (zeros when noise_std is 0)."""
+        """The angle noise of a run, shape (n_samples, 4), rad (zeros when noise_std is 0).
+
+        Parameters
+        ----------
+        n_samples : int
+            Number of samples of the run.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_samples, 4)
+            Gaussian noise on ``q1, phi, theta, q2``, rad, drawn with ``seed``
+            (the same run gives the same noise).
+        """
         std = np.asarray(self.noise_std)
         if not np.any(std):
             return np.zeros((n_samples, 4))

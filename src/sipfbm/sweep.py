@@ -35,7 +35,28 @@ MAX_RUNS = 1_000_000
 
 @dataclass(frozen=True)
 class SweepResult:
-    """Per-run outcomes of a sweep (arrays of length ``runs``)."""
+    """Per-run outcomes of a sweep (arrays of length ``runs``).
+
+    Attributes
+    ----------
+    z0 : numpy.ndarray, shape (runs, 8)
+        Initial states, rad and rad/s (:mod:`sipfbm.state`).
+    code : numpy.ndarray of int, shape (runs,)
+        A :class:`~sipfbm.stops.StopCode` per run (0: completed).
+    t_end : numpy.ndarray, shape (runs,)
+        Time the run ended, s.
+    settling_time : numpy.ndarray, shape (runs,)
+        First time from which the tilt stays within 0.5 deg to the end of the run
+        (:func:`sipfbm.trajectory.settling_index`), s; NaN if it never settled.
+    peak_tilt : numpy.ndarray, shape (runs,)
+        Largest tilt ``max(|phi|, |theta|)`` of the run, rad.
+    peak_torque : numpy.ndarray, shape (runs,)
+        Largest ``|tau_i|`` commanded in the run, N m.
+    wall_time_s : float
+        Wall-clock time of the whole sweep, s.
+    workers : int
+        Threads that ran it.
+    """
 
     z0: np.ndarray  #: (runs, 8) initial states
     code: np.ndarray  #: (runs,) a :class:`~sipfbm.stops.StopCode` per run (0: completed)
@@ -71,7 +92,29 @@ class SweepResult:
 
 def random_tilts(runs: int, max_tilt: float, seed: int = 0, z_eq=None) -> np.ndarray:
     """``runs`` initial states at ``z_eq`` (default the paper's) with phi, theta uniform in
-    [-max_tilt, max_tilt] rad, drawn with ``seed``; shape (runs, 8)."""
+    [-max_tilt, max_tilt] rad, drawn with ``seed``; shape (runs, 8).
+
+    Parameters
+    ----------
+    runs : int
+        Number of states, in ``[1, MAX_RUNS]``.
+    max_tilt : float
+        Largest initial ``|phi|``, ``|theta|``, rad, in ``(0, pi/2]``.
+    seed : int
+        Seed of :func:`numpy.random.default_rng`, in ``[0, 2**63)``.
+    z_eq : array_like, shape (8,), optional
+        The state the tilts are added to; default
+        :data:`sipfbm.state.PAPER_EQUILIBRIUM`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (runs, 8)
+
+    Raises
+    ------
+    SettingsError
+        ``runs``, ``max_tilt`` or ``seed`` out of range, named in ``exc.settings``.
+    """
     if not (isinstance(runs, numbers.Integral) and not isinstance(runs, bool) and 1 <= runs <= MAX_RUNS):
         raise SettingsError(f"runs must be an integer in [1, {MAX_RUNS:.0e}], got {runs!r}", ("runs",))
     if not (is_real(max_tilt) and 0 < max_tilt <= math.pi / 2):

@@ -115,7 +115,27 @@ class ZeroController(LQRController):
 
 def check_torque(tau, t: float, controller) -> np.ndarray:
     """Validate a controller's output ``tau`` at time ``t``: shape (2,) and finite, else
-    :class:`StateError` naming the ``controller``."""
+    :class:`StateError` naming the ``controller``.
+
+    Parameters
+    ----------
+    tau : array_like
+        What the controller returned; expected shape (2,), N m.
+    t : float
+        Time of the call, s (for the message).
+    controller : object
+        The controller that returned it (its repr goes into the message).
+
+    Returns
+    -------
+    numpy.ndarray, shape (2,)
+        ``tau`` as floats.
+
+    Raises
+    ------
+    StateError
+        Wrong shape or non-finite entries.
+    """
     arr = np.asarray(tau, dtype=float)
     if arr.shape != (S.N_INPUT,):
         raise StateError(f"controller {controller!r} returned shape {arr.shape} at t = {t:g} s; expected (2,)")

@@ -140,6 +140,25 @@ def zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretization: ``Ad = e^{A dt}``, ``Bd = int_0^dt e^{A s} ds B``.
 
     Computed with the matrix exponential of the augmented matrix ``[[A, B], [0, 0]] dt``.
+
+    Parameters
+    ----------
+    A : array_like, shape (8, 8)
+        Continuous state matrix, 1/s.
+    B : array_like, shape (8, 2)
+        Continuous input matrix.
+    dt : float
+        Sampling period, s.
+
+    Returns
+    -------
+    Ad : numpy.ndarray, shape (8, 8)
+    Bd : numpy.ndarray, shape (8, 2)
+
+    Raises
+    ------
+    SettingsError
+        ``dt`` not a positive number, or so long that ``e^{A dt}`` overflows.
     """
     if not (is_real(dt) and dt > 0):
         raise SettingsError(f"sampling period dt must be a positive number of seconds, got {dt!r}", ("dt",))
@@ -167,6 +186,21 @@ def dlqr(A, B, dt: float = 1e-3, Q=None, G=None, *, z_eq=None) -> LQRDesign:
     Q and G as the continuous design (only their ratio matters for K, so
     K_d -> K as dt -> 0).
 
+    Parameters
+    ----------
+    A : array_like, shape (8, 8)
+        Continuous state matrix, 1/s.
+    B : array_like, shape (8, 2)
+        Continuous input matrix.
+    dt : float
+        Sampling period, s.
+    Q : array_like, shape (8, 8), optional
+        State weight; default :data:`PAPER_Q`.
+    G : array_like, shape (2, 2), optional
+        Input weight; default :data:`PAPER_G`.
+    z_eq : array_like, shape (8,), optional
+        Operating point recorded in the result (default the paper's).
+
     Returns
     -------
     LQRDesign
@@ -184,6 +218,11 @@ def dlqr(A, B, dt: float = 1e-3, Q=None, G=None, *, z_eq=None) -> LQRDesign:
 
 def gain_comparison(K) -> list[dict]:
     """Each nonzero printed gain of the paper beside ``K``, with the relative difference.
+
+    Parameters
+    ----------
+    K : array_like, shape (2, 8)
+        A gain matrix, N m per unit of the state (:mod:`sipfbm.state`).
 
     Returns
     -------

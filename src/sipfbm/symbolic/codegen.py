@@ -11,6 +11,7 @@ the committed file matches what the derivation produces now.
 
 from __future__ import annotations
 
+import ast
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +38,20 @@ class Kernel:
 
     ``build`` returns one matrix, or a tuple of matrices for several outputs
     (named by ``outputs``) that share common subexpressions.
+
+    Attributes
+    ----------
+    name : str
+        Name of the generated function.
+    doc : str
+        Its docstring (generated into ``_generated.py``: part of the code, not
+        of this module's documentation).
+    args : tuple of str
+        Its inputs before ``p``, among ``"rho"`` and ``"rhod"``.
+    build : callable
+        Returns the SymPy matrix (or tuple of matrices) to generate.
+    outputs : tuple of str
+        Names of the output arrays, one per matrix of ``build``.
     """
 
     name: str
@@ -87,13 +102,55 @@ KERNELS: tuple[Kernel, ...] = (
 )
 
 
-def source_hash() -> str:
-    """SHA-256 of the generated module's inputs: the derivation's source files and
-    the orders of the parameters and coordinates it is written in."""
+def code_of(source: str) -> str:
+    """The code of a Python source text without its docstrings and comments, as a canonical dump.
+
+    The source is parsed; the docstring of the module and of every class and
+    function is removed (a body left empty gets ``pass``) and the tree is
+    dumped with :func:`ast.dump` (no line numbers). Comments, blank lines,
+    formatting and docstrings thus leave it unchanged; any change to the code,
+    a constant or a string that is not a docstring (the ``doc`` of a
+    :class:`Kernel`, which is generated into ``_generated.py``) changes it.
+
+    Parameters
+    ----------
+    source : str
+        Python source text.
+
+    Returns
+    -------
+    str
+    """
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+                    and isinstance(body[0].value.value, str):
+                node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree, annotate_fields=True, include_attributes=False)
+
+
+def source_hash(sources: tuple[Path, ...] = _SOURCES) -> str:
+    """SHA-256 of the generated module's inputs: the code of the derivation's source files
+    (:func:`code_of`: docstrings and comments do not count) and the orders of the
+    parameters and coordinates it is written in.
+
+    Parameters
+    ----------
+    sources : tuple of pathlib.Path
+        The derivation's files (default this module, :mod:`.model` and
+        :mod:`.constrained`); each counts by its name and its code.
+
+    Returns
+    -------
+    str
+        Hexadecimal digest, as in the ``source-sha256`` line of the header.
+    """
     h = hashlib.sha256()
-    for path in _SOURCES:
+    for path in sources:
         h.update(path.name.encode())
-        h.update(path.read_bytes())
+        h.update(code_of(path.read_text(encoding="utf-8")).encode())
     h.update(repr((PARAM_NAMES, RHO_NAMES, RHO_OF_Q)).encode())
     return h.hexdigest()
 
@@ -170,13 +227,29 @@ import math
 
 
 def write(path: Path = GENERATED_PATH) -> Path:
-    """Regenerate ``_generated.py``."""
+    """Regenerate ``_generated.py``.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Where to write it (default the package's ``_generated.py``).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     path.write_text(generate(), encoding="utf-8")
     return path
 
 
 def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
     """Whether the committed generated module is up to date.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The generated module to check (default the package's ``_generated.py``).
 
     Returns
     -------

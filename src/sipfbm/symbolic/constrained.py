@@ -47,6 +47,13 @@ def christoffel_symbols(M: sp.Matrix, rho: Sequence[sp.Symbol]) -> list[list[lis
 
     ``c[i][j][k] = 1/2 (dM_kj/drho_i + dM_ki/drho_j - dM_ij/drho_k)``.
 
+    Parameters
+    ----------
+    M : sympy.Matrix, shape (m, m)
+        Inertia matrix M(rho).
+    rho : sequence of sympy.Symbol, length m
+        The generalized coordinates.
+
     Returns
     -------
     nested list, shape (m, m, m)
@@ -69,6 +76,13 @@ def coriolis_matrix(M: sp.Matrix, rho: Sequence[sp.Symbol], rhod: Sequence[sp.Sy
     ``C_kj = sum_i c_ijk rhod_i``. With this choice ``Mdot - 2 C`` is
     skew-symmetric.
 
+    Parameters
+    ----------
+    M : sympy.Matrix, shape (m, m)
+        Inertia matrix M(rho).
+    rho, rhod : sequence of sympy.Symbol, length m
+        The generalized coordinates and their rates.
+
     Returns
     -------
     sympy.Matrix, shape (m, m)
@@ -82,6 +96,13 @@ def coriolis_matrix(M: sp.Matrix, rho: Sequence[sp.Symbol], rhod: Sequence[sp.Sy
 def gravity_vector(potential_energy: sp.Expr, rho: Sequence[sp.Symbol]) -> sp.Matrix:
     """Gravity vector from the potential energy, eq. (9): ``g = dU/drho``.
 
+    Parameters
+    ----------
+    potential_energy : sympy.Expr
+        U(rho).
+    rho : sequence of sympy.Symbol, length m
+        The generalized coordinates.
+
     Returns
     -------
     sympy.Matrix, shape (m, 1)
@@ -90,12 +111,37 @@ def gravity_vector(potential_energy: sp.Expr, rho: Sequence[sp.Symbol]) -> sp.Ma
 
 
 def constraint_jacobian(gamma: sp.Matrix, rho: Sequence[sp.Symbol]) -> sp.Matrix:
-    """Constraint Jacobian ``D = d gamma / d rho``, shape (p, m) (Sec. 2.2)."""
+    """Constraint Jacobian ``D = d gamma / d rho``, shape (p, m) (Sec. 2.2).
+
+    Parameters
+    ----------
+    gamma : sympy.Matrix, shape (p, 1)
+        The holonomic constraints gamma(rho) = 0.
+    rho : sequence of sympy.Symbol, length m
+        The generalized coordinates.
+
+    Returns
+    -------
+    sympy.Matrix, shape (p, m)
+    """
     return sp.Matrix(gamma).jacobian(list(rho))
 
 
 def time_derivative(expr, rho: Sequence[sp.Symbol], rhod: Sequence[sp.Symbol]):
-    """Total time derivative ``sum_i d expr / d rho_i rhod_i`` of an expression (or matrix) of ``rho``."""
+    """Total time derivative ``sum_i d expr / d rho_i rhod_i`` of an expression (or matrix) of ``rho``.
+
+    Parameters
+    ----------
+    expr : sympy.Expr or sympy.Matrix
+        A function of ``rho`` (not of time explicitly).
+    rho, rhod : sequence of sympy.Symbol, length m
+        The generalized coordinates and their rates.
+
+    Returns
+    -------
+    sympy.Expr or sympy.Matrix
+        Of the kind and shape of ``expr``.
+    """
     rho, rhod = list(rho), list(rhod)
     total = sp.diff(expr, rho[0]) * rhod[0]
     for r, rd in zip(rho[1:], rhod[1:]):
@@ -147,7 +193,17 @@ def projection_matrix_appendix(D, dalpha):
 def projection_matrix_psi(D, dalpha):
     """Projection matrix by the Psi form: ``R = Psi^-1 [0; I]``, ``Psi = [D; d alpha/d rho]``.
 
-    Parameters and returns as in :func:`projection_matrix_appendix`.
+    Parameters
+    ----------
+    D : sympy.Matrix or numpy.ndarray, shape (p, m)
+        Constraint Jacobian d gamma / d rho.
+    dalpha : sympy.Matrix or numpy.ndarray, shape (n, m)
+        Jacobian of the extraction q = alpha(rho); ``Psi`` must be square (``p + n = m``).
+
+    Returns
+    -------
+    R : same kind as the inputs, shape (m, n)
+        As :func:`projection_matrix_appendix`.
     """
     p, m = D.shape
     n = dalpha.shape[0]
@@ -168,6 +224,15 @@ def projection_matrix_partitioned(D: sp.Matrix, q_index: Sequence[int], beta_ind
     ``Psi^-1 [0; I]`` written out for a selection ``alpha`` and needs only the
     inverse of the (p, p) block ``D_beta``.
 
+    Parameters
+    ----------
+    D : sympy.Matrix, shape (p, m)
+        Constraint Jacobian d gamma / d rho.
+    q_index : sequence of int, length n
+        Positions of the independent coordinates q in rho.
+    beta_index : sequence of int, length p
+        Positions of the dependent coordinates beta in rho.
+
     Returns
     -------
     sympy.Matrix, shape (m, n)
@@ -187,7 +252,20 @@ def projection_matrix_partitioned(D: sp.Matrix, q_index: Sequence[int], beta_ind
 
 
 def selection_jacobian(q_index: Sequence[int], m: int) -> sp.Matrix:
-    """``d alpha / d rho`` for ``alpha(rho) = rho[q_index]``, shape (n, m)."""
+    """``d alpha / d rho`` for ``alpha(rho) = rho[q_index]``, shape (n, m).
+
+    Parameters
+    ----------
+    q_index : sequence of int, length n
+        Positions of the independent coordinates q in rho.
+    m : int
+        Number of coordinates in rho.
+
+    Returns
+    -------
+    sympy.Matrix, shape (n, m)
+        Ones at ``(row, q_index[row])``, zeros elsewhere.
+    """
     A = sp.zeros(len(q_index), m)
     for row, col in enumerate(q_index):
         A[row, col] = 1
@@ -199,6 +277,15 @@ def reduced_model(M: sp.Matrix, C: sp.Matrix, g: sp.Matrix, R: sp.Matrix, Rdot: 
 
     ``Mbar = R^T M R``, ``Cbar = R^T C R + R^T M Rdot``, ``gbar = R^T g``; the
     reduced input is ``taubar = R^T tau_rho``.
+
+    Parameters
+    ----------
+    M, C : sympy.Matrix, shape (m, m)
+        Inertia and Coriolis matrices in rho.
+    g : sympy.Matrix, shape (m, 1)
+        Gravity vector in rho.
+    R, Rdot : sympy.Matrix, shape (m, n)
+        Projection matrix (``rhod = R qd``) and its time derivative.
 
     Returns
     -------

@@ -34,18 +34,62 @@ L, g = P["L"], P["g"]
 
 
 def Rx(a):
+    """Rotation matrix about the x axis by the angle ``a``.
+
+    Parameters
+    ----------
+    a : sympy.Expr
+        Angle, rad.
+
+    Returns
+    -------
+    sympy.Matrix, shape (3, 3)
+    """
     return sp.Matrix([[1, 0, 0], [0, sp.cos(a), -sp.sin(a)], [0, sp.sin(a), sp.cos(a)]])
 
 
 def Ry(a):
+    """Rotation matrix about the y axis by the angle ``a``.
+
+    Parameters
+    ----------
+    a : sympy.Expr
+        Angle, rad.
+
+    Returns
+    -------
+    sympy.Matrix, shape (3, 3)
+    """
     return sp.Matrix([[sp.cos(a), 0, sp.sin(a)], [0, 1, 0], [-sp.sin(a), 0, sp.cos(a)]])
 
 
 def Rz(a):
+    """Rotation matrix about the z axis by the angle ``a``.
+
+    Parameters
+    ----------
+    a : sympy.Expr
+        Angle, rad.
+
+    Returns
+    -------
+    sympy.Matrix, shape (3, 3)
+    """
     return sp.Matrix([[sp.cos(a), -sp.sin(a), 0], [sp.sin(a), sp.cos(a), 0], [0, 0, 1]])
 
 
 def planar(x, y):
+    """A point of the mechanism's (horizontal) plane as a 3-vector ``[x, y, 0]``.
+
+    Parameters
+    ----------
+    x, y : sympy.Expr
+        Coordinates in Sigma_0, m.
+
+    Returns
+    -------
+    sympy.Matrix, shape (3, 1)
+    """
     return sp.Matrix([x, y, 0])
 
 
@@ -55,7 +99,25 @@ psi2 = q2 + beta2
 
 @dataclass(frozen=True)
 class Kinematics:
-    """Positions and rotations of every body, in the base frame Sigma_0."""
+    """Positions and rotations of every body, in the base frame Sigma_0.
+
+    Attributes
+    ----------
+    p1, p2, p3, p4 : sympy.Matrix, shape (3, 1)
+        Centres of mass of links 1 to 4, m.
+    pb : sympy.Matrix, shape (3, 1)
+        Pendulum base = tip of link 2, m.
+    pb_right : sympy.Matrix, shape (3, 1)
+        Tip of link 3 (equal to ``pb`` on the constraint manifold), m.
+    Rp : sympy.Matrix, shape (3, 3)
+        Rotation of the pendulum frame, ``Rz(psi1) Rx(phi) Ry(theta)``.
+    pp : sympy.Matrix, shape (3, 1)
+        Centre of mass of the pendulum, m.
+    omega_p_body : sympy.Matrix, shape (3, 1)
+        Pendulum angular velocity in its own frame, rad/s.
+    omega_p : sympy.Matrix, shape (3, 1)
+        Pendulum angular velocity in Sigma_0, rad/s.
+    """
 
     p1: sp.Matrix  # centre of mass of link 1
     p2: sp.Matrix  # centre of mass of link 2
