@@ -28,17 +28,25 @@ STATUS_SINGULAR = int(StopCode.SINGULAR)
 STATUS_NOT_PD = int(StopCode.NOT_PD)
 
 _jit = numba.njit(cache=True, nogil=True)
+# Functions that allocate nothing are compiled without Numba's reference counting (NRT): called
+# from compiled code, each would otherwise incref and decref every array it is passed. The pieces
+# of dynamics_core are also inlined into it in Numba's IR (``_piece``). Measured on 10,000 states
+# (benchmarks/bench_model.py's batch): split into plain compiled calls, dynamics_core took twice
+# the time per evaluation; without NRT, 14 % more; inlined and without NRT, the time of the
+# single 95-line function it replaced (0.38 us per evaluation), with bit-identical results.
+_leaf = numba.njit(cache=True, nogil=True, _nrt=False)
+_piece = numba.njit(cache=True, nogil=True, _nrt=False, inline="always")
 
-forward_terms = _jit(gen.forward_terms)
-pendulum_axis_jacobians = _jit(gen.pendulum_axis_jacobians)
-projection = _jit(gen.projection)
-energy_terms = _jit(gen.energy)
-constraint = _jit(gen.constraint)
+forward_terms = _leaf(gen.forward_terms)
+pendulum_axis_jacobians = _leaf(gen.pendulum_axis_jacobians)
+projection = _leaf(gen.projection)
+energy_terms = _leaf(gen.energy)
+constraint = _leaf(gen.constraint)
 # The closure rule is sipfbm.kinematics's: the same function for w, the same bounds.
-_elbow_distance_sq = _jit(elbow_distance_sq)
+_elbow_distance_sq = _leaf(elbow_distance_sq)
 
 
-@_jit
+@_leaf
 def passive_angles(q1, q2, L, branch, out):
     """beta1, beta2 into out[0:2] on ``branch`` (+1/-1: sign of sin(psi2 - psi1)); returns a status.
 
@@ -95,7 +103,7 @@ def passive_angles(q1, q2, L, branch, out):
     return STATUS_OK
 
 
-@_jit
+@_leaf
 def _cholesky_solve_into(A, b, x, Lm, y):
     """Solve A x = b for a small SPD A (Cholesky, scratch Lm and y); returns False if A is not PD."""
     n = A.shape[0]
@@ -124,12 +132,42 @@ def _cholesky_solve_into(A, b, x, Lm, y):
     return True
 
 
+@_piece
+def _finite_sum(x, n):
+    """``0.0`` when ``x[:n]`` is all finite, NaN otherwise (``0 * inf`` and ``0 * NaN`` are NaN)."""
+    t = 0.0
+    for i in range(n):
+        t += 0.0 * x[i]
+    return t
+
+
 @_jit
 def full_coordinates_one(z, p, branch, rho, rhod, R):
-    """rho, rhod (and R) from the state z; returns a status."""
-    for i in range(8):
-        if not math.isfinite(z[i]):
-            return STATUS_NONFINITE
+    """rho, rhod (and R) from the state z; returns a status.
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (8,)
+        State, see :mod:`sipfbm.state`.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch, as in :func:`sipfbm.kinematics.direct`.
+    rho : numpy.ndarray, shape (6,)
+        Receives ``[q1, beta1, phi, theta, q2, beta2]``, rad.
+    rhod : numpy.ndarray, shape (6,)
+        Receives their rates ``R qd``, rad/s.
+    R : numpy.ndarray, shape (6, 4)
+        Receives the projection matrix ``R(rho)``.
+
+    Returns
+    -------
+    int
+        STATUS_OK; STATUS_NONFINITE for a non-finite ``z`` or rates ``R qd``
+        that overflow; else the status of :func:`passive_angles`.
+    """
+    if not math.isfinite(_finite_sum(z, 8)):
+        return STATUS_NONFINITE
     status = passive_angles(z[0], z[3], p[0], branch, rho[1:6:4])  # beta1, beta2 into rho[1], rho[5]
     if status != STATUS_OK:
         return status
@@ -143,6 +181,8 @@ def full_coordinates_one(z, p, branch, rho, rhod, R):
         for j in range(4):
             s += R[i, j] * z[4 + j]
         rhod[i] = s
+    if not math.isfinite(_finite_sum(rhod, 6)):
+        return STATUS_NONFINITE
     return STATUS_OK
 
 
@@ -153,7 +193,16 @@ _RK_W = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)
 
 @_jit
 def new_work():
-    """Scratch arrays of :func:`dynamics_core`, as a tuple; allocate once, reuse across calls."""
+    """Scratch arrays of :func:`dynamics_core`, as a tuple; allocate once, reuse across calls.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(M, R, Jb, Jz, Mbar, Lc, beta, rho, rhod, c, g, a, rhs, y, qdd, zc, zs, k, acc)``
+        of shapes (6, 6), (6, 4), (3, 6), (3, 6), (4, 4), (4, 4), (2,), five
+        (6,), three (4,) and four (8,): the order of :func:`dynamics_core`'s
+        scratch arguments.
+    """
     return (np.empty((6, 6)), np.empty((6, 4)), np.empty((3, 6)), np.empty((3, 6)), np.empty((4, 4)),
             np.empty((4, 4)), np.empty(2), np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6),
             np.empty(4), np.empty(4), np.empty(4), np.empty(8), np.empty(8), np.empty(8), np.empty(8))
@@ -165,31 +214,157 @@ def dynamics_rows(z, tau, force, arm, p, branch, h, nsub, out, status, work):
 
     Parameters
     ----------
-    z : (N, 8) states; tau : (N, 2) joint torques, N m; force : (N, 3) a force
-    in Sigma_0, N, applied at the point ``arm`` m along the pendulum's axis;
-    p : (18,) parameters; branch : +1/-1.
-    h, nsub : with ``nsub == 0``, ``out[n] = f(z[n], tau[n], force[n])``; with
-    ``nsub >= 1``, ``out[n]`` is z[n] advanced by ``nsub`` classic RK4 steps of
-    ``h`` s with tau and force held.
-    out : (N, 8); status : (N,) int, see ``STATUS_*``; work : :func:`new_work`.
+    z : numpy.ndarray, shape (N, 8)
+        States, see :mod:`sipfbm.state`.
+    tau : numpy.ndarray, shape (N, 2)
+        Joint torques, N m.
+    force : numpy.ndarray, shape (N, 3)
+        A force in Sigma_0, N, applied at the point ``arm`` along the pendulum's axis.
+    arm : float
+        Distance of that point from the pendulum's base, m.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch, as in :func:`sipfbm.kinematics.direct`.
+    h : float
+        RK4 step, s (unused when ``nsub == 0``).
+    nsub : int
+        With ``nsub == 0``, ``out[n] = f(z[n], tau[n], force[n])``; with
+        ``nsub >= 1``, ``out[n]`` is ``z[n]`` advanced by ``nsub`` classic RK4
+        steps of ``h`` s with tau and force held.
+    out : numpy.ndarray, shape (N, 8)
+        Receives the results, in the rows whose status is STATUS_OK (the
+        others are left as they were).
+    status : numpy.ndarray of int64, shape (N,)
+        Receives a status per row, see ``STATUS_*``: STATUS_NONFINITE for a
+        non-finite input and also for a result (or an RK4 stage) that
+        overflows to inf or NaN from finite inputs, so that no OK row holds a
+        non-finite number.
+    work : tuple
+        Scratch arrays from :func:`new_work`.
     """
     M, R, Jb, Jz, Mbar, Lc, beta, rho, rhod, c, g, a, rhs, y, qdd, zc, zs, k, acc = work
     dynamics_core(z, tau, force, arm, p, branch, h, nsub, out, status,
                   M, R, Jb, Jz, Mbar, Lc, beta, rho, rhod, c, g, a, rhs, y, qdd, zc, zs, k, acc)
 
 
-@_jit
+@_piece
+def _coordinates(zs, p, branch, beta, rho, rhod, R):
+    """rho, rhod and R at the finite state zs, as :func:`full_coordinates_one` without its checks.
+
+    Written out instead of calling it: the strided ``rho[1:6:4]`` view and the
+    checks of the state cost about 12 % of the whole evaluation (measured).
+    """
+    st = passive_angles(zs[0], zs[3], p[0], branch, beta)
+    if st != STATUS_OK:
+        return st
+    rho[0] = zs[0]
+    rho[1] = beta[0]
+    rho[2] = zs[1]
+    rho[3] = zs[2]
+    rho[4] = zs[3]
+    rho[5] = beta[1]
+    projection(rho, p, R)
+    for i in range(6):
+        s = 0.0
+        for j in range(4):
+            s += R[i, j] * zs[4 + j]
+        rhod[i] = s
+    return STATUS_OK
+
+
+@_piece
+def _generalized_force(rho, rhod, p, t0, t1, fx, fy, fz, pushed, arm, M, c, g, a, Jb, Jz):
+    """M, and into g the generalized force in rho: ``tau_rho + J^T F - C rhod - g - M a``.
+
+    ``forward_terms`` gives M, c = C rhod, g and the convective acceleration
+    a = Rdot qd in one generated pass; ``J = Jb + arm Jz`` is the Jacobian of
+    the point where the force ``(fx, fy, fz)`` acts (only when ``pushed``).
+    """
+    forward_terms(rho, rhod, p, M, c, g, a)
+    for i in range(6):
+        s = -g[i] - c[i]
+        for j in range(6):
+            s -= M[i, j] * a[j]
+        g[i] = s
+    g[0] += t0
+    g[4] += t1
+    if pushed:
+        pendulum_axis_jacobians(rho, p, Jb, Jz)
+        for i in range(6):
+            g[i] += ((Jb[0, i] + arm * Jz[0, i]) * fx + (Jb[1, i] + arm * Jz[1, i]) * fy
+                     + (Jb[2, i] + arm * Jz[2, i]) * fz)
+
+
+@_piece
+def _reduced_accelerations(M, R, g, Mbar, rhs, qdd, Lc, y, mr0, mr3):
+    """qdd from ``Mbar qdd = rhs``, ``Mbar = R^T M R``, ``rhs = R^T g``; False if Mbar is not PD.
+
+    Uses R's structure: its columns are ``e_q1 + J11 e_b1 + J21 e_b2``,
+    ``e_phi``, ``e_theta``, ``J12 e_b1 + e_q2 + J22 e_b2``. ``mr0`` and ``mr3``
+    (6,) receive columns 0 and 3 of ``M R`` (columns 1, 2 are ``M[:, 2]``, ``M[:, 3]``).
+    Numba's ``@`` on these small matrices would call BLAS, which costs more
+    than the arithmetic; the products are written out.
+    """
+    j11 = R[1, 0]
+    j21 = R[5, 0]
+    j12 = R[1, 3]
+    j22 = R[5, 3]
+    for i in range(6):
+        mr0[i] = M[i, 0] + j11 * M[i, 1] + j21 * M[i, 5]
+        mr3[i] = j12 * M[i, 1] + M[i, 4] + j22 * M[i, 5]
+    Mbar[0, 0] = mr0[0] + j11 * mr0[1] + j21 * mr0[5]
+    Mbar[0, 1] = M[2, 0] + j11 * M[2, 1] + j21 * M[2, 5]
+    Mbar[0, 2] = M[3, 0] + j11 * M[3, 1] + j21 * M[3, 5]
+    Mbar[0, 3] = mr3[0] + j11 * mr3[1] + j21 * mr3[5]
+    Mbar[1, 1] = M[2, 2]
+    Mbar[1, 2] = M[2, 3]
+    Mbar[1, 3] = mr3[2]
+    Mbar[2, 2] = M[3, 3]
+    Mbar[2, 3] = mr3[3]
+    Mbar[3, 3] = j12 * mr3[1] + mr3[4] + j22 * mr3[5]
+    for kk in range(4):
+        for mm in range(kk):
+            Mbar[kk, mm] = Mbar[mm, kk]
+    rhs[0] = g[0] + j11 * g[1] + j21 * g[5]
+    rhs[1] = g[2]
+    rhs[2] = g[3]
+    rhs[3] = j12 * g[1] + g[4] + j22 * g[5]
+    return _cholesky_solve_into(Mbar, rhs, qdd, Lc, y)
+
+
+@_piece
+def _row_inputs(z, tau, force, n, zc):
+    """Copy the state z[n] into zc; STATUS_NONFINITE if it or the row's tau or force is not finite."""
+    t = 0.0
+    for i in range(8):
+        zc[i] = z[n, i]
+        t += 0.0 * zc[i]
+    t += 0.0 * tau[n, 0] + 0.0 * tau[n, 1] + 0.0 * force[n, 0] + 0.0 * force[n, 1] + 0.0 * force[n, 2]
+    return STATUS_OK if math.isfinite(t) else STATUS_NONFINITE
+
+
+@_leaf
 def dynamics_core(z, tau, force, arm, p, branch, h, nsub, out, status,
                   M, R, Jb, Jz, Mbar, Lc, beta, rho, rhod, c, g, a, rhs, y, qdd, zc, zs, k, acc):
     """The body of :func:`dynamics_rows`, its scratch arrays passed one by one.
 
+    Parameters
+    ----------
+    z, tau, force, arm, p, branch, h, nsub, out, status :
+        As :func:`dynamics_rows`.
+    M, R, Jb, Jz, Mbar, Lc, beta, rho, rhod, c, g, a, rhs, y, qdd, zc, zs, k, acc : numpy.ndarray
+        The scratch arrays of :func:`new_work`, in its order.
+
     Notes
     -----
-    The whole of the dynamics is in this one loop, on scratch arrays allocated
-    by the caller and passed as plain arguments (borrowed: no reference
-    counting), so that a loop calling it once per sample pays little per call.
-    Numba's ``@`` on these small matrices would call BLAS, which costs more
-    than the arithmetic; the products are written out.
+    Per row: the inputs are checked (:func:`_row_inputs`); each stage of each
+    of the ``nsub`` RK4 steps (or the one evaluation) is :func:`_coordinates`
+    (rho, rhod), :func:`_generalized_force` and :func:`_reduced_accelerations`
+    (``Mbar qdd = R^T Q``), inlined. A non-finite stage, derivative or step is
+    STATUS_NONFINITE. The scratch arrays are allocated by the caller and passed
+    as plain arguments (no reference counting: compiled without NRT), so that
+    a loop calling this once per sample pays little per call.
     """
     stages = 4 if nsub > 0 else 1
     reps = nsub if nsub > 0 else 1
@@ -199,15 +374,8 @@ def dynamics_core(z, tau, force, arm, p, branch, h, nsub, out, status,
         fx = force[n, 0]
         fy = force[n, 1]
         fz = force[n, 2]
-        st = STATUS_OK
-        if not (math.isfinite(t0) and math.isfinite(t1) and math.isfinite(fx)
-                and math.isfinite(fy) and math.isfinite(fz)):
-            st = STATUS_NONFINITE
         pushed = fx != 0.0 or fy != 0.0 or fz != 0.0
-        for i in range(8):
-            zc[i] = z[n, i]
-            if not math.isfinite(zc[i]):
-                st = STATUS_NONFINITE
+        st = _row_inputs(z, tau, force, n, zc)
         for rep in range(reps):
             if st != STATUS_OK:
                 break
@@ -217,77 +385,29 @@ def dynamics_core(z, tau, force, arm, p, branch, h, nsub, out, status,
                 cs = _RK_C[stage] * h
                 for i in range(8):
                     zs[i] = zc[i] + cs * k[i] if stage > 0 else zc[i]
-                # rho and rhod as in full_coordinates_one, written out: calling it here
-                # costs about 12 % of the whole evaluation (measured).
-                st = passive_angles(zs[0], zs[3], p[0], branch, beta)
+                if stage > 0 and not math.isfinite(_finite_sum(zs, 8)):
+                    st = STATUS_NONFINITE
+                    break
+                st = _coordinates(zs, p, branch, beta, rho, rhod, R)
                 if st != STATUS_OK:
                     break
-                rho[0] = zs[0]
-                rho[1] = beta[0]
-                rho[2] = zs[1]
-                rho[3] = zs[2]
-                rho[4] = zs[3]
-                rho[5] = beta[1]
-                projection(rho, p, R)
-                for i in range(6):
-                    s = 0.0
-                    for j in range(4):
-                        s += R[i, j] * zs[4 + j]
-                    rhod[i] = s
-                # M, c = C rhod, g and the convective acceleration a = Rdot qd, in one generated pass.
-                forward_terms(rho, rhod, p, M, c, g, a)
-                # g <- tau_rho + J^T F - C rhod - g - M a, the generalized force in rho.
-                for i in range(6):
-                    s = -g[i] - c[i]
-                    for j in range(6):
-                        s -= M[i, j] * a[j]
-                    g[i] = s
-                g[0] += t0
-                g[4] += t1
-                if pushed:
-                    pendulum_axis_jacobians(rho, p, Jb, Jz)
-                    for i in range(6):
-                        g[i] += ((Jb[0, i] + arm * Jz[0, i]) * fx + (Jb[1, i] + arm * Jz[1, i]) * fy
-                                 + (Jb[2, i] + arm * Jz[2, i]) * fz)
-                # Mbar = R^T M R and rhs = R^T (generalized force), with R's structure:
-                # its columns are e_q1 + J11 e_b1 + J21 e_b2, e_phi, e_theta, J12 e_b1 + e_q2 + J22 e_b2.
-                j11 = R[1, 0]
-                j21 = R[5, 0]
-                j12 = R[1, 3]
-                j22 = R[5, 3]
-                for i in range(6):  # MR: columns 0 and 3 of M R (columns 1, 2 are M[:, 2], M[:, 3])
-                    a[i] = M[i, 0] + j11 * M[i, 1] + j21 * M[i, 5]
-                    c[i] = j12 * M[i, 1] + M[i, 4] + j22 * M[i, 5]
-                Mbar[0, 0] = a[0] + j11 * a[1] + j21 * a[5]
-                Mbar[0, 1] = M[2, 0] + j11 * M[2, 1] + j21 * M[2, 5]
-                Mbar[0, 2] = M[3, 0] + j11 * M[3, 1] + j21 * M[3, 5]
-                Mbar[0, 3] = c[0] + j11 * c[1] + j21 * c[5]
-                Mbar[1, 1] = M[2, 2]
-                Mbar[1, 2] = M[2, 3]
-                Mbar[1, 3] = c[2]
-                Mbar[2, 2] = M[3, 3]
-                Mbar[2, 3] = c[3]
-                Mbar[3, 3] = j12 * c[1] + c[4] + j22 * c[5]
-                for kk in range(4):
-                    for mm in range(kk):
-                        Mbar[kk, mm] = Mbar[mm, kk]
-                rhs[0] = g[0] + j11 * g[1] + j21 * g[5]
-                rhs[1] = g[2]
-                rhs[2] = g[3]
-                rhs[3] = j12 * g[1] + g[4] + j22 * g[5]
-                if not _cholesky_solve_into(Mbar, rhs, qdd, Lc, y):
+                _generalized_force(rho, rhod, p, t0, t1, fx, fy, fz, pushed, arm, M, c, g, a, Jb, Jz)
+                if not _reduced_accelerations(M, R, g, Mbar, rhs, qdd, Lc, y, a, c):
                     st = STATUS_NOT_PD
                     break
                 for i in range(4):
                     k[i] = zs[4 + i]
                     k[4 + i] = qdd[i]
+                if not math.isfinite(_finite_sum(qdd, 4)):
+                    st = STATUS_NONFINITE
+                    break
                 for i in range(8):
                     acc[i] += _RK_W[stage] * k[i]
-            if st != STATUS_OK:
-                break
-            if nsub > 0:
+            if st == STATUS_OK and nsub > 0:
                 for i in range(8):
                     zc[i] += h * acc[i]
+                if not math.isfinite(_finite_sum(zc, 8)):
+                    st = STATUS_NONFINITE
         status[n] = st
         if st == STATUS_OK:
             for i in range(8):
@@ -296,15 +416,52 @@ def dynamics_core(z, tau, force, arm, p, branch, h, nsub, out, status,
 
 @_jit
 def forward_dynamics_batch(z, tau, p, branch, out, status):
-    """zdot = [qd, Mbar^-1 (taubar - Cbar qd - gbar)] for (N, 8) states and (N, 2) torques."""
+    """zdot = [qd, Mbar^-1 (taubar - Cbar qd - gbar)] for (N, 8) states and (N, 2) torques.
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (N, 8)
+        States, see :mod:`sipfbm.state`.
+    tau : numpy.ndarray, shape (N, 2)
+        Joint torques, N m.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch.
+    out : numpy.ndarray, shape (N, 8)
+        Receives ``[qd, qdd]``, rad/s and rad/s^2, in the rows whose status is STATUS_OK.
+    status : numpy.ndarray of int64, shape (N,)
+        Receives a status per row, as :func:`dynamics_rows`.
+    """
     dynamics_rows(z, tau, np.zeros((z.shape[0], 3)), 0.0, p, branch, 0.0, 0, out, status, new_work())
 
 
 @_jit
 def observables_batch(z, p, branch, rr, energy, closure, base, status):
-    """For (N, 8) states, in one pass: [rho, rhod] (N, 12), total energy K + U (N,) J,
-    loop-closure residual max|gamma(rho)| (N,) m, and base position (xb, yb) (N, 2) m.
-    Rows whose status is not STATUS_OK are NaN."""
+    """Full coordinates, energy, loop-closure residual and base position of (N, 8) states, in one pass.
+
+    Rows whose status is not STATUS_OK are NaN in every output.
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (N, 8)
+        States, see :mod:`sipfbm.state`.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch.
+    rr : numpy.ndarray, shape (N, 12)
+        Receives ``[rho, rhod]``, rad and rad/s.
+    energy : numpy.ndarray, shape (N,)
+        Receives the total energy K + U, J.
+    closure : numpy.ndarray, shape (N,)
+        Receives the loop-closure residual ``max|gamma(rho)|``, m.
+    base : numpy.ndarray, shape (N, 2)
+        Receives the base position (xb, yb), m.
+    status : numpy.ndarray of int64, shape (N,)
+        Receives a status per row: that of :func:`full_coordinates_one`, or
+        STATUS_NONFINITE when the energy overflows (huge rates).
+    """
     rho = np.empty(6)
     rhod = np.empty(6)
     R = np.empty((6, 4))
@@ -313,6 +470,10 @@ def observables_batch(z, p, branch, rr, energy, closure, base, status):
     L = p[0]
     for n in range(z.shape[0]):
         st = full_coordinates_one(z[n], p, branch, rho, rhod, R)
+        if st == STATUS_OK:
+            energy_terms(rho, rhod, p, e)
+            if not math.isfinite(e[0] + e[1]):
+                st = STATUS_NONFINITE
         status[n] = st
         if st != STATUS_OK:
             rr[n, :] = np.nan
@@ -322,7 +483,6 @@ def observables_batch(z, p, branch, rr, energy, closure, base, status):
             continue
         rr[n, :6] = rho
         rr[n, 6:] = rhod
-        energy_terms(rho, rhod, p, e)
         energy[n] = e[0] + e[1]
         constraint(rho, p, gam)
         closure[n] = max(abs(gam[0]), abs(gam[1]))

@@ -103,13 +103,23 @@ def _one_line(a) -> str:
     return np.array2string(np.asarray(a, dtype=float), precision=6, separator=", ", max_line_width=10**6)
 
 
+def _nonfinite_result(z: np.ndarray, tau: np.ndarray | None, where: str, what: str | None = None) -> str:
+    """The message of a finite input whose result overflowed (inf or NaN in the floating point)."""
+    if what is None:
+        what = "the accelerations overflow" if tau is not None else "the rates or the energy overflow"
+    inputs = f"z = {_one_line(z)}" + ("" if tau is None else f", tau = {_one_line(tau)}")
+    return f"non-finite result ({what}) at {inputs}{where}"
+
+
 def _raise_status(status: int, z: np.ndarray, tau: np.ndarray | None = None, row: int | None = None) -> None:
     where = "" if row is None else f" (row {row})"
     zs = _one_line(z)
     if status == StopCode.NONFINITE:
         if tau is not None and not np.all(np.isfinite(tau)):
             raise StateError(f"non-finite input tau = {_one_line(tau)}{where}")
-        raise StateError(f"non-finite state z = {zs}{where}")
+        if not np.all(np.isfinite(z)):
+            raise StateError(f"non-finite state z = {zs}{where}")
+        raise StateError(_nonfinite_result(z, tau, where))
     if status == StopCode.UNREACHABLE:
         raise UnreachableError(
             f"the five-bar cannot assemble at q1 = {float(z[S.Q1])!r}, q2 = {float(z[S.Q2])!r} rad{where}: "
@@ -210,9 +220,21 @@ class SIPFBM:
         Raises
         ------
         StateError
-            Wrong shape or non-finite entries.
+            Wrong shape or non-finite entries; or a non-finite result from
+            finite inputs ("non-finite result (the accelerations overflow) at
+            z = ..., tau = ..."), e.g. rates of 1e155 rad/s or torques of
+            1e308 N m: no NaN or inf is ever returned.
         UnreachableError, SingularityError
             The five-bar cannot assemble, or links 2 and 3 are collinear.
+
+        Notes
+        -----
+        For (N, 8) states each row has a status inside the compiled kernel;
+        the call raises for the first row that is not OK, naming it
+        (``"... (row n)"``), and returns nothing for the others: a batch is
+        all good or an error, as everywhere in this module
+        (:meth:`observables` with ``strict=False`` is the per-state
+        alternative, with NaN rows).
         """
         k = _k()
         z, single = _as_states(z)
@@ -249,12 +271,23 @@ class SIPFBM:
         ----------
         z : array_like, shape (N, 8)
         strict : bool
-            Raise on a row that cannot be assembled (default); if False, its
-            entries are NaN instead.
+            Raise on a row that cannot be assembled or whose rates or energy
+            overflow (default), naming the first such row; if False, every
+            entry of such a row is NaN instead (its per-state status), so a
+            finite entry is always a real result.
 
         Returns
         -------
         Observables
+
+        Raises
+        ------
+        StateError
+            Wrong shape, non-finite entries, or (``strict``) a non-finite
+            result from finite inputs: "non-finite result (the rates or the
+            energy overflow) at z = ...", e.g. rates of 1e155 rad/s.
+        UnreachableError, SingularityError
+            (``strict``) The five-bar cannot assemble, or is singular.
         """
         z, single = _as_states(z)
         zz = np.ascontiguousarray(np.atleast_2d(z))
@@ -281,9 +314,16 @@ class SIPFBM:
         Returns
         -------
         float or numpy.ndarray, shape (N,)
+            Always finite.
+
+        Raises
+        ------
+        StateError, UnreachableError, SingularityError
+            As :meth:`observables` with ``strict``: in particular an energy
+            that overflows (rates of 1e155 rad/s) is a StateError naming the state.
         """
         _, single = _as_states(z)
-        e = self.observables(np.atleast_2d(np.asarray(z, dtype=float))).energy
+        e = self.observables(z).energy
         return float(e[0]) if single else e
 
     def full_coordinates(self, z) -> np.ndarray:
@@ -300,7 +340,7 @@ class SIPFBM:
             (rad/s); the passive angles are on this model's ``branch``.
         """
         _, single = _as_states(z)
-        rr = self.observables(np.atleast_2d(np.asarray(z, dtype=float))).rho_rhod
+        rr = self.observables(z).rho_rhod
         return rr[0] if single else rr
 
     # ------------------------------------------------------- model matrices
@@ -315,12 +355,28 @@ class SIPFBM:
         Returns
         -------
         FullMatrices
+
+        Raises
+        ------
+        StateError
+            As :meth:`observables`; also when a matrix overflows (the
+            Coriolis matrix at huge rates): "non-finite result ...".
         """
         from . import _generated as gen
 
         rr = self.full_coordinates(z)
         rho, rhod = rr[: S.N_RHO], rr[S.N_RHO :]
         p = self._p
+        try:
+            full = self._full_matrices(gen, rho, rhod, p)
+        except OverflowError:  # ``x**k`` of Python floats raises where ``x*x`` gives inf
+            full = None
+        if full is None or not all(np.all(np.isfinite(m)) for m in full):
+            raise StateError(_nonfinite_result(np.asarray(z, dtype=float), None, "", "the model matrices overflow"))
+        return full
+
+    @staticmethod
+    def _full_matrices(gen, rho, rhod, p) -> FullMatrices:
         return FullMatrices(
             M=evaluate(gen.mass_matrix, (6, 6), rho, p),
             C=evaluate(gen.coriolis_matrix, (6, 6), rho, rhod, p),
