@@ -55,7 +55,8 @@ def passive_angles(q1, q2, L, branch, out):
     :func:`sipfbm.kinematics.elbow_distance_sq` against ``W_UNREACHABLE``
     (STATUS_UNREACHABLE, also for a NaN), ``W_MERGED`` and ``W_COINCIDE``
     (STATUS_SINGULAR: links 2 and 3 stretched collinear at ``|C2 - C1| = 2 L``
-    within ``REACH_TOL``, or the elbows coinciding), so that
+    within ``REACH_TOL``, or the elbows closer than ``COINCIDE_TOL * L``, where
+    the tip is ill-conditioned), so that
     :func:`sipfbm.kinematics.passive_angles` gives the same status; the
     property test ``tests/test_closure_rule.py`` pins them together.
 

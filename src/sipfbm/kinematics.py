@@ -50,9 +50,25 @@ by :func:`elbow_distance_sq` (the same function, compiled, in the numba kernel
   ``2 L (1 + REACH_TOL)`` apart;
 * ``W_MERGED <= w <= W_UNREACHABLE``: :class:`SingularityError`, links 2 and 3
   stretched collinear, the branches merge;
-* ``w < W_COINCIDE``: :class:`SingularityError`, the elbows coincide
-  (``|C2 - C1| < SINGULARITY_TOL * L``);
+* ``w < W_COINCIDE``: :class:`SingularityError`, the elbows (nearly)
+  coincide, ``|C2 - C1| < COINCIDE_TOL * L`` (below);
 * otherwise the mechanism assembles, on either branch.
+
+Where the elbows nearly coincide the tip is ill-conditioned: with them exactly
+together (only at ``q1 = 0``, ``q2 = pi``, both elbows at ``(L, 0)``) it may
+be anywhere on the circle of radius ``L`` about them, and near that, the tip,
+normal to ``C2 - C1`` at the half-chord ``~L``, turns by ``delta / |C2 - C1|``
+for a move ``delta`` of an elbow across ``C2 - C1``. The measure is this
+condition of the tip's position with respect to the elbows, ``L / |C2 - C1|``
+(the inverse of the parallel measure ``|sin(psi2 - psi1)|``, about
+``|C2 - C1| / L`` for close elbows: links 2 and 3 fold onto each other). With
+respect to ``(q1, q2)`` the first-order sensitivity can be smaller (at
+``q1 = 0`` both elbows move along ``C2 - C1``), but a change of the angles of
+the order of ``|C2 - C1| / L`` rad can flip the tip across its circle. The rule
+refuses a condition above ``1 / COINCIDE_TOL = 1e6``, i.e. elbows closer than
+``COINCIDE_TOL * L`` (0.13 um on the paper's rig): there a joint angle rounded
+to 9 digits (``q2 = 3.14159265`` for pi, with ``q1 = 0`` the elbows are
+``3.6e-9 L`` apart) leaves the tip anywhere on its circle.
 
 At ``|C2 - C1| = 2 L`` exactly the loop does close, in one configuration only:
 links 2 and 3 stretched along ``C1 C2``, the tip at its midpoint. That is the
@@ -65,8 +81,9 @@ ulps, about ``1e-12`` rad of ``q1`` or ``q2``) is the singular configuration on
 both sides, and only beyond it is the pose unreachable. Just inside the band the
 mechanism assembles with ``|sin(psi2 - psi1)|`` of ``2 sqrt(2 REACH_TOL)``
 (about ``3e-6``) or more. The parallel measure of every configuration that
-passes the rule is thus at least ``SINGULARITY_TOL`` (to round-off, at the
-coinciding-elbows edge), so the compiled kernel needs no test of its own on
+passes the rule is thus at least about ``COINCIDE_TOL`` (at the
+coinciding-elbows edge; about ``3e-6`` at the other), far above
+``SINGULARITY_TOL``, so the compiled kernel needs no test of its own on
 ``sin(psi2 - psi1)``. ``tests/test_closure_rule.py`` checks, over both
 branches and the edge bands, that both implementations give the same status
 and the same passive angles.
@@ -115,6 +132,7 @@ from .state import PHI, Q1, Q2, THETA
 
 __all__ = [
     "BRANCHES",
+    "COINCIDE_TOL",
     "MODES",
     "LOOP_TOL",
     "REACH_TOL",
@@ -140,10 +158,15 @@ __all__ = [
 ]
 
 #: Threshold on the dimensionless singularity measures: the Jacobians refuse
-#: ``|sin(psi2 - psi1)| < SINGULARITY_TOL``; direct kinematics refuses elbows
-#: closer than ``SINGULARITY_TOL * L``; inverse kinematics refuses a tip closer
-#: than ``SINGULARITY_TOL * L`` to a base joint.
+#: ``|sin(psi2 - psi1)| < SINGULARITY_TOL``; inverse kinematics refuses a tip closer
+#: than ``SINGULARITY_TOL * L`` to a base joint. (Direct kinematics refuses elbows
+#: closer than ``COINCIDE_TOL * L``, a wider band.)
 SINGULARITY_TOL: Final = 1e-9
+#: Direct kinematics (and everything that assembles the five-bar from ``(q1, q2)``:
+#: the passive angles, the Jacobians, the dynamics) refuses elbows closer than
+#: ``COINCIDE_TOL * L``: there the tip's condition with respect to the elbows,
+#: ``L / |C2 - C1|``, exceeds ``1e6`` (see "The closure rule" in the module docstring).
+COINCIDE_TOL: Final = 1e-6
 #: Relative tolerance on distances compared with the reach ``2 L``: a distance
 #: ``<= 2 L (1 + REACH_TOL)`` counts as reachable (and is clamped to ``2 L``);
 #: in direct kinematics, an elbow distance within ``2 L REACH_TOL`` of ``2 L``
@@ -156,8 +179,9 @@ W_UNREACHABLE: Final = 4.0 * (1.0 + REACH_TOL) ** 2
 #: ``W_MERGED <= w <= W_UNREACHABLE`` is the parallel singularity of links 2 and 3 stretched
 #: collinear (``|C2 - C1|`` equals ``2 L`` within ``REACH_TOL``): the branches merge.
 W_MERGED: Final = 4.0 * (1.0 - REACH_TOL) ** 2
-#: ``w < W_COINCIDE`` is the singularity of coinciding elbows (``|C2 - C1| < SINGULARITY_TOL * L``).
-W_COINCIDE: Final = SINGULARITY_TOL**2
+#: ``w < W_COINCIDE`` is the singularity of coinciding elbows (``|C2 - C1| < COINCIDE_TOL * L``),
+#: where the tip is ill-conditioned.
+W_COINCIDE: Final = COINCIDE_TOL**2
 #: Relative tolerance (times ``L``) on the link lengths when :func:`branch_of`
 #: checks that a tip closes the loop with the given joint angles.
 LOOP_TOL: Final = 1e-9
@@ -337,8 +361,9 @@ def _assemble(
         i = _first(coincide)
         raise SingularityError(
             f"{func}{_where(i)}: the elbows C1 and C2 coincide at q1 = {_f(q1[i])} rad, "
-            f"q2 = {_f(q2[i])} rad (|C2 - C1| = {_f(dist[i])} m < SINGULARITY_TOL * L): "
-            f"the tip can be anywhere on a circle of radius L about them"
+            f"q2 = {_f(q2[i])} rad (|C2 - C1| = {_f(dist[i])} m < COINCIDE_TOL * L = "
+            f"{COINCIDE_TOL * L:.3g} m): the tip can be anywhere on a circle of radius L about "
+            f"them, and its position is ill-conditioned (condition about L/|C2 - C1| > 1e6)"
         )
     merged = w >= W_MERGED
     if not allow_merged and merged.any():
@@ -474,8 +499,10 @@ def direct(
         If ``|C2 - C1| > 2 L (1 + REACH_TOL)``: the loop cannot close.
     SingularityError
         If ``|C2 - C1|`` is within ``2 L REACH_TOL`` of ``2 L`` (links 2 and 3
-        collinear, the branches merge) or below ``SINGULARITY_TOL * L`` (the
-        elbows coincide, the tip is undetermined).
+        collinear, the branches merge) or below ``COINCIDE_TOL * L`` (the
+        elbows coincide: the tip is undetermined, and near that, ill-conditioned,
+        with a condition ``L / |C2 - C1|`` above ``1e6``; see "The closure
+        rule" in the module docstring).
     KinematicsError
         On non-finite input or an invalid ``branch``.
 
@@ -715,8 +742,8 @@ def singularity_measure(
     UnreachableError
         If the loop cannot close (``|C2 - C1| > 2 L (1 + REACH_TOL)``).
     SingularityError
-        If the elbows coincide (``|C2 - C1| < SINGULARITY_TOL * L``): the tip,
-        and hence ``serial``, is undetermined.
+        If the elbows coincide (``|C2 - C1| < COINCIDE_TOL * L``): the tip,
+        and hence ``serial``, is undetermined or ill-conditioned.
     KinematicsError
         On non-finite input or an invalid ``branch``.
     """
