@@ -41,6 +41,11 @@ def _positive(value: Any, name: str, unit: str) -> None:
         raise SettingsError(f"{name} must be a positive number of {unit}, got {value!r}", (name,))
 
 
+def _non_negative(value: Any) -> bool:
+    # -0.0 counts as negative: it is what a negative time too small for its unit becomes (-5e-324 us in s)
+    return is_real(value) and value >= 0 and math.copysign(1.0, value) > 0
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """Everything a real-time run needs, in SI units; checked when made.
@@ -117,7 +122,7 @@ class RunConfig:
                            ("tilt_limit", "rad"), ("watchdog_s", "s")):
             _positive(getattr(self, name), name, unit)
         check_timing(self.duration_s, self.period_s)
-        if not (is_real(self.spin_s) and 0 <= self.spin_s <= MAX_SPIN_S):
+        if not (_non_negative(self.spin_s) and self.spin_s <= MAX_SPIN_S):
             raise SettingsError(f"spin_s must be in [0, {MAX_SPIN_S:g}] s (at least the period: never sleep), got "
                                 f"{self.spin_s!r}", ("spin_s",))
         check_spin(self.spin_s, self.period_s, self.rt_priority)
@@ -127,7 +132,7 @@ class RunConfig:
         object.__setattr__(self, "_limits", limits)
 
     def _check_rig(self) -> None:
-        if not (is_real(self.latency_s) and self.latency_s >= 0):
+        if not _non_negative(self.latency_s):
             raise SettingsError(f"latency_s must be a non-negative number of s, got {self.latency_s!r}",
                                 ("latency_s",))
         if self.latency_s >= READ_TIMEOUT_SHARE * self.period_s:
