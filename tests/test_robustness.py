@@ -371,13 +371,23 @@ LOG_HEADER = "t,q1,phi,theta,q2,tau1,tau2\n"
 def test_plot_of_a_bad_or_tiny_log_is_one_line_or_silent(capsys, tmp_path, content, code, words):
     log = tmp_path / "run.csv"
     log.write_bytes(content if isinstance(content, bytes) else content.encode())
-    got, out, err = cli(capsys, "plot", log, "--out", tmp_path / "figs")
+    rig = tmp_path / "rig.toml"
+    rig.write_text("")  # Table 1: a log without a description needs the rig's parameters
+    got, out, err = cli(capsys, "plot", log, "--out", tmp_path / "figs", "--params", rig)
     assert got == code
     if code == 2:
         assert_one_line_error(got, err)
         assert words in err
     else:
         assert err == "" and len(list((tmp_path / "figs").glob("*.png"))) == 4
+
+
+def test_plot_of_a_log_without_the_rigs_parameters_names_the_option(capsys, tmp_path):
+    log = tmp_path / "run.csv"
+    log.write_text(LOG_HEADER + "0,0,0,0,1.57,0,0\n")
+    got, _, err = cli(capsys, "plot", log, "--out", tmp_path / "figs")
+    assert_one_line_error(got, err)
+    assert "--params" in err and "records no rig parameters" in err
 
 
 @pytest.mark.parametrize("call, error, words", [

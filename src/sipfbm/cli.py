@@ -271,13 +271,13 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
 @click.option("--tilt-limit-deg", type=float, default=20.0, show_default=True, help="Supervisor tilt limit, deg.")
 @click.option("--watchdog-ms", type=float, default=20.0, show_default=True,
               help="Watchdog: stop when no reading arrives, or a cycle runs late, for this long, ms.")
-@click.option("--latency-us", type=float, default=0.0, show_default=True, help="sim: answer latency, us.")
+@click.option("--latency-us", type=click.FloatRange(min=0.0), default=0.0, show_default=True, help="sim: answer latency, us.")
 @click.option("--loss", type=float, default=0.0, show_default=True, help="sim: packet-loss probability.")
 @click.option("--seed", type=int, default=0, show_default=True, help="sim: seed of the packet loss.")
 @click.option("--calibration", type=click.Path(dir_okay=False), default=None, help="comedi: calibration TOML.")
 @click.option("--rt-priority", type=click.IntRange(0, 99), default=50, show_default=True,
               help="SCHED_FIFO priority of the loop when permitted (0: ordinary scheduling).")
-@click.option("--spin-us", type=float, default=300.0, show_default=True,
+@click.option("--spin-us", type=click.FloatRange(min=0.0), default=300.0, show_default=True,
               help="The loop sleeps until this long before each deadline, then spins, us; at least the period: "
                    "never sleeps (best on a VM; needs --rt-priority 0).")
 @click.option("--lock-memory", is_flag=True, help="Lock the process's memory (mlockall) for the run when permitted.")
@@ -381,17 +381,19 @@ def _print_run(summary: dict, warning: str | None) -> None:
 @click.argument("log", type=click.Path(dir_okay=False))
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
               help="Directory for the figures (default: beside the log, in LOG-figures/).")
-def plot(log: str, out_dir: str | None) -> None:
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="The rig's parameters (TOML), for a run log whose description records none.")
+def plot(log: str, out_dir: str | None, params_file: str | None) -> None:
     """Draw the figures of `sipfbm simulate` from a run log (or a trajectory.csv)."""
     from .readers import read_run
 
     path = Path(log)
-    try:
-        traj = read_run(path)
-    except ValueError as exc:  # every reader's message names the file
-        raise CLIError(str(exc)) from None
+    with _options_named({"params": "--params"}):
+        traj = read_run(path, params=None if params_file is None else Parameters.from_toml(params_file))
     out = Path(out_dir) if out_dir else path.with_name(path.stem + "-figures")
     files = traj.plot(out, title=path.stem)
+    if traj.meta.get("rows_dropped"):
+        click.echo(f"note: {traj.message}", err=True)
     for f in files:
         click.echo(f"wrote {f}")
 

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from .errors import StateError
 from .trajectory import CSV_COLUMNS, Trajectory
@@ -22,8 +26,6 @@ def read_run(path: str | Path, params=None) -> Trajectory:
     StateError
         The file cannot be read, or is neither kind (the message names the line or the reason).
     """
-    from .realtime.log import read_log
-
     from ._files import MAX_CSV_BYTES, check_regular
 
     path = check_regular(path, MAX_CSV_BYTES, StateError, "the run")
@@ -35,3 +37,117 @@ def read_run(path: str | Path, params=None) -> Trajectory:
     if header == ",".join(CSV_COLUMNS):
         return Trajectory.from_csv(path)
     return read_log(path, params=params)
+
+
+def read_log(path: str | Path, params=None, z_eq=None) -> Trajectory:
+    """A run log of ``sipfbm run`` as a :class:`~sipfbm.trajectory.Trajectory` (for the figures).
+
+    The state is the logged readings and rate estimates; passive angles and the
+    base position are recomputed (NaN where a row cannot be assembled); energy
+    and loop closure are not logged (NaN). If the run description ``LOG.json``
+    is there, its knocks go to ``meta["knocks"]`` (shaded on the figures), its
+    summary to ``meta["summary"]``, and a run that did not complete gets
+    ``status = "stopped"``, the stop reason as ``message`` and its last time as
+    ``t_event``. A log cut mid-line (a full disk, a killed loop) is read up to
+    its last complete row; ``meta["rows_dropped"]`` says how many were not.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV log.
+    params : Parameters, optional
+        The rig's parameters, for the passive angles and the base position.
+        Default: those the run description records. One of the two is needed:
+        a rig's log is never read with Table 1's parameters by default.
+    z_eq : array_like, shape (8,), optional
+        The equilibrium the errors are taken from (default the paper's).
+
+    Raises
+    ------
+    StateError
+        The file is not a run log, has no complete row, or its ``LOG.json`` is
+        not a valid description.
+    SettingsError
+        Neither ``params`` nor the description gives the rig's parameters.
+    """
+    from . import state as S
+    from ._files import MAX_CSV_BYTES, check_regular
+    from .dynamics import SIPFBM
+    from .trajectory import read_numeric_rows
+
+    path = check_regular(path, MAX_CSV_BYTES, StateError, "the run log")
+    with path.open(encoding="utf-8-sig", errors="replace") as fh:
+        header = fh.readline().strip().split(",")
+    missing = [c for c in ("t",) + S.Q_NAMES + ("tau1", "tau2") if c not in header]
+    if missing:
+        raise StateError(f"{path} is not a sipfbm run log: no column {missing[0]!r}")
+    data, dropped = read_numeric_rows(path, len(header), cut_tail=True)
+    col = {name: i for i, name in enumerate(header)}
+    z = np.zeros((data.shape[0], S.N_STATE))
+    for i, name in enumerate(S.STATE_NAMES):
+        key = name if i < 4 else f"{name}_est"
+        if key in col:
+            z[:, i] = data[:, col[key]]
+    t = data[:, col["t"]]
+    meta, status, message, t_event, recorded = _description(path, t)
+    meta["rows_dropped"] = dropped
+    if dropped:
+        message = (message + "; " if message else "") + f"the log's last line was cut short and is not read ({dropped})"
+    model = SIPFBM(_params_of(params, recorded, path))
+    obs = model.observables(z, strict=False)
+    return Trajectory(t=t, z=z, beta=obs.rho_rhod[:, [1, 5]],
+                      tau=data[:, [col["tau1"], col["tau2"]]], base=obs.base, energy=obs.energy * np.nan,
+                      closure=obs.closure * np.nan,
+                      z_eq=S.PAPER_EQUILIBRIUM.copy() if z_eq is None else np.asarray(z_eq, float),
+                      status=status, message=message, t_event=t_event, meta=meta)
+
+
+def _params_of(params, recorded, path: Path):
+    from .errors import ParameterError, SettingsError
+    from .params import Parameters
+
+    if params is not None:
+        if not isinstance(params, Parameters):
+            raise SettingsError(f"params must be a sipfbm.Parameters, got {type(params).__name__}", ("params",))
+        return params
+    if recorded is None:
+        raise SettingsError(f"{path}: the run's description records no rig parameters; give them "
+                            "(read_log(..., params=...), or `sipfbm plot --params FILE`)", ("params",))
+    try:
+        return Parameters.from_dict(recorded, source=f"{path}.json: run.params")
+    except ParameterError as exc:
+        raise StateError(str(exc)) from None
+
+
+def _description(path: Path, t: np.ndarray):
+    """(meta, status, message, t_event, recorded params or None) from ``LOG.json`` beside ``path``."""
+    from collections.abc import Mapping
+
+    from ._files import MAX_TOML_BYTES, read_text
+    from .disturbances import Knock
+    from .errors import SipfbmError
+    from .realtime.log import sidecar_path
+
+    meta: dict[str, Any] = {"log": str(path)}
+    side = sidecar_path(path)
+    if not side.exists():
+        return meta, "completed", "", None, None
+    try:
+        described = json.loads(read_text(side, MAX_TOML_BYTES, StateError, "run description"))
+        run = described.get("run", {})
+        summary = described.get("summary")
+        knocks = [Knock.from_dict({k: v for k, v in kn.items()}).to_dict() for kn in run.get("knocks") or []]
+    except (UnicodeDecodeError, ValueError, AttributeError, TypeError, RecursionError, SipfbmError) as exc:
+        raise StateError(f"{side} is not a sipfbm run description ({exc}); move it away to read the log "
+                         "alone") from None
+    meta["run"] = run
+    if knocks:
+        meta["knocks"] = knocks
+    status, message, t_event = "completed", "", None
+    if isinstance(summary, Mapping):
+        meta["summary"] = summary
+        reason = summary.get("stop_reason", "completed")
+        if reason != "completed":
+            status, message, t_event = "stopped", str(reason), float(t[-1])
+    recorded = run.get("params") if isinstance(run, Mapping) else None
+    return meta, status, message, t_event, recorded

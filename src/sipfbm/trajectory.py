@@ -70,19 +70,53 @@ def read_numeric_csv(path: str | Path, columns: int) -> np.ndarray:
         If a row has another number of values or a value is not a number (the
         message names the line), or the file has no rows.
     """
+    return read_numeric_rows(path, columns)[0]
+
+
+def read_numeric_rows(path: str | Path, columns: int, *, cut_tail: bool = False) -> tuple[np.ndarray, int]:
+    """Like :func:`read_numeric_csv`, optionally forgiving a last line cut short.
+
+    Parameters
+    ----------
+    path : str or Path
+    columns : int
+        How many values each row must have.
+    cut_tail : bool
+        A log whose writer stopped mid-line (a full disk, a killed process) ends
+        in an incomplete line without a newline: with ``cut_tail``, that one line
+        is dropped instead of refused.
+
+    Returns
+    -------
+    rows : numpy.ndarray, shape (n, columns)
+    dropped : int
+        Lines dropped (0 or 1).
+    """
     from ._files import MAX_CSV_BYTES, check_regular
     from .errors import StateError
 
     path = check_regular(path, MAX_CSV_BYTES, StateError, "the CSV file")
+    with path.open("rb") as fh:
+        fh.seek(0, 2)
+        size = fh.tell()
+        fh.seek(max(0, size - 1))
+        ends_cut = size > 0 and fh.read(1) != b"\n"
+    drop_last = cut_tail and ends_cut  # no newline at the end: the last line is incomplete, whatever it parses to
     rows = []
     line = 1
+    last: tuple[int, list[str]] | None = None
     try:
         with path.open(encoding="utf-8-sig", newline="") as fh:
             reader = csv.reader(fh)
             next(reader, None)
             for line, row in enumerate(reader, start=2):
-                if row:
-                    rows.append(_numbers(row, columns, path, line))
+                if not row:
+                    continue
+                if last is not None:
+                    rows.append(_numbers(last[1], columns, path, last[0]))
+                last = (line, row)
+            if last is not None and not drop_last:
+                rows.append(_numbers(last[1], columns, path, last[0]))
     except csv.Error as exc:
         raise StateError(f"{path}: line {line + 1} is not CSV ({exc})") from None
     except UnicodeDecodeError as exc:
@@ -90,8 +124,8 @@ def read_numeric_csv(path: str | Path, columns: int) -> np.ndarray:
     except OSError as exc:
         raise StateError(f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
     if not rows:
-        raise StateError(f"{path} has no rows")
-    return np.array(rows, dtype=float)
+        raise StateError(f"{path} has no rows" + (" (its only line is cut short)" if drop_last and last else ""))
+    return np.array(rows, dtype=float), int(drop_last and last is not None)
 
 
 #: Largest magnitude of a value read from a CSV: far past any angle, rate, time or torque of a run;

@@ -6,6 +6,7 @@ exact: which cycle trips, how many deadlines are skipped, the elapsed time, the
 effective rate, the log's rows.
 """
 
+import dataclasses
 import gc
 import json
 import math
@@ -18,7 +19,8 @@ import pytest
 
 import sipfbm
 from sipfbm import state as S
-from sipfbm.realtime.log import LOG_COLUMNS, LogWriter, read_log, sidecar_path
+from sipfbm.readers import read_log
+from sipfbm.realtime.log import LOG_COLUMNS, LogWriter, sidecar_path
 from sipfbm.realtime.plant import PlantError, PlantTimeout
 from sipfbm.realtime.runner import MAX_MISSED_SHARE, RunResult, run_loop
 from sipfbm.realtime.supervisor import Limits, Supervisor
@@ -402,14 +404,17 @@ def test_the_log_description_carries_the_knocks_and_the_summary(tmp_path):
     described = json.loads(sidecar_path(log).read_text())
     assert described["summary"] == json.loads(json.dumps(result.summary()))
     traj = read_log(log, params=PARAMS)
-    assert traj.meta["knocks"] == knocks and traj.status == "completed" and traj.t_event is None
+    assert traj.meta["knocks"] == [dict(knocks[0], arm=None)]  # read back through Knock.from_dict
+    assert traj.status == "completed" and traj.t_event is None
 
 
 def test_the_log_and_plot_command_work_on_a_run(tmp_path):
     from sipfbm.cli import main
 
     log = tmp_path / "run.csv"
-    run(FakePlant(FakeClock(), angles=[0.01, 0.02, -0.01, math.pi / 2]), duration_s=0.05, log=LogWriter(log))
+    described = {"params": dataclasses.asdict(PARAMS)}  # as RunConfig describes a run
+    run(FakePlant(FakeClock(), angles=[0.01, 0.02, -0.01, math.pi / 2]), duration_s=0.05,
+        log=LogWriter(log, described))
     assert main(["plot", str(log), "--out", str(tmp_path / "fig")]) == 0
     assert len(list((tmp_path / "fig").glob("*.png"))) == 4
 

@@ -30,7 +30,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.realtime.log import LogWriter, read_log
+from sipfbm.readers import read_log
+from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.runner import run_loop
 from sipfbm.realtime.simrig import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor

@@ -42,8 +42,7 @@ def _positive(value: Any, name: str, unit: str) -> None:
 
 
 def _non_negative(value: Any) -> bool:
-    # -0.0 counts as negative: it is what a negative time too small for its unit becomes (-5e-324 us in s)
-    return is_real(value) and value >= 0 and math.copysign(1.0, value) > 0
+    return is_real(value) and value >= 0
 
 
 @dataclass(frozen=True)

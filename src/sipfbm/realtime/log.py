@@ -3,15 +3,14 @@
 Beside each log ``LOG`` a small JSON file ``LOG.json`` describes the run: what
 was started (plant, gains, scenario, knocks) as soon as the log is opened, and
 the run's summary (stop reason, timing) when the loop ends. It is replaced
-atomically, so it is never half-written; :func:`read_log` uses it to shade the
-knocks and mark the stop on the figures.
+atomically, so it is never half-written; :func:`sipfbm.readers.read_log` uses it
+to shade the knocks and mark the stop on the figures.
 """
 
 from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -109,74 +108,3 @@ class LogWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def read_log(path: str | Path, params=None, z_eq=None):
-    """A run log as a :class:`~sipfbm.trajectory.Trajectory` (for :func:`sipfbm.plots.figures`).
-
-    The state is the logged readings and rate estimates; passive angles and the
-    base position are recomputed (NaN where a row cannot be assembled); energy
-    and loop closure are not logged (NaN). If the run description
-    ``LOG.json`` is there, its knocks go to ``meta["knocks"]`` (shaded on the
-    figures), its summary to ``meta["summary"]``, and a run that did not
-    complete gets ``status = "stopped"``, the stop reason as ``message`` and
-    its last time as ``t_event``.
-
-    Parameters
-    ----------
-    path : str or Path
-        The CSV log.
-    params : Parameters, optional
-        The rig's parameters (default Table 1), for the passive angles and base.
-    z_eq : array_like, shape (8,), optional
-        The equilibrium the errors are taken from (default the paper's).
-
-    Raises
-    ------
-    StateError
-        If the file is not a run log, has no rows, or its ``LOG.json`` is not
-        valid JSON.
-    """
-    from ..dynamics import SIPFBM
-    from ..errors import StateError
-    from ..trajectory import Trajectory, read_numeric_csv
-
-    path = Path(path)
-    with path.open(encoding="utf-8-sig") as fh:
-        header = fh.readline().strip().split(",")
-    missing = [c for c in ("t",) + S.Q_NAMES + ("tau1", "tau2") if c not in header]
-    if missing:
-        raise StateError(f"{path} is not a sipfbm run log: no column {missing[0]!r}")
-    data = read_numeric_csv(path, len(header))
-    col = {name: i for i, name in enumerate(header)}
-    z = np.zeros((data.shape[0], S.N_STATE))
-    for i, name in enumerate(S.STATE_NAMES):
-        key = name if i < 4 else f"{name}_est"
-        if key in col:
-            z[:, i] = data[:, col[key]]
-    model = SIPFBM(params)
-    obs = model.observables(z, strict=False)
-    t = data[:, col["t"]]
-    meta: dict[str, Any] = {"log": str(path)}
-    status, message, t_event = "completed", "", None
-    side = sidecar_path(path)
-    if side.exists():
-        try:
-            described = json.loads(side.read_text(encoding="utf-8"))
-            run = described.get("run", {})
-            summary = described.get("summary")
-        except (OSError, UnicodeDecodeError, ValueError, AttributeError) as exc:
-            raise StateError(f"{side} is not a sipfbm run description ({exc}); move it away to read the log alone") from None
-        meta["run"] = run
-        if isinstance(run, Mapping) and run.get("knocks"):
-            meta["knocks"] = run["knocks"]
-        if isinstance(summary, Mapping):
-            meta["summary"] = summary
-            reason = summary.get("stop_reason", "completed")
-            if reason != "completed":
-                status, message, t_event = "stopped", str(reason), float(t[-1])
-    return Trajectory(t=t, z=z, beta=obs.rho_rhod[:, [1, 5]],
-                      tau=data[:, [col["tau1"], col["tau2"]]], base=obs.base, energy=obs.energy * np.nan,
-                      closure=obs.closure * np.nan,
-                      z_eq=S.PAPER_EQUILIBRIUM.copy() if z_eq is None else np.asarray(z_eq, float),
-                      status=status, message=message, t_event=t_event, meta=meta)

@@ -103,7 +103,8 @@ class Supervisor:
     limits : Limits
         What it checks against.
     params : Parameters
-        The rig's parameters (for the five-bar's assembly and singularity check).
+        The rig's parameters (for the five-bar's assembly and singularity check);
+        keyword-only and required: a real rig's physics never defaults to Table 1.
     branch : int
         The five-bar's assembly branch, +1 or -1.
     tripped : bool
@@ -115,7 +116,7 @@ class Supervisor:
     """
 
     limits: Limits = field(default_factory=Limits)
-    params: Parameters = field(default_factory=Parameters)
+    params: Parameters = field(kw_only=True)
     branch: int = 1
     tripped: bool = False
     reason: str = ""
@@ -123,6 +124,12 @@ class Supervisor:
 
     def __post_init__(self) -> None:
         from .._events import check_events
+
+        if not isinstance(self.params, Parameters):  # on the hardware path a missing rig is an error, not Table 1
+            raise SettingsError(f"the supervisor needs the rig's Parameters, got {type(self.params).__name__}",
+                                ("params",))
+        if not isinstance(self.limits, Limits):
+            raise SettingsError(f"limits must be a Limits, got {type(self.limits).__name__}", ("limits",))
 
         self._events = check_events  # compiled: the same checks as the simulator's events
         self._p = self.params.as_array()
