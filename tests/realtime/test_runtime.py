@@ -404,7 +404,7 @@ def test_cli_refuses_a_spin_that_rt_throttling_would_punish(monkeypatch, tmp_pat
     assert not log.exists()
     assert main(["run", "--spin-us", "-5", "--log", str(log)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("sipfbm: --spin-us")  # the wording is the CLI's
+    assert err.count("\n") == 1 and "'--spin-us'" in err and "x>=0" in err  # refused by the option's range
     assert not log.exists()
 
 
