@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from sipfbm.cli import main
-from sipfbm.control import PAPER_K
 
 
 def run(capsys, *args):
@@ -30,7 +29,9 @@ def test_gains_json_has_the_documented_keys(capsys):
     assert np.array(data["K"]).shape == (2, 8) and np.array(data["K_discrete"]).shape == (2, 8)
     assert data["dt"] == 1e-3
     assert len(data["eigenvalues"]) == 8 and all(re < 0 for re, _ in data["eigenvalues"])
-    np.testing.assert_array_equal(data["paper_K"], PAPER_K)
+    # the gains as printed in Sec. 4.3.1 of the paper (k11 k13 k15 k17 / k22 k24 k26 k28), typed from the page
+    printed = [[-0.6236, 0, -4.9548, 0, -0.2669, 0, -0.6912, 0], [0, 4.7337, 0, -0.6236, 0, 0.6591, 0, -0.2618]]
+    np.testing.assert_array_equal(data["paper_K"], printed)
 
 
 def test_gains_text_shows_the_comparison(capsys):
