@@ -173,3 +173,34 @@ def test_a_log_target_that_is_not_a_regular_file_is_refused(capsys, tmp_path):
     code, _, err = cli(capsys, "run", "--log", "/dev/null", "--overwrite", "--duration", "0.1")
     assert one_line(code, err) and "--log" in err and "regular file" in err
     assert not os.path.exists("/dev/null.json")
+
+
+# ------------------------------------------------ 3, 19 as classes: any value at any key of any table
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from sipfbm import scenario as sc  # noqa: E402
+
+ANY_NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**400, 10**400),
+                       st.sampled_from([10**400, -10**400, 5e-324, -0.0, 1e308]), st.text(max_size=3),
+                       st.booleans(), st.lists(st.integers(-10**400, 10**400), max_size=4))
+SENSOR = st.dictionaries(st.sampled_from(sorted(sc._SENSOR_KEYS)), ANY_NUMBER, max_size=3)
+KNOCK = st.dictionaries(st.sampled_from(sorted(sc._KNOCK_KEYS)), ANY_NUMBER, max_size=4)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(top=st.dictionaries(st.sampled_from(["t_final", "dt", "substeps", "delay", "tau_limit", "fall_limit_deg"]),
+                           ANY_NUMBER, max_size=3),
+       z0=st.lists(ANY_NUMBER, min_size=8, max_size=8), sensors=st.one_of(st.none(), SENSOR),
+       knocks=st.lists(KNOCK, max_size=2))
+def test_any_value_at_any_scenario_key_is_valid_or_named(top, z0, sensors, knocks):
+    data = dict(top, z0_deg=z0, knocks=knocks)
+    if sensors is not None:
+        data["sensors"] = sensors
+    try:
+        s = sc.from_dict(data, "fuzz")
+    except sc.ScenarioError as exc:
+        assert str(exc).startswith("fuzz") and "\n" not in str(exc)
+    else:
+        assert np.all(np.isfinite(s.z0)) and math.isfinite(s.t_final) and math.isfinite(s.fall_limit)
+        assert all(math.isfinite(k.t) and math.isfinite(k.duration) for k in s.knocks)
