@@ -39,6 +39,14 @@ equality constraint::
   holds the same pose. In the tree order above, ``qpos = qvel`` indices are
   ``[q1, beta1, phi, theta, q2, beta2]``, the paper's rho (look joints up by
   name anyway).
+* For viewing (``visual=True``, the default) the export also has a floor, a
+  light, two fixed cameras (``rig``, looking at the rig from the front, and
+  ``top``, looking down), coloured links (actuated links 1 and 4 blue, passive
+  links 2 and 3 teal, the pendulum red with a dark tip), spheres at the elbows
+  and the universal joint, the motor housings, and a site ``pendulum_tip`` at
+  ``2 lcp`` along the pendulum. None of it has mass, collides or constrains
+  anything: the physics is that of ``visual=False``
+  (``tests/viz/test_scene.py`` checks both give the same masses, inertias and motion).
 * No contacts: the visual geoms have ``contype = conaffinity = 0`` and the
   contact flag is disabled; the inertias come from ``<inertial>`` only
   (``inertiafromgeom="false"``). Gravity ``(0, 0, -g)``, integrator RK4,
@@ -96,7 +104,8 @@ from .._checks import is_real
 from ..errors import SettingsError
 from ..params import Parameters
 
-__all__ = ["mjcf", "JOINT_NAMES", "ACTUATOR_NAMES", "SITE_NAMES", "EQUILIBRIUM_QPOS", "SOLIMP"]
+__all__ = ["mjcf", "JOINT_NAMES", "ACTUATOR_NAMES", "SITE_NAMES", "EQUILIBRIUM_QPOS", "SOLIMP", "CAMERA_NAMES",
+           "FLOOR_Z"]
 
 #: Hinge names, in MuJoCo's qpos / qvel order (= the paper's rho order).
 JOINT_NAMES: Final = ("q1", "beta1", "phi", "theta", "q2", "beta2")
@@ -106,6 +115,13 @@ ACTUATOR_NAMES: Final = ("tau1", "tau2")
 SITE_NAMES: Final = ("tip2", "tip3")
 #: The paper's equilibrium in qpos order: q1 = 0, beta1 = pi/2, phi = theta = 0, q2 = beta2 = pi/2.
 EQUILIBRIUM_QPOS: Final = (0.0, math.pi / 2, 0.0, 0.0, math.pi / 2, math.pi / 2)
+#: Fixed cameras of the visual export: ``rig`` (front, three-quarter view) and ``top`` (looking down).
+CAMERA_NAMES: Final = ("rig", "top")
+#: Height of the floor below the plane of the links, m (visual only).
+FLOOR_Z: Final = -0.04
+#: Colours (RGBA) of the visual export.
+_RGBA = {"actuated": "0.20 0.42 0.78 1", "passive": "0.15 0.65 0.60 1", "pendulum": "0.85 0.22 0.18 1",
+         "tip": "0.15 0.15 0.15 1", "joint": "0.85 0.85 0.85 1", "housing": "0.35 0.35 0.38 1"}
 #: Impedance of the loop-closure equality (constant at MuJoCo's maximum 0.9999).
 SOLIMP: Final = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 
@@ -225,34 +241,26 @@ def mjcf(
 
     L = p.L
     q1, beta1, _, _, q2, beta2 = EQUILIBRIUM_QPOS
-    r_link, r_pend = 0.006, 0.008
-
     def link_geom(name: str, indent: str) -> str:
-        if not visual:
-            return ""
-        return (f'\n{indent}<geom name="{name}_geom" type="capsule" fromto="0 0 0 {_f(L)} 0 0" '
-                f'size="{_f(r_link)}" contype="0" conaffinity="0" rgba="0.3 0.5 0.8 1"/>')
+        return _link_geom(name, L, indent) if visual else ""
 
     def inertial(name: str, lc: float, mass: float) -> str:
         return (f'<inertial pos="{_v(lc, 0, 0)}" mass="{_f(mass)}" '
                 f'diaginertia="{_v(ixy[name], ixy[name], link_izz[name])}"/>')
 
-    pend_geom = (
-        f'\n          <geom name="pendulum_geom" type="capsule" fromto="0 0 0 0 0 {_f(2 * p.lcp)}" '
-        f'size="{_f(r_pend)}" contype="0" conaffinity="0" rgba="0.8 0.3 0.3 1"/>' if visual else ""
-    )
+    pend_geom = _pendulum_geoms(p.lcp) if visual else ""
     flags = ' energy="enable"' if energy else ""
     key_qpos = _v(*EQUILIBRIUM_QPOS)
 
     xml = f"""<mujoco model="sipfbm">
   <!-- Spherical inverted pendulum on a five-bar mechanism (Soto & Campa 2015), written by sipfbm.
        Parameters (SI): {", ".join(f"{k}={_f(getattr(p, k))}" for k in p.__dataclass_fields__)} -->
-  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
+  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>{_scene_assets() if visual else ""}
   <option timestep="{_f(timestep)}" integrator="RK4" gravity="0 0 {_f(-p.g)}" solver="Newton"
           iterations="20" tolerance="1e-12" jacobian="dense">
     <flag contact="disable"{flags}/>
   </option>
-  <worldbody>
+  <worldbody>{_scene_world(p) if visual else ""}
     <!-- left leg: link 1 (actuated, q1 absolute) and link 2 (beta1 relative to link 1) -->
     <body name="link1" pos="0 0 0" quat="{_quat_z(q1)}">
       <joint name="q1" type="hinge" axis="0 0 1" ref="{_f(q1)}"/>
@@ -295,3 +303,88 @@ def mjcf(
 </mujoco>
 """
     return xml
+
+
+def _link_geom(name: str, L: float, indent: str) -> str:
+    """The capsule of a link (blue if actuated, teal if passive) and a sphere at its far end (visual only)."""
+    kind = "actuated" if name in ("link1", "link4") else "passive"
+    none = 'contype="0" conaffinity="0" mass="0"'
+    return (f'\n{indent}<geom name="{name}_geom" type="capsule" fromto="0 0 0 {_f(L)} 0 0" size="0.006" '
+            f'{none} rgba="{_RGBA[kind]}"/>'
+            f'\n{indent}<geom name="{name}_end" type="sphere" pos="{_v(L, 0, 0)}" size="0.009" {none} '
+            f'rgba="{_RGBA["joint"]}"/>')
+
+
+def _pendulum_geoms(lcp: float) -> str:
+    """The pendulum rod, its tip and the universal joint, and the site ``pendulum_tip`` (visual only)."""
+    none = 'contype="0" conaffinity="0" mass="0"'
+    tip = _f(2 * lcp)
+    return (f'\n          <geom name="pendulum_geom" type="capsule" fromto="0 0 0 0 0 {tip}" size="0.008" '
+            f'{none} rgba="{_RGBA["pendulum"]}"/>'
+            f'\n          <geom name="pendulum_tip_geom" type="sphere" pos="0 0 {tip}" size="0.014" {none} '
+            f'rgba="{_RGBA["tip"]}"/>'
+            f'\n          <geom name="ujoint_geom" type="sphere" pos="0 0 0" size="0.013" {none} '
+            f'rgba="{_RGBA["joint"]}"/>'
+            f'\n          <site name="pendulum_tip" pos="0 0 {tip}" size="0.004"/>')
+
+
+def _scene_assets() -> str:
+    """``<visual>`` (offscreen buffer up to 1920 x 1080, shadows) and the floor's checker material."""
+    return """
+  <visual>
+    <global offwidth="1920" offheight="1080"/>
+    <quality offsamples="4"/>
+    <map znear="0.01"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0.1 0.1 0.1"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.93 0.95 0.98" rgb2="0.62 0.68 0.78"
+             width="256" height="256"/>
+    <texture name="floor_tex" type="2d" builtin="checker" rgb1="0.82 0.83 0.85" rgb2="0.72 0.73 0.76"
+             width="256" height="256"/>
+    <material name="floor_mat" texture="floor_tex" texrepeat="8 8" reflectance="0"/>
+  </asset>"""
+
+
+def look_at(position: tuple[float, float, float], target: tuple[float, float, float]) -> tuple[float, ...]:
+    """MJCF ``xyaxes`` of a camera at ``position`` looking at ``target`` with the world's z up.
+
+    Parameters
+    ----------
+    position : tuple of 3 floats
+        The camera's position, m.
+    target : tuple of 3 floats
+        The point at the centre of the image, m (not straight above or below ``position``).
+
+    Returns
+    -------
+    tuple of 6 floats
+        The camera's x axis (image right) then y axis (image up), unit vectors in the world frame.
+    """
+    f = [t - q for t, q in zip(target, position)]
+    n = math.sqrt(sum(c * c for c in f))
+    f = [c / n for c in f]
+    right = [f[1], -f[0], 0.0]  # f x (0, 0, 1)
+    r = math.hypot(right[0], right[1])
+    right = [c / r for c in right]
+    up = [right[1] * f[2] - right[2] * f[1], right[2] * f[0] - right[0] * f[2], right[0] * f[1] - right[1] * f[0]]
+    return tuple(right + up)
+
+
+def _scene_world(p: Parameters) -> str:
+    """Floor, light, the cameras ``rig`` and ``top`` and the motor housings (world geoms: no physics)."""
+    L, h = p.L, 2 * p.lcp
+    target = (L, 0.5 * L, 0.4 * h)
+    rig_pos = (L + 0.6 * (2 * L + h), -1.1 * (2 * L + h), 0.3 + 0.7 * h)
+    none = 'contype="0" conaffinity="0"'
+    housing = "".join(
+        f'\n    <geom name="motor{i}_geom" type="cylinder" pos="{_v(x, 0, (FLOOR_Z - 0.004) / 2)}" '
+        f'size="{_v(0.022, (-FLOOR_Z - 0.004) / 2)}" {none} rgba="{_RGBA["housing"]}"/>'
+        for i, x in ((1, 0.0), (2, 2 * L)))
+    return f"""
+    <light name="sun" directional="true" pos="{_v(L, -0.5, 1.5)}" dir="-0.3 0.4 -1" diffuse="0.55 0.55 0.55"
+           castshadow="false"/>
+    <geom name="floor" type="plane" pos="{_v(L, 0.5 * L, FLOOR_Z)}" size="{_v(8 * L, 8 * L, 0.01)}"
+          material="floor_mat" {none}/>{housing}
+    <camera name="rig" mode="fixed" pos="{_v(*rig_pos)}" xyaxes="{_v(*look_at(rig_pos, target))}" fovy="40"/>
+    <camera name="top" mode="fixed" pos="{_v(L, 0.5 * L, 1.2 * (2 * L + h))}" xyaxes="1 0 0 0 1 0" fovy="40"/>"""
