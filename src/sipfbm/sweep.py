@@ -1,8 +1,10 @@
 """Many closed-loop runs at once: a Monte Carlo sweep over initial tilts (both cores).
 
-Each run is the compiled sampled-data LQR loop of :mod:`sipfbm._simloop`
-(ideal sensors); runs are spread over threads, which numba's ``nogil`` kernels
-let run in parallel.
+Each run is the sampled-data LQR loop of :func:`sipfbm._simloop.run_linear`
+(ideal sensors, one RK4 step per sample); the runs are advanced side by side in
+SIMD lanes by :func:`sipfbm._lockstep.sweep_linear`, blocks of lanes spread over
+numba's threads, with the same outcomes as running each alone
+(``tests/test_lockstep.py``).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ import math
 import numbers
 import os
 import time
-from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable
 
@@ -20,13 +22,29 @@ import numpy as np
 from . import state as S
 from ._checks import is_real
 from .control.controllers import LQRController
-from .disturbances import knock_arm
 from .dynamics import SIPFBM
 from .errors import SettingsError, StateError
 from .dynamics import check_start
 from .simulation import FALL_LIMIT, SINGULARITY_LIMIT, check_settings
 from .stops import StopCode
-from .trajectory import settling_index, tilt
+from .trajectory import SETTLING_BAND
+
+
+#: Runs per compiled call (between two calls of ``progress``).
+_CHUNK = 256
+
+
+@contextmanager
+def _threads(workers: int):
+    """numba's thread count set to ``workers`` (at most its pool's size) for the block, then restored."""
+    import numba
+
+    old = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(workers, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
 
 
 #: Most runs in one sweep (each keeps a few numbers; the runs' states are made up front).
@@ -55,7 +73,7 @@ class SweepResult:
     wall_time_s : float
         Wall-clock time of the whole sweep, s.
     workers : int
-        Threads that ran it.
+        Threads asked for (numba's threads run the blocks of runs; at most its pool's size).
     """
 
     z0: np.ndarray  #: (runs, 8) initial states
@@ -157,7 +175,7 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
     StateError, KinematicsError
         Bad or unassemblable initial states.
     """
-    from . import _simloop
+    from . import _lockstep
 
     if not isinstance(model, SIPFBM):
         raise SettingsError(f"model must be a sipfbm.SIPFBM, got {type(model).__name__}", ("model",))
@@ -182,35 +200,22 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
     n = int(round(t_final / dt))
     workers = workers or os.cpu_count() or 1
     code = np.zeros(runs, dtype=np.int64)
-    t_end = np.zeros(runs)
-    settle = np.full(runs, np.nan)
+    done = np.zeros(runs, dtype=np.int64)
+    last_out = np.zeros(runs, dtype=np.int64)
     peak_tilt = np.zeros(runs)
     peak_tau = np.zeros(runs)
-    zero_noise = np.zeros((n, 4))
-    zero_force = np.zeros((n, 3))
-    steps = np.zeros(4)
-
-    def one(i: int) -> None:
-        Z = np.empty((n + 1, 8))
-        TAU = np.empty((n + 1, 2))
-        Y = np.empty((n + 1, 8))
-        done, c = _simloop.run_linear(z0s[i], model._p, model.branch, dt, 1, controller.K, controller.z_eq,
-                                      controller.tau_limit, 0, steps, zero_noise, False, 0.0, zero_force,
-                                      knock_arm((), model.params.lcp), fall_limit, SINGULARITY_LIMIT, Z, TAU, Y)
-        done = int(done)
-        code[i] = int(c)
-        t_end[i] = done * dt
-        tilts = tilt(Z[: done + 1])
-        peak_tilt[i] = tilts.max()
-        peak_tau[i] = np.abs(TAU[:done]).max() if done else 0.0
-        settled = settling_index(tilts)
-        if settled is not None:
-            settle[i] = settled * dt
-
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        for _ in pool.map(one, range(runs)):
+    with _threads(workers):
+        for lo in range(0, runs, _CHUNK):
+            hi = min(runs, lo + _CHUNK)
+            _lockstep.sweep_linear(z0s[lo:hi], model._p, model.branch, dt, n, controller.K, controller.z_eq,
+                                   controller.tau_limit, fall_limit, SINGULARITY_LIMIT, SETTLING_BAND,
+                                   code[lo:hi], done[lo:hi], peak_tilt[lo:hi], peak_tau[lo:hi], last_out[lo:hi])
             if progress is not None:
-                progress(1)
+                progress(hi - lo)
     wall = time.perf_counter() - t0
+    t_end = done * dt
+    # settling_index of the run's tilts Z[:done + 1]: from the sample after the last one outside the band.
+    settle = np.where(last_out < 0, 0.0, (last_out + 1) * dt)
+    settle[last_out == done] = np.nan
     return SweepResult(z0s, code, t_end, settle, peak_tilt, peak_tau, wall, workers)

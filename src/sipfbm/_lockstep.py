@@ -1,0 +1,419 @@
+"""Many runs in lockstep (numba): the plant of many lanes advanced side by side, in SIMD lanes.
+
+Lanes are processed in blocks of :data:`LANES`. A block's numbers live in one
+work array ``wk`` of shape ``(ROWS, LANES)`` (lane innermost, so that lane ``l``
+of every quantity is a contiguous column): one array, so that LLVM's loop
+vectorizer needs no aliasing checks between arrays. Its rows are:
+
+====== ============================================================
+rows   content
+====== ============================================================
+0-7    the state z of each lane (:mod:`sipfbm.state`), rad, rad/s
+8-15   the current RK4 stage derivative k
+16-23  the RK4 accumulator
+24-25  the torque held during the step, N m
+26     the status of the current step (a ``StopCode``, as a float)
+27-31  the closed loop's records (see :func:`_sweep_block`)
+====== ============================================================
+
+The loops over lanes are free of branches that depend on a lane (selects
+only) and call no libm function: sines and cosines are :func:`sipfbm._sincos.sincos`,
+those of the passive angles come from the links' unit vectors (no ``atan2``),
+and the dynamics are the generated ``forward_terms_s``/``projection_s`` of
+:mod:`sipfbm._generated` (sines and cosines of single coordinates in, a flat
+tuple out). Division by zero gives inf/NaN (``error_model="numpy"``), which
+the finiteness checks turn into ``STATUS_NONFINITE`` as in
+:func:`sipfbm._kernels.dynamics_rows`; results agree with that kernel to
+round-off (the expansions of sines of sums differ from libm's sines of sums by
+about 1e-16), and the statuses are those of its checks, in its order.
+
+Two entry points: :func:`step_lanes` (states and torques in, states and
+per-lane statuses out: for a vectorised environment) and :func:`sweep_linear`
+(whole sampled LQR runs with ideal sensors, for :func:`sipfbm.sweep.sweep`).
+
+Numba's disk cache sees only this file: after regenerating ``_generated.py``
+or editing ``_sincos.py``/``kinematics.py``, clear ``__pycache__/_lockstep*``
+(the ``GENERATED_BODY`` constant below is the body hash of the generated file
+these kernels were last compiled against; ``tests/test_lockstep.py`` checks it).
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numba
+import numpy as np
+
+from . import _generated as gen
+from ._sincos import sincos as _sincos_py
+from .kinematics import W_COINCIDE, W_MERGED, W_UNREACHABLE
+from .stops import StopCode
+
+#: The body-sha256 of ``_generated.py`` this file was compiled against (a cache-busting constant:
+#: regenerating changes the generated body; update this line so that numba recompiles).
+GENERATED_BODY = "b4be125dd9f8128b0a587df323079d69812e71bd4e3fe5231ec88da9b77e4d38"
+
+#: Lanes per block (the inner, vectorised loop).
+LANES = 32
+#: Rows of a block's work array (see the module docstring).
+ROWS = 32
+
+_OK = float(StopCode.OK)
+_NONFINITE = float(StopCode.NONFINITE)
+_UNREACHABLE = float(StopCode.UNREACHABLE)
+_SINGULAR = float(StopCode.SINGULAR)
+_NOT_PD = float(StopCode.NOT_PD)
+_FELL = float(StopCode.FELL)
+_NEAR_SINGULAR = float(StopCode.NEAR_SINGULAR)
+
+_Z, _K, _ACC, _TAU, _ST = 0, 8, 16, 24, 26
+_CODE, _DONE, _PEAK_TILT, _PEAK_TAU, _LAST_OUT = 27, 28, 29, 30, 31
+
+_RK_C = (0.0, 0.5, 0.5, 1.0)
+_RK_W = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)
+
+_inl = numba.njit(inline="always", error_model="numpy", cache=False)
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_par = numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+
+sincos = _inl(_sincos_py)
+forward_terms_s = _inl(gen.forward_terms_s)
+projection_s = _inl(gen.projection_s)
+
+
+@_inl
+def _links(s1, c1, s2, c2, branch):
+    """Unit vectors u1 (link 2) and u2 (link 3) and the closure status, as ``_kernels.passive_angles``."""
+    ex = 2.0 + c2 - c1
+    ey = s2 - s1
+    w = ex * ex + ey * ey  # kinematics.elbow_distance_sq, in its order
+    st = _OK
+    st = _SINGULAR if (w >= W_MERGED or w < W_COINCIDE) else st
+    st = _UNREACHABLE if not (w <= W_UNREACHABLE) else st
+    k = branch * math.sqrt(1.0 - 0.25 * w) / math.sqrt(w)
+    u1x = 0.5 * ex - k * ey
+    u1y = 0.5 * ey + k * ex
+    return u1x, u1y, u1x - ex, u1y - ey, st
+
+
+@_inl
+def _cholesky4(a00, a01, a02, a03, a11, a12, a13, a22, a23, a33, b0, b1, b2, b3):
+    """Solve the SPD 4x4 system (upper entries given) as ``_kernels._cholesky_solve_into``; ok flag."""
+    ok = a00 > 0.0
+    l00 = math.sqrt(a00)
+    l10 = a01 / l00
+    l20 = a02 / l00
+    l30 = a03 / l00
+    d = a11 - l10 * l10
+    ok = ok and d > 0.0
+    l11 = math.sqrt(d)
+    l21 = (a12 - l20 * l10) / l11
+    l31 = (a13 - l30 * l10) / l11
+    d = a22 - l20 * l20 - l21 * l21
+    ok = ok and d > 0.0
+    l22 = math.sqrt(d)
+    l32 = (a23 - l30 * l20 - l31 * l21) / l22
+    d = a33 - l30 * l30 - l31 * l31 - l32 * l32
+    ok = ok and d > 0.0
+    l33 = math.sqrt(d)
+    y0 = b0 / l00
+    y1 = (b1 - l10 * y0) / l11
+    y2 = (b2 - l20 * y0 - l21 * y1) / l22
+    y3 = (b3 - l30 * y0 - l31 * y1 - l32 * y2) / l33
+    x3 = y3 / l33
+    x2 = (y2 - l32 * x3) / l22
+    x1 = (y1 - l21 * x2 - l31 * x3) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2 - l30 * x3) / l00
+    return x0, x1, x2, x3, ok
+
+
+@_inl
+def _reduced(ft, j11, j12, j21, j22, t0, t1):
+    """qdd from ``forward_terms_s``'s tuple and R's J entries, as ``_kernels._reduced_accelerations``."""
+    g0 = -ft[42] - ft[36] - ft[0] * ft[48] - ft[1] * ft[49] - ft[2] * ft[50] - ft[3] * ft[51] - ft[4] * ft[52] - ft[5] * ft[53]
+    g1 = -ft[43] - ft[37] - ft[6] * ft[48] - ft[7] * ft[49] - ft[8] * ft[50] - ft[9] * ft[51] - ft[10] * ft[52] - ft[11] * ft[53]
+    g2 = -ft[44] - ft[38] - ft[12] * ft[48] - ft[13] * ft[49] - ft[14] * ft[50] - ft[15] * ft[51] - ft[16] * ft[52] - ft[17] * ft[53]
+    g3 = -ft[45] - ft[39] - ft[18] * ft[48] - ft[19] * ft[49] - ft[20] * ft[50] - ft[21] * ft[51] - ft[22] * ft[52] - ft[23] * ft[53]
+    g4 = -ft[46] - ft[40] - ft[24] * ft[48] - ft[25] * ft[49] - ft[26] * ft[50] - ft[27] * ft[51] - ft[28] * ft[52] - ft[29] * ft[53]
+    g5 = -ft[47] - ft[41] - ft[30] * ft[48] - ft[31] * ft[49] - ft[32] * ft[50] - ft[33] * ft[51] - ft[34] * ft[52] - ft[35] * ft[53]
+    g0 += t0
+    g4 += t1
+    mr0_0 = ft[0] + j11 * ft[1] + j21 * ft[5]
+    mr0_1 = ft[6] + j11 * ft[7] + j21 * ft[11]
+    mr0_5 = ft[30] + j11 * ft[31] + j21 * ft[35]
+    mr3_0 = j12 * ft[1] + ft[4] + j22 * ft[5]
+    mr3_1 = j12 * ft[7] + ft[10] + j22 * ft[11]
+    mr3_2 = j12 * ft[13] + ft[16] + j22 * ft[17]
+    mr3_3 = j12 * ft[19] + ft[22] + j22 * ft[23]
+    mr3_4 = j12 * ft[25] + ft[28] + j22 * ft[29]
+    mr3_5 = j12 * ft[31] + ft[34] + j22 * ft[35]
+    return _cholesky4(
+        mr0_0 + j11 * mr0_1 + j21 * mr0_5,
+        ft[12] + j11 * ft[13] + j21 * ft[17],
+        ft[18] + j11 * ft[19] + j21 * ft[23],
+        mr3_0 + j11 * mr3_1 + j21 * mr3_5,
+        ft[14], ft[15], mr3_2, ft[21], mr3_3,
+        j12 * mr3_1 + mr3_4 + j22 * mr3_5,
+        g0 + j11 * g1 + j21 * g5, g2, g3, j12 * g1 + g4 + j22 * g5)
+
+
+@_inl
+def _derivative(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, p, branch):
+    """``(qdd0, qdd1, qdd2, qdd3, status)`` of one lane, branch-free; the status as a float."""
+    s1, c1 = sincos(q1)
+    s2, c2 = sincos(q2)
+    sp_, cp_ = sincos(phi)
+    st_, ct_ = sincos(th)
+    u1x, u1y, u2x, u2y, st = _links(s1, c1, s2, c2, branch)
+    # beta_i is the angle from link 1 (resp. 4) to u_i: its cosine and sine are the dot and cross products.
+    cb1 = c1 * u1x + s1 * u1y
+    sb1 = c1 * u1y - s1 * u1x
+    cb2 = c2 * u2x + s2 * u2y
+    sb2 = c2 * u2y - s2 * u2x
+    R = projection_s(s1, c1, sb1, cb1, s2, c2, sb2, cb2, p)
+    j11 = R[4]
+    j12 = R[7]
+    j21 = R[20]
+    j22 = R[23]
+    db1 = j11 * dq1 + j12 * dq2
+    db2 = j21 * dq1 + j22 * dq2
+    ft = forward_terms_s(s1, c1, sb1, cb1, sp_, cp_, st_, ct_, s2, c2, sb2, cb2,
+                         dq1, db1, dphi, dth, dq2, db2, p)
+    x0, x1, x2, x3, ok = _reduced(ft, j11, j12, j21, j22, t0, t1)
+    st = _NOT_PD if (st == _OK and not ok) else st
+    fin = math.isfinite(0.0 * x0 + 0.0 * x1 + 0.0 * x2 + 0.0 * x3)
+    st = _NONFINITE if (st == _OK and not fin) else st
+    return x0, x1, x2, x3, st
+
+
+@_inl
+def _finite8(wk, row, l):
+    t = 0.0
+    for i in range(8):
+        t += 0.0 * wk[row + i, l]
+    return math.isfinite(t)
+
+
+@_inl
+def _stage(wk, nl, p, branch, stage, cs, wt):
+    """One RK4 stage for lanes ``[0, nl)``: k = f(z + cs k), acc += wt k; first failure kept in row 26."""
+    for l in range(nl):
+        z0 = wk[0, l] + cs * wk[8, l]
+        z1 = wk[1, l] + cs * wk[9, l]
+        z2 = wk[2, l] + cs * wk[10, l]
+        z3 = wk[3, l] + cs * wk[11, l]
+        z4 = wk[4, l] + cs * wk[12, l]
+        z5 = wk[5, l] + cs * wk[13, l]
+        z6 = wk[6, l] + cs * wk[14, l]
+        z7 = wk[7, l] + cs * wk[15, l]
+        t0 = wk[_TAU, l]
+        t1 = wk[_TAU + 1, l]
+        if stage == 0:
+            z0, z1, z2, z3, z4, z5, z6, z7 = wk[0, l], wk[1, l], wk[2, l], wk[3, l], wk[4, l], wk[5, l], wk[6, l], wk[7, l]
+        fin = math.isfinite(0.0 * z0 + 0.0 * z1 + 0.0 * z2 + 0.0 * z3 + 0.0 * z4 + 0.0 * z5 + 0.0 * z6
+                            + 0.0 * z7 + 0.0 * t0 + 0.0 * t1)
+        a0, a1, a2, a3, st = _derivative(z0, z1, z2, z3, z4, z5, z6, z7, t0, t1, p, branch)
+        st = st if fin else _NONFINITE
+        old = wk[_ST, l]
+        wk[_ST, l] = st if old == _OK else old
+        wk[8, l] = z4
+        wk[9, l] = z5
+        wk[10, l] = z6
+        wk[11, l] = z7
+        wk[12, l] = a0
+        wk[13, l] = a1
+        wk[14, l] = a2
+        wk[15, l] = a3
+        for i in range(8):
+            wk[_ACC + i, l] += wt * wk[_K + i, l]
+
+
+@_inl
+def _rk4(wk, nl, p, branch, h):
+    """One RK4 step of ``h`` s for lanes ``[0, nl)`` whose row 26 is OK; a failed lane keeps its state."""
+    for l in range(nl):
+        for i in range(16):
+            wk[_K + i, l] = 0.0  # k and acc
+    for stage in range(4):
+        _stage(wk, nl, p, branch, stage, _RK_C[stage] * h, _RK_W[stage])
+    for l in range(nl):
+        ok = wk[_ST, l] == _OK
+        for i in range(8):
+            wk[i, l] = wk[i, l] + h * wk[_ACC + i, l] if ok else wk[i, l]
+    for l in range(nl):
+        bad = wk[_ST, l] == _OK and not _finite8(wk, 0, l)
+        wk[_ST, l] = _NONFINITE if bad else wk[_ST, l]
+
+
+@_inl
+def _params(p):
+    return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13],
+            p[14], p[15], p[16], p[17])
+
+
+@_par
+def step_lanes(z, tau, p, branch, h, nsub, out, status):
+    """Advance each row of ``z`` by ``nsub`` RK4 steps of ``h`` s under its torque, in lockstep.
+
+    The batched counterpart of :func:`sipfbm._kernels.dynamics_rows` with
+    ``nsub >= 1`` and no external force: for a vectorised environment (one
+    call per environment step, all environments side by side).
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (N, 8)
+        States, see :mod:`sipfbm.state`.
+    tau : numpy.ndarray, shape (N, 2)
+        Joint torques held during the steps, N m.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch, as in :func:`sipfbm.kinematics.direct`.
+    h : float
+        RK4 step, s.
+    nsub : int
+        Steps, >= 1.
+    out : numpy.ndarray, shape (N, 8)
+        Receives the advanced states (may be ``z`` itself); a row whose status
+        is not OK holds the state before the step that failed.
+    status : numpy.ndarray of int64, shape (N,)
+        Receives a ``StopCode`` per row: OK, or the first failure (as
+        :func:`sipfbm._kernels.dynamics_rows`: NONFINITE, UNREACHABLE,
+        SINGULAR, NOT_PD).
+    """
+    n = z.shape[0]
+    pt = _params(p)
+    nblocks = (n + LANES - 1) // LANES
+    for b in numba.prange(nblocks):
+        lo = b * LANES
+        nl = min(LANES, n - lo)
+        wk = np.zeros((ROWS, LANES))
+        for l in range(nl):
+            for i in range(8):
+                wk[i, l] = z[lo + l, i]
+            wk[_TAU, l] = tau[lo + l, 0]
+            wk[_TAU + 1, l] = tau[lo + l, 1]
+        for _ in range(nsub):
+            _rk4(wk, nl, pt, branch, h)
+        for l in range(nl):
+            for i in range(8):
+                out[lo + l, i] = wk[i, l]
+            status[lo + l] = int(wk[_ST, l])
+
+
+@_inl
+def _control(wk, nl, Kt, zeq, lim):
+    """tau = clip(-K (z - z_eq)) of each lane into rows 24-25 (ideal sensors: y = z), as ``run_linear``."""
+    for l in range(nl):
+        for r in range(2):
+            s = 0.0
+            for j in range(8):
+                s -= Kt[8 * r + j] * (wk[j, l] - zeq[j])
+            wk[_TAU + r, l] = min(max(s, -lim[r]), lim[r])
+
+
+@_inl
+def _records(wk, nl, k, p, branch, fall_limit, singularity_limit, band):
+    """After the step of sample ``k``: stop codes, samples done, peak tilt and torque, last sample out of the band.
+
+    As ``_simloop.run_linear`` then ``sweep``'s bookkeeping: a kernel failure ends the run with
+    ``k`` samples done (its torque not counted); else the step counts (torque, tilt of the new
+    state) and :func:`sipfbm._events.check_events` may end it with ``k + 1``.
+    """
+    for l in range(nl):
+        alive = wk[_CODE, l] == _OK
+        st = wk[_ST, l]
+        stepped = alive and st == _OK
+        tl = max(abs(wk[1, l]), abs(wk[2, l]))
+        ta = max(abs(wk[_TAU, l]), abs(wk[_TAU + 1, l]))
+        s1, c1 = sincos(wk[0, l])
+        s2, c2 = sincos(wk[3, l])
+        u1x, u1y, u2x, u2y, ev = _links(s1, c1, s2, c2, branch)
+        ev = _NEAR_SINGULAR if (ev == _OK and abs(u1x * u2y - u1y * u2x) < singularity_limit) else ev
+        ev = _FELL if (abs(wk[1, l]) > fall_limit or abs(wk[2, l]) > fall_limit) else ev
+        wk[_PEAK_TILT, l] = max(wk[_PEAK_TILT, l], tl) if stepped else wk[_PEAK_TILT, l]
+        wk[_PEAK_TAU, l] = max(wk[_PEAK_TAU, l], ta) if stepped else wk[_PEAK_TAU, l]
+        wk[_LAST_OUT, l] = float(k + 1) if (stepped and tl > band) else wk[_LAST_OUT, l]
+        wk[_DONE, l] = float(k + 1) if stepped else wk[_DONE, l]
+        code = st if st != _OK else ev
+        wk[_CODE, l] = code if alive else wk[_CODE, l]
+
+
+@_par
+def sweep_linear(z0, p, branch, dt, n, K, z_eq, tau_limit, fall_limit, singularity_limit, band,
+                 code, done, peak_tilt, peak_tau, last_out):
+    """Sampled LQR runs (ideal sensors, zero-order hold, one RK4 step per sample) from each row of ``z0``.
+
+    Every run is that of :func:`sipfbm._simloop.run_linear` with
+    ``nsub = 1``, no delay, noise, quantization nor force, and its outcome
+    is what :func:`sipfbm.sweep.sweep` reads from the trajectory; runs are
+    advanced in lockstep, in blocks of :data:`LANES` (threads across blocks).
+
+    Parameters
+    ----------
+    z0 : numpy.ndarray, shape (N, 8)
+        Initial states, see :mod:`sipfbm.state`.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch.
+    dt : float
+        Sampling period (and RK4 step), s.
+    n : int
+        Samples per run.
+    K : numpy.ndarray, shape (2, 8)
+        State-feedback gain.
+    z_eq : numpy.ndarray, shape (8,)
+        Operating point of the feedback.
+    tau_limit : numpy.ndarray, shape (2,)
+        Torque saturation, N m.
+    fall_limit : float
+        Tilt limit, rad (``StopCode.FELL``).
+    singularity_limit : float
+        Smallest ``|sin(psi2 - psi1)|`` (``StopCode.NEAR_SINGULAR``).
+    band : float
+        Settling band of the tilt, rad.
+    code : numpy.ndarray of int64, shape (N,)
+        Receives the ``StopCode`` of each run.
+    done : numpy.ndarray of int64, shape (N,)
+        Receives the samples done (the run's rows ``Z[:done + 1]``).
+    peak_tilt : numpy.ndarray, shape (N,)
+        Receives the largest tilt over ``Z[:done + 1]``, rad.
+    peak_tau : numpy.ndarray, shape (N,)
+        Receives the largest ``|tau_i|`` over the ``done`` samples, N m.
+    last_out : numpy.ndarray of int64, shape (N,)
+        Receives the last sample index whose tilt exceeds ``band`` (-1: none).
+    """
+    N = z0.shape[0]
+    pt = _params(p)
+    Kt = (K[0, 0], K[0, 1], K[0, 2], K[0, 3], K[0, 4], K[0, 5], K[0, 6], K[0, 7],
+          K[1, 0], K[1, 1], K[1, 2], K[1, 3], K[1, 4], K[1, 5], K[1, 6], K[1, 7])
+    zeq = (z_eq[0], z_eq[1], z_eq[2], z_eq[3], z_eq[4], z_eq[5], z_eq[6], z_eq[7])
+    lim = (tau_limit[0], tau_limit[1])
+    nblocks = (N + LANES - 1) // LANES
+    for b in numba.prange(nblocks):
+        lo = b * LANES
+        nl = min(LANES, N - lo)
+        wk = np.zeros((ROWS, LANES))
+        for l in range(nl):
+            for i in range(8):
+                wk[i, l] = z0[lo + l, i]
+            t = max(abs(z0[lo + l, 1]), abs(z0[lo + l, 2]))
+            wk[_PEAK_TILT, l] = t
+            wk[_LAST_OUT, l] = 0.0 if t > band else -1.0
+        for k in range(n):
+            _control(wk, nl, Kt, zeq, lim)
+            _rk4(wk, nl, pt, branch, dt)
+            _records(wk, nl, k, pt, branch, fall_limit, singularity_limit, band)
+            alive = 0
+            for l in range(nl):
+                alive += wk[_CODE, l] == _OK
+            if alive == 0:
+                break
+        for l in range(nl):
+            code[lo + l] = int(wk[_CODE, l])
+            done[lo + l] = int(wk[_DONE, l])
+            peak_tilt[lo + l] = wk[_PEAK_TILT, l]
+            peak_tau[lo + l] = wk[_PEAK_TAU, l]
+            last_out[lo + l] = int(wk[_LAST_OUT, l])
