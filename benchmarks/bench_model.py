@@ -66,6 +66,18 @@ def main() -> None:
     t_batch = _median_per_call(lambda: model.forward_dynamics(zs, taus), 20) / N
     rows.append((f"forward_dynamics, batch of {N:,}, per state", f"{t_batch * 1e6:.3f} us", "<= 0.5 us"))
 
+    # One RK4 step of 1 ms for every state (4 evaluations each): row by row, and in lockstep lanes.
+    from sipfbm import _lockstep
+
+    outs, st = np.empty_like(zs), np.zeros(N, dtype=np.int64)
+    f0, work = np.zeros((N, 3)), _kernels.new_work()
+    _lockstep.step_lanes(zs, taus, p, 1, 1e-3, 1, outs, st)
+    t_rows = _median_per_call(lambda: _kernels.dynamics_rows(zs, taus, f0, 0.0, p, 1, 1e-3, 1, outs, st, work),
+                              5) / (4 * N)
+    t_lanes = _median_per_call(lambda: _lockstep.step_lanes(zs, taus, p, 1, 1e-3, 1, outs, st), 5) / (4 * N)
+    rows.append((f"RK4 stage, {N:,} states, dynamics_rows (one thread)", f"{t_rows * 1e9:.0f} ns", ""))
+    rows.append((f"RK4 stage, {N:,} states, lockstep lanes (all threads)", f"{t_lanes * 1e9:.0f} ns", "<= 40 ns"))
+
     sipfbm_cmd = [str(ROOT / ".venv" / "bin" / "sipfbm")]
     if not Path(sipfbm_cmd[0]).exists():
         sipfbm_cmd = [sys.executable, "-m", "sipfbm.cli"]
@@ -109,9 +121,10 @@ def main() -> None:
     sweep(model, ctrl, z0s[:4], 10.0, 1e-3)
     result = sweep(model, ctrl, z0s, 10.0, 1e-3)
     rows.append((f"1,000 ten-second runs, random tilts <= 5 deg, {result.workers} threads",
-                 f"{result.wall_time_s:.2f} s", "<= 10 s"))
+                 f"{result.wall_time_s:.2f} s", "<= 1.5 s"))
 
     width = max(len(r[0]) for r in rows)
+    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end")
     print(f"{'benchmark':{width}s}  {'median':>28s}  target")
     print("-" * (width + 48))
     for name, value, target in rows:
