@@ -7,6 +7,8 @@ import socket
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import sipfbm
 from sipfbm.disturbances import Knock, force_schedule
@@ -118,12 +120,25 @@ def test_the_rig_of_a_scenario_lives_as_long_as_the_run():
 
 
 # ------------------------------------------------------------ the dispatch table, on a loopback socket
-@pytest.fixture
-def rig_and_client():
-    server = RigServer(RigConfig(z0=Z0), RigPhysics(RigConfig(z0=Z0)))
+TOKEN = bytes(range(16))
+
+
+def make_server(**config):
+    cfg = RigConfig(z0=Z0, **config)
+    return RigServer(cfg, RigPhysics(cfg), token=TOKEN)
+
+
+def client_of(server):
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     client.connect(("127.0.0.1", server.port))
     client.settimeout(1.0)
+    return client
+
+
+@pytest.fixture
+def rig_and_client():
+    server = make_server()
+    client = client_of(server)
     yield server, client
     client.close()
     server.sock.close()
@@ -136,29 +151,183 @@ def deliver(server, client, payload):
     return server.receive()
 
 
+def req(kind, *fields, token=TOKEN):
+    return P.request(kind, token, *fields)
+
+
 def test_every_request_kind_has_a_handler():
-    server = RigServer(RigConfig(), RigPhysics(RigConfig()))
+    server = make_server()
     try:
-        assert set(server.handlers) == {P.READ, P.WRITE, P.ENABLE, P.DISABLE, P.STATS, P.TILT, P.QUIT}
+        assert set(server.handlers) == set(P.REQUESTS) == {P.READ, P.WRITE, P.ENABLE, P.DISABLE, P.STATS, P.TILT,
+                                                           P.QUIT}
     finally:
         server.sock.close()
 
 
 def test_the_server_dispatches_reads_writes_enable_disable_stats_and_quit(rig_and_client):
     server, client = rig_and_client
-    assert deliver(server, client, P.read_request(7))
+    assert deliver(server, client, P.read_request(TOKEN, 7))
     seq, t_ns, angles = P.parse_measurement(client.recv(256))
     assert seq == 7 and angles == server.physics.angles()
-    assert deliver(server, client, P.write_request(7, 0.4, 0.0))  # before enable: ignored, counted
+    assert deliver(server, client, P.write_request(TOKEN, 7, 0.4, 0.0))  # before enable: ignored, counted
     assert server.physics.tau.tolist() == [0.0, 0.0] and server.stats["torques_after_disable"] == 1
-    assert deliver(server, client, P.ENABLE) and server.physics.started
-    assert deliver(server, client, P.write_request(8, 0.4, -0.1))
+    assert deliver(server, client, req(P.ENABLE)) and server.physics.started
+    assert deliver(server, client, P.write_request(TOKEN, 8, 0.4, -0.1))
     assert server.physics.tau.tolist() == [0.4, -0.1] and server.stats["last_tau"] == [0.4, -0.1]
-    assert deliver(server, client, P.DISABLE) and server.physics.tau.tolist() == [0.0, 0.0]
-    assert deliver(server, client, P.tilt_request(0.2, 0.0)) and server.physics.z[1] == 0.2
-    assert deliver(server, client, P.STATS)
+    assert deliver(server, client, req(P.DISABLE)) and server.physics.tau.tolist() == [0.0, 0.0]
+    assert deliver(server, client, P.tilt_request(TOKEN, 0.2, 0.0)) and server.physics.z[1] == 0.2
+    assert deliver(server, client, req(P.STATS))
     reply = client.recv(65536)
     stats = json.loads(reply[1:])
     assert reply[:1] == P.JSON and stats["enabled"] is False and stats["commands"] == 2 and stats["reads"] == 1
-    assert deliver(server, client, b"?")  # an unknown kind is ignored
-    assert deliver(server, client, P.QUIT) is False
+    assert stats["malformed"] == stats["foreign"] == 0 and stats["fault"] is None
+    assert deliver(server, client, req(P.QUIT)) is False
+
+
+# ------------------------------------------------------------ datagrams from anywhere (finding 16)
+@pytest.mark.parametrize("payload", [b"", b"R", b"W12", b"T1", b"?", b"E", b"Q", b"S", b"R" + TOKEN,
+                                     b"W" + TOKEN + b"\0" * 19, b"T" + TOKEN + b"\0" * 17, b"E" + TOKEN + b"x",
+                                     P.write_request(TOKEN, 1, math.nan, 0.0), P.write_request(TOKEN, 1, 0.0, math.inf),
+                                     b"\xff" * 300])
+def test_a_malformed_datagram_is_dropped_and_counted(rig_and_client, payload):
+    server, client = rig_and_client
+    assert deliver(server, client, req(P.ENABLE)) and deliver(server, client, P.write_request(TOKEN, 1, 0.1, 0.2))
+    assert deliver(server, client, payload)  # the rig goes on (a Q without the token does not end it)
+    assert server.stats["malformed"] + server.stats["foreign"] == 1
+    assert server.physics.tau.tolist() == [0.1, 0.2] and server.physics.enabled and server.stats["commands"] == 1
+
+
+@pytest.mark.parametrize("kind, fields", [(P.WRITE, (1, 0.9, -0.9)), (P.DISABLE, ()), (P.QUIT, ()),
+                                          (P.TILT, (0.5, 0.0)), (P.ENABLE, ()), (P.READ, (3,)), (P.STATS, ())])
+def test_a_well_formed_request_without_the_token_is_foreign(rig_and_client, kind, fields):
+    server, client = rig_and_client
+    assert deliver(server, client, req(P.ENABLE)) and deliver(server, client, P.write_request(TOKEN, 1, 0.1, 0.2))
+    z = server.physics.z
+    assert deliver(server, client, P.request(kind, bytes(16), *fields))
+    assert server.stats["foreign"] == 1 and server.stats["malformed"] == 0
+    assert server.physics.tau.tolist() == [0.1, 0.2] and server.physics.enabled
+    np.testing.assert_array_equal(server.physics.z, z)
+    client.settimeout(0.05)
+    with pytest.raises(socket.timeout):  # no answer either
+        client.recv(256)
+
+
+def test_only_the_first_authenticated_sender_commands_the_rig(rig_and_client):
+    server, loop = rig_and_client
+    other = client_of(server)  # another process that somehow holds the token
+    try:
+        assert deliver(server, loop, req(P.ENABLE)) and deliver(server, loop, P.write_request(TOKEN, 1, 0.1, 0.2))
+        for payload in (P.write_request(TOKEN, 2, 0.9, 0.9), req(P.DISABLE), req(P.QUIT)):
+            assert deliver(server, other, payload)
+        assert server.stats["foreign"] == 3 and server.physics.tau.tolist() == [0.1, 0.2]
+        assert deliver(server, other, req(P.STATS))  # a monitor with the token may ask for the statistics
+        assert json.loads(other.recv(65536)[1:])["foreign"] == 3
+    finally:
+        other.close()
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=80))
+def test_any_bytes_leave_the_rig_standing(data):
+    server = make_server()
+    client = client_of(server)
+    try:
+        assert deliver(server, client, data)
+        assert server.stats["malformed"] + server.stats["foreign"] == (0 if _is_request(data) else 1)
+    finally:
+        client.close()
+        server.sock.close()
+
+
+def _is_request(data):
+    try:
+        P.parse_request(data, TOKEN)
+    except P.DatagramError:
+        return False
+    return True
+
+
+# ------------------------------------------------------------ the rig's own safety (findings 14, 18)
+def test_the_rigs_watchdog_zeroes_and_disables_for_good(rig_and_client):
+    server, client = rig_and_client
+    assert deliver(server, client, req(P.ENABLE)) and deliver(server, client, P.write_request(TOKEN, 1, 0.1, 0.2))
+    t = server.last_command
+    assert server.check(t + 5_000_000) is None and server.physics.enabled  # 5 ms: at the limit, not past it
+    assert server.check(t + 5_000_001) is None  # past it: stopped, and still serving
+    assert not server.physics.enabled and server.physics.tau.tolist() == [0.0, 0.0]
+    assert server.fault.startswith("watchdog: no command for 5.0 ms") and server.stats["fault_at_ns"] > 0
+    assert deliver(server, client, req(P.ENABLE)) and deliver(server, client, P.write_request(TOKEN, 2, 0.3, 0.3))
+    assert not server.physics.enabled and server.physics.tau.tolist() == [0.0, 0.0]  # for good
+    assert deliver(server, client, P.read_request(TOKEN, 3))
+    assert client.recv(256) == P.FAULT + server.fault.encode()
+
+
+def test_the_watchdog_sleeps_while_the_drives_are_disabled(rig_and_client):
+    server, client = rig_and_client
+    assert server.check(server.last_command + 10**9) is None and server.fault is None  # never enabled
+    assert deliver(server, client, req(P.ENABLE)) and deliver(server, client, req(P.DISABLE))
+    assert server.check(server.last_command + 10**9) is None and server.fault is None
+
+
+def test_a_failed_model_stops_the_rig_and_reads_say_why(rig_and_client):
+    server, client = rig_and_client
+    assert deliver(server, client, req(P.ENABLE)) and deliver(server, client, P.write_request(TOKEN, 1, 0.1, 0.2))
+    assert deliver(server, client, P.tilt_request(TOKEN, math.nan, 0.0))  # fault injection: any float
+    server.physics.step()
+    assert server.physics.status.startswith("its model failed: the state became non-finite at t = ")
+    assert server.check(server.last_command) is None and not server.physics.enabled
+    assert deliver(server, client, P.read_request(TOKEN, 2))
+    assert client.recv(256) == P.FAULT + server.physics.status.encode()
+
+
+def test_a_rig_whose_start_overflows_reports_its_model_failure():
+    """Finding 18: start velocities of 1e300 overflow the first step; the rig says so instead of freezing."""
+    z0 = list(Z0)
+    z0[4] = z0[7] = 1e300
+    rig = RigPhysics(RigConfig(z0=z0))
+    rig.enable()
+    rig.step()
+    assert "its model failed" in rig.status and "kernel status" in rig.status
+
+
+def test_the_end_of_the_parents_pipe_stops_the_rig_and_ends_it():
+    import os
+
+    r, w = os.pipe()
+    cfg = RigConfig(z0=Z0)
+    server = RigServer(cfg, RigPhysics(cfg), token=TOKEN, parent_pipe=r)
+    client = client_of(server)
+    try:
+        assert deliver(server, client, req(P.ENABLE)) and deliver(server, client, P.write_request(TOKEN, 1, 0.1, 0.2))
+        os.close(w)  # the parent is gone
+        assert server.serve() == "its parent process is gone"
+        assert not server.physics.enabled and server.physics.tau.tolist() == [0.0, 0.0]
+    finally:
+        os.close(r)
+        client.close()
+        server.sock.close()
+
+
+def test_a_new_parent_pid_stops_the_rig():
+    import os
+
+    cfg = RigConfig(z0=Z0, orphan_grace_s=10.0)
+    server = RigServer(cfg, RigPhysics(cfg), token=TOKEN, parent_pid=os.getppid() + 1)  # not our parent
+    try:
+        server.physics.enable()
+        now = server.last_command
+        assert server.check(now) is None and server.fault == "its parent process is gone"  # stopped, lingering
+        assert server.check(now + 11 * 10**9) == "its parent process is gone"  # then it ends
+    finally:
+        server.sock.close()
+
+
+def test_sigterm_stops_the_rig_safely():
+    server = make_server()
+    try:
+        server.physics.enable()
+        server.physics.command(0.1, 0.1)
+        server.signalled = "stopped by SIGTERM"
+        assert server.check(server.last_command) == "stopped by SIGTERM" and not server.physics.enabled
+    finally:
+        server.sock.close()

@@ -44,6 +44,7 @@ PAPER = sipfbm.LQRController(sipfbm.PAPER_K)
 # (20 ms) rightly turns into a stop. Tests whose subject is not the watchdog use a
 # generous one, so that they test what they name.
 PATIENT = Limits(read_timeout=0.2, max_late_periods=200)
+# The rig's own watchdog (default 5 ms) is as patient there, as `sipfbm run` makes it (its --watchdog-ms).
 ATTEMPTS = 3
 #: A run that missed more than this share of its deadlines was disturbed by the machine's load: bounds on
 #: what timing disturbs are then the loaded ones (measured with two CPU-bound processes on two cores,
@@ -163,7 +164,7 @@ def test_end_to_end_run_balances_and_its_log_matches_an_offline_simulation(tmp_p
 
     def attempt(i):
         log = tmp_path / f"run{i}.csv"
-        result = run_loop(SimPlant(RigConfig(z0=Z0)), PAPER, patient(), duration_s=3.0, log=LogWriter(log))
+        result = run_loop(SimPlant(RigConfig(z0=Z0, watchdog_s=PATIENT.read_timeout)), PAPER, patient(), duration_s=3.0, log=LogWriter(log))
         traj = read_log(log, params=PARAMS)
         assert np.all(np.isfinite(traj.z[:, :4]))
         if result.stop_reason != "completed":
@@ -185,7 +186,7 @@ def test_end_to_end_run_balances_and_its_log_matches_an_offline_simulation(tmp_p
 
 def test_packet_loss_is_counted_and_the_pendulum_still_balances():
     def attempt(i):
-        sim = SimPlant(RigConfig(z0=Z0, loss=0.05, seed=3 + i))
+        sim = SimPlant(RigConfig(z0=Z0, watchdog_s=PATIENT.read_timeout, loss=0.05, seed=3 + i))
         stats = stats_at_close(sim)
         result = run_loop(sim, PAPER, patient(), duration_s=3.0)
         assert result.packets_lost >= stats["dropped_out"] > 0  # every answer the rig dropped was a lost read
@@ -211,7 +212,7 @@ def test_a_spinning_loop_with_locked_memory_balances_the_rig_and_reports_the_loc
                     seen.append(next(int(line.split()[1]) for line in f if line.startswith("VmLck:")))
             return PAPER(t, y)
 
-        result = run_loop(SimPlant(RigConfig(z0=Z0)), controller, patient(), duration_s=1.0, spin_s=2e-3,
+        result = run_loop(SimPlant(RigConfig(z0=Z0, watchdog_s=PATIENT.read_timeout)), controller, patient(), duration_s=1.0, spin_s=2e-3,
                           lock_memory=True)
         if result.scheduler.endswith(", memory locked"):
             assert seen[1] > 0
@@ -233,7 +234,7 @@ def test_the_rig_applies_a_knock_shorter_than_its_tick(tmp_path):
 
     def attempt(i):
         log = tmp_path / f"r{i}.csv"
-        result = run_loop(SimPlant(RigConfig(z0=z0, counts_per_rev=None, knocks=[knock.to_dict()])), PAPER,
+        result = run_loop(SimPlant(RigConfig(z0=z0, watchdog_s=PATIENT.read_timeout, counts_per_rev=None, knocks=[knock.to_dict()])), PAPER,
                           patient(), duration_s=0.8, log=LogWriter(log))
         traj = read_log(log, params=PARAMS)
         assert traj.tilt[traj.t < 0.3].max() == 0.0  # upright and untouched before the knock
@@ -249,7 +250,7 @@ def test_the_rig_applies_a_knock_shorter_than_its_tick(tmp_path):
 def test_a_killed_rig_is_detected_within_10_ms_and_the_log_survives(tmp_path):
     def attempt(i):
         log = tmp_path / f"run{i}.csv"
-        plant = Recording(SimPlant(RigConfig(z0=Z0)))
+        plant = Recording(SimPlant(RigConfig(z0=Z0, watchdog_s=PATIENT.read_timeout)))
         killed = {}
 
         def kill():
@@ -279,7 +280,7 @@ def test_a_killed_rig_is_detected_within_10_ms_and_the_log_survives(tmp_path):
 
 def test_a_forced_tilt_trips_the_supervisor_and_the_rig_ends_disabled(tmp_path):
     def attempt(i):
-        sim = SimPlant(RigConfig(z0=Z0))
+        sim = SimPlant(RigConfig(z0=Z0, watchdog_s=PATIENT.read_timeout))
         plant = Recording(sim)
         after_enable(plant, 0.5, lambda: sim.inject_tilt(math.radians(35.0), 0.0))
         stats = stats_at_close(sim)
@@ -298,7 +299,7 @@ def test_a_forced_tilt_trips_the_supervisor_and_the_rig_ends_disabled(tmp_path):
 
 
 def test_a_limit_violating_torque_never_reaches_the_rig():
-    sim = SimPlant(RigConfig(z0=Z0, report_limit=0.2))
+    sim = SimPlant(RigConfig(z0=Z0, watchdog_s=PATIENT.read_timeout, report_limit=0.2))
     plant = Recording(sim)
     greedy = sipfbm.LQRController(50 * sipfbm.PAPER_K)  # asks for far more than the limit
     stats = stats_at_close(sim)
@@ -312,7 +313,7 @@ def test_a_limit_violating_torque_never_reaches_the_rig():
 
 def test_sigterm_stops_the_rig_with_zero_torque_last():
     def attempt(i):
-        sim = SimPlant(RigConfig(z0=Z0))
+        sim = SimPlant(RigConfig(z0=Z0, watchdog_s=PATIENT.read_timeout))
         plant = Recording(sim)
         stats = stats_at_close(sim)
         timer = after_enable(plant, 0.5, lambda: os.kill(os.getpid(), signal.SIGTERM))
@@ -332,7 +333,7 @@ def test_sigterm_stops_the_rig_with_zero_torque_last():
 def test_a_simulated_rig_used_before_open_says_so(call):
     from sipfbm.realtime.plant import PlantError
 
-    plant = SimPlant(RigConfig(z0=Z0))
+    plant = SimPlant(RigConfig(z0=Z0, watchdog_s=PATIENT.read_timeout))
     with pytest.raises(PlantError, match="not open: call open"):
         call(plant)
     plant.disable()  # harmless on a closed plant, like close()

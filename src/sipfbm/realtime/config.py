@@ -68,7 +68,8 @@ class RunConfig:
     tilt_limit : float
         The supervisor's tilt limit, rad.
     watchdog_s : float
-        Stop when no reading arrives, or a cycle runs late, for this long, s.
+        Stop when no reading arrives, or a cycle runs late, for this long, s;
+        the simulated rig's own watchdog (no command for this long) too.
     latency_s, loss, seed : float, float, int
         The simulated rig's answer latency (s), packet-loss probability and its seed.
     calibration : str or None
@@ -198,7 +199,7 @@ class RunConfig:
             self.check_start()
             scenario = dataclasses.replace(self.scenario, params=self.rig_params)
             return SimPlant(RigConfig.for_scenario(scenario, duration_s=self.duration_s, latency_s=self.latency_s,
-                                                   loss=self.loss, seed=self.seed))
+                                                   loss=self.loss, seed=self.seed, watchdog_s=self.watchdog_s))
         from .calibration import Calibration
         from .comedi import ComediPlant, import_comedi
 

@@ -3,8 +3,9 @@
 The rig advances the nonlinear model in real time (compiled RK4 in ticks of
 ``tick_s``, on absolute deadlines, catching up if it falls behind), holds the
 last torque it received, answers encoder reads with quantized angles, and can
-lose packets and delay its answers. It is started by :class:`SimPlant` (or as
-``python -m sipfbm.realtime.simrig CONFIG_JSON``) and prints its UDP port on
+lose packets and delay its answers. It is started by :class:`SimPlant` (as
+``python -m sipfbm.realtime.simrig``, its configuration and the run's token on
+one JSON line of stdin), runs in its own session, and prints its UDP port on
 its first line of stdout.
 
 The pendulum is held at its start state until the drives are first enabled
@@ -12,13 +13,20 @@ The pendulum is held at its start state until the drives are first enabled
 runs, and the rig's clock counts from that moment. It applies torque only while
 enabled; "disable" zeroes the torque first. It keeps statistics (commands
 received, the last torque applied, whether any torque beyond ``report_limit``
-ever arrived) that tests query with ``S``.
+ever arrived, the datagrams it dropped) that tests query with ``S``.
+
+It obeys only the loop that started it (the run's token in every request, and
+the loop's address), and it protects itself: it zeroes its torque and disables
+its drives for good when its model fails, when no command arrives within its
+watchdog time, on SIGTERM, and when the loop's process is gone (then it exits).
+Once stopped, it answers reads with ``F`` and the reason.
 
 Three pieces: :class:`RigPhysics` (the model, the torque held, the knocks, the
 encoders; no sockets, no clock: it advances when told, so it is tested in
 process), :class:`RigServer` (the socket, real time, packet loss and latency,
-and one handler per datagram kind of :mod:`.protocol`, in a dispatch table),
-and :class:`SimPlant` (the loop's side).
+the checks of every datagram, the rig's own safety, and one handler per
+datagram kind of :mod:`.protocol`, in a dispatch table), and :class:`SimPlant`
+(the loop's side).
 """
 
 from __future__ import annotations
@@ -26,8 +34,10 @@ from __future__ import annotations
 import gc
 import json
 import math
+import os
 import random
 import select
+import signal
 import socket
 import subprocess
 import sys
@@ -38,6 +48,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import protocol as P
+from ..stops import StopCode
 from .plant import PlantError, PlantTimeout, Reading
 
 
@@ -68,7 +79,17 @@ class RigConfig:
     report_limit : float
         Torques beyond this (N m) are counted in the statistics' ``over_limit``.
     max_runtime_s : float
-        The rig process exits after this long, s, so that an orphan cannot linger.
+        The rig process exits after this long, s, whatever happens.
+    watchdog_s : float
+        The rig's own watchdog, s: while its drives are enabled, no valid
+        command (``W``) for this long zeroes the torque and disables the
+        drives for good (reads are then answered ``F`` with the reason).
+        Default 5 ms, five periods of the 1 kHz loop; ``sipfbm run`` sets it
+        to its ``--watchdog-ms``.
+    orphan_grace_s : float
+        When its parent (the loop's process) is gone, the rig zeroes its
+        torque, disables its drives and, after this long, exits, s (default 0;
+        tests keep it a moment to ask for its statistics).
     """
 
     z0: list = field(default_factory=lambda: [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0])
@@ -81,10 +102,12 @@ class RigConfig:
     knocks: list = field(default_factory=list)
     report_limit: float = math.inf
     max_runtime_s: float = 600.0
+    watchdog_s: float = 5e-3
+    orphan_grace_s: float = 0.0
 
     @classmethod
     def for_scenario(cls, scenario, *, duration_s: float, latency_s: float = 0.0, loss: float = 0.0,
-                     seed: int = 0) -> "RigConfig":
+                     seed: int = 0, watchdog_s: float = 5e-3) -> "RigConfig":
         """The rig of a :class:`~sipfbm.scenario.Scenario`: its start, parameters, encoders and knocks.
 
         Parameters
@@ -99,12 +122,14 @@ class RigConfig:
             Packet-loss probability, in [0, 1).
         seed : int
             Seed of the packet loss.
+        watchdog_s : float
+            The rig's watchdog, s (see the class's attributes).
         """
         p = scenario.params
         return cls(z0=np.asarray(scenario.z0, dtype=float).tolist(),
                    params={k: getattr(p, k) for k in p.__dataclass_fields__},
                    counts_per_rev=list(scenario.sensors.counts_per_rev or (4096.0,) * 4),
-                   latency_s=latency_s, loss=loss, seed=seed, max_runtime_s=duration_s + 60.0,
+                   latency_s=latency_s, loss=loss, seed=seed, max_runtime_s=duration_s + 60.0, watchdog_s=watchdog_s,
                    knocks=[k.to_dict() for k in scenario.knocks])
 
 
@@ -247,8 +272,10 @@ class RigPhysics:
     def step(self) -> None:
         """Advance one tick with the torque and the tick's knock force held (nothing before the first enable).
 
-        A failure of the model (e.g. the five-bar out of its workspace) freezes
-        the state and is reported in :attr:`status`.
+        A failure of the model (e.g. the five-bar out of its workspace, or a
+        state that became non-finite) freezes the state and is reported in
+        :attr:`status` (``"ok"`` until then), named by its
+        :class:`~sipfbm.stops.StopCode`.
         """
         if not self.started:
             return
@@ -256,7 +283,8 @@ class RigPhysics:
             self._kernels.dynamics_rows(self._z, self._tau, self.force(self.tick), self.arm, self._p, self._branch,
                                         self.tick_s, 1, self._out, self._status, self._work)
             if self._status[0]:
-                self.status = f"plant stopped: kernel status {int(self._status[0])}"
+                code = int(self._status[0])
+                self.status = f"its model failed: {StopCode(code).message(self.t)} (kernel status {code})"
             else:
                 self._z[:] = self._out
         self.tick += 1
@@ -270,38 +298,65 @@ class RigPhysics:
 
 
 class RigServer:
-    """The simulated rig's network side: real time, the socket, packet loss, latency, statistics.
+    """The simulated rig's network side: real time, the socket, packet loss, latency, statistics, its own safety.
 
-    Each datagram is handled by the entry of its kind in :attr:`handlers` (see
-    :mod:`.protocol`); a handler returns False to end the rig. Checks that
-    apply to every datagram (the loss today; a run token, a rig-side watchdog
-    later) sit in :meth:`receive`, before the dispatch.
+    Each datagram is read by :func:`.protocol.parse_request` and handled by
+    the entry of its kind in :attr:`handlers`; a handler takes the payload's
+    fields and the sender, and returns False to end the rig. Before the
+    dispatch, in :meth:`receive`: a datagram that is not a request of its
+    length is dropped and counted (``malformed``), and so is one without the
+    run's token, or (other than ``S``) from another address than the first
+    authenticated sender (``foreign``); then the simulated loss.
+
+    The rig stops itself (:meth:`stop_safely`: torque zeroed, drives disabled,
+    for good; reads answered ``F`` with the reason) when its model fails, when
+    no command arrived within ``watchdog_s`` while enabled, on SIGTERM, and
+    when its parent is gone (the end of ``parent_pipe``, or a new parent pid);
+    an orphan exits ``orphan_grace_s`` later.
 
     Parameters
     ----------
     config : RigConfig
-        Latency, loss, seed, ``report_limit`` and ``max_runtime_s`` are used here.
+        Latency, loss, seed, ``report_limit``, ``max_runtime_s``,
+        ``watchdog_s`` and ``orphan_grace_s`` are used here.
     physics : RigPhysics
         The rig it serves.
+    token : bytes
+        The run's token (:data:`.protocol.TOKEN_BYTES` bytes); requests without it are foreign.
+    parent_pid : int, optional
+        The loop's process: the rig stops and exits when its parent is no longer this pid.
+    parent_pipe : int, optional
+        A file descriptor the parent holds open (the rig's stdin): its end of file means the parent is gone.
     """
 
     #: Requests that the simulated network can lose.
     LOSSY = frozenset((P.READ, P.WRITE))
+    #: Datagrams handled per :meth:`receive`, so that a flood cannot stop the physics.
+    BATCH = 64
 
-    def __init__(self, config: RigConfig, physics: RigPhysics) -> None:
-        self.config, self.physics = config, physics
+    def __init__(self, config: RigConfig, physics: RigPhysics, *, token: bytes, parent_pid: int | None = None,
+                 parent_pipe: int | None = None) -> None:
+        self.config, self.physics, self.token = config, physics, bytes(token)
+        self.parent_pid, self.parent_pipe = parent_pid, parent_pipe
         self.rng = random.Random(config.seed)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.setblocking(False)
         self.stats = {"commands": 0, "reads": 0, "dropped_in": 0, "dropped_out": 0, "last_tau": [0.0, 0.0],
-                      "max_abs_tau": 0.0, "over_limit": 0, "torques_after_disable": 0}
+                      "max_abs_tau": 0.0, "over_limit": 0, "torques_after_disable": 0, "malformed": 0,
+                      "foreign": 0, "fault": None, "fault_at_ns": None}
+        self.peer: tuple | None = None  # the first authenticated sender: the loop
+        self.fault: str | None = None  # why the rig stopped itself, for good
+        self.signalled: str | None = None  # set by SIGTERM
+        self.orphan_since: int | None = None
         self.pending: list[tuple[int, bytes, tuple]] = []  # delayed answers: (due, ns; payload; address)
         self.tick_ns = int(round(physics.tick_s * 1e9))
+        self.watchdog_ns = int(config.watchdog_s * 1e9)
         self.t0 = time.perf_counter_ns()  # the rig's clock origin; reset at the first enable
         self.next_tick = self.t0 + self.tick_ns
         self.end_ns = self.t0 + int(config.max_runtime_s * 1e9)
-        self.handlers: dict[bytes, Callable[[bytes, tuple], bool]] = {
+        self.last_command = self.t0
+        self.handlers: dict[bytes, Callable[[tuple, tuple], bool]] = {
             P.READ: self.on_read, P.WRITE: self.on_write, P.ENABLE: self.on_enable, P.DISABLE: self.on_disable,
             P.TILT: self.on_tilt, P.STATS: self.on_stats, P.QUIT: self.on_quit}
 
@@ -310,48 +365,137 @@ class RigServer:
         """The UDP port the rig listens on (127.0.0.1)."""
         return self.sock.getsockname()[1]
 
-    def serve(self) -> None:
-        """Run until a quit request or ``max_runtime_s``: advance the physics in real time, answer requests."""
-        physics = self.physics
+    def serve(self) -> str:
+        """Run until a quit request, ``max_runtime_s``, SIGTERM or the parent's end; advance the physics in real time.
+
+        Returns
+        -------
+        str
+            Why it ended: ``"quit"``, or the reason it stopped itself.
+        """
+        watched = [self.sock] + ([self.parent_pipe] if self.parent_pipe is not None else [])
         while True:
             now = time.perf_counter_ns()
-            if now > self.end_ns:
-                return
-            if not physics.started:
-                self.next_tick = now + self.tick_ns
-            while now >= self.next_tick:  # advance to the present in whole ticks, torque held
-                physics.step()
-                self.next_tick += self.tick_ns
+            self._advance(now)
             if self.pending:
                 self._send_due(now)
             wait = (min([self.next_tick] + [d for d, _, _ in self.pending]) - time.perf_counter_ns()) / 1e9
-            ready, _, _ = select.select([self.sock], [], [], max(0.0, wait))
-            if ready and not self.receive():
-                return
+            ready, _, _ = select.select(watched, [], [], max(0.0, wait))
+            if self.sock in ready and not self.receive():
+                return "quit"
+            if self.parent_pipe is not None and self.parent_pipe in ready:
+                self._read_parent_pipe()
+            end = self.check(time.perf_counter_ns())  # after receiving: a command waiting in the socket counts
+            if end is not None:
+                return end
+
+    def _advance(self, now: int) -> None:
+        physics = self.physics
+        if not physics.started:
+            self.next_tick = now + self.tick_ns
+        while now >= self.next_tick:  # advance to the present in whole ticks, torque held
+            physics.step()
+            self.next_tick += self.tick_ns
+
+    def _read_parent_pipe(self) -> None:
+        try:
+            if os.read(self.parent_pipe, 4096):
+                return  # the parent wrote something: ignored
+        except OSError:
+            pass
+        self._orphaned()
+
+    def _orphaned(self) -> None:
+        if self.orphan_since is None:
+            self.stop_safely("its parent process is gone")
+            self.orphan_since = time.perf_counter_ns()
+            self.parent_pipe = None
+
+    def check(self, now: int) -> str | None:
+        """The rig's own safety checks, at time ``now`` (ns): None to go on, else why the rig ends.
+
+        In order: the parent gone (stop, then end after ``orphan_grace_s``),
+        SIGTERM, ``max_runtime_s``, the model's failure and the command
+        watchdog (both stop the rig for good, which goes on answering).
+
+        Parameters
+        ----------
+        now : int
+            The time, ns on :func:`time.perf_counter_ns`.
+        """
+        if self.parent_pid is not None and self.orphan_since is None and os.getppid() != self.parent_pid:
+            self._orphaned()
+        if self.orphan_since is not None:
+            return self.fault if now - self.orphan_since >= self.config.orphan_grace_s * 1e9 else None
+        if self.signalled or now > self.end_ns:
+            self.stop_safely(self.signalled or f"ran for its maximum of {self.config.max_runtime_s:g} s")
+            return self.fault
+        if self.fault is None:
+            if self.physics.status != "ok":
+                self.stop_safely(self.physics.status)
+            elif self.physics.enabled and now - self.last_command > self.watchdog_ns:
+                self.stop_safely(f"watchdog: no command for {(now - self.last_command) / 1e6:.1f} ms "
+                                 f"(its limit {self.config.watchdog_s * 1e3:g} ms)")
+        return None
+
+    def stop_safely(self, reason: str) -> None:
+        """Zero the torque and disable the drives for good; reads are answered ``F`` with the first reason.
+
+        Parameters
+        ----------
+        reason : str
+            Why (kept in the statistics as ``fault``, with ``fault_at_ns`` on
+            :func:`time.monotonic_ns`, and written to the rig's stderr).
+        """
+        self.physics.disable()
+        self.stats["last_tau"] = [0.0, 0.0]
+        if self.fault is None:
+            self.fault = reason
+            self.stats["fault"], self.stats["fault_at_ns"] = reason, time.monotonic_ns()
+            print(f"sipfbm rig: {reason}; torque zeroed, drives disabled", file=sys.stderr, flush=True)
 
     def _send_due(self, now: int) -> None:
         keep = []
         for due, payload, addr in self.pending:
             if due <= now:
-                self.sock.sendto(payload, addr)
+                self._sendto(payload, addr)
             else:
                 keep.append((due, payload, addr))
         self.pending = keep
 
+    def _sendto(self, payload: bytes, addr: tuple) -> None:
+        try:
+            self.sock.sendto(payload, addr)
+        except OSError:
+            pass  # a full buffer, a gone requester: the answer is lost, as on a network
+
     def receive(self) -> bool:
-        """Handle every datagram waiting on the socket; False if one asked the rig to quit."""
-        while True:
+        """Handle the datagrams waiting on the socket (at most :attr:`BATCH`); False if one asked the rig to quit."""
+        for _ in range(self.BATCH):
             try:
-                data, addr = self.sock.recvfrom(256)
+                data, addr = self.sock.recvfrom(512)
             except OSError:  # BlockingIOError: nothing left
                 return True
-            kind = data[:1]
+            try:
+                kind, fields = P.parse_request(data, self.token)
+            except P.ForeignDatagram:
+                self.stats["foreign"] += 1
+                continue
+            except P.DatagramError:
+                self.stats["malformed"] += 1
+                continue
+            if kind != P.STATS:
+                if self.peer is None:
+                    self.peer = addr
+                elif addr != self.peer:
+                    self.stats["foreign"] += 1
+                    continue
             if kind in self.LOSSY and self.config.loss and self.rng.random() < self.config.loss:
                 self.stats["dropped_in"] += 1
                 continue
-            handler = self.handlers.get(kind)
-            if handler is not None and not handler(data, addr):
+            if not self.handlers[kind](fields, addr):
                 return False
+        return True
 
     def reply(self, payload: bytes, addr: tuple, *, delay: bool = False) -> None:
         """Send ``payload`` to ``addr``, after the configured latency if ``delay``.
@@ -368,40 +512,44 @@ class RigServer:
         if delay and self.config.latency_s:
             self.pending.append((time.perf_counter_ns() + int(self.config.latency_s * 1e9), payload, addr))
         else:
-            self.sock.sendto(payload, addr)
+            self._sendto(payload, addr)
 
-    def on_read(self, data: bytes, addr: tuple) -> bool:
-        """``R``: answer with the quantized angles (the answer may be lost, or delayed).
+    def on_read(self, fields: tuple, addr: tuple) -> bool:
+        """``R``: answer with the quantized angles (the answer may be lost, or delayed); ``F`` once stopped.
 
         Parameters
         ----------
-        data : bytes
-            The request.
+        fields : tuple
+            ``(seq,)``.
         addr : tuple
             Its sender.
         """
         self.stats["reads"] += 1
+        if self.fault is not None:
+            self.reply(P.fault(self.fault), addr)
+            return True
         if self.config.loss and self.rng.random() < self.config.loss:
             self.stats["dropped_out"] += 1
             return True
-        self.reply(P.measurement(P.parse_seq(data), time.perf_counter_ns() - self.t0, self.physics.angles()), addr,
+        self.reply(P.measurement(fields[0], time.perf_counter_ns() - self.t0, self.physics.angles()), addr,
                    delay=True)
         return True
 
-    def on_write(self, data: bytes, addr: tuple) -> bool:
-        """``W``: hold the torques if enabled (a nonzero torque while disabled is counted).
+    def on_write(self, fields: tuple, addr: tuple) -> bool:
+        """``W``: hold the torques if enabled (a nonzero torque while disabled is counted); feeds the watchdog.
 
         Parameters
         ----------
-        data : bytes
-            The request.
+        fields : tuple
+            ``(seq, tau1, tau2)``, torques in N m (finite: checked by the protocol).
         addr : tuple
             Its sender.
         """
-        _, t1, t2 = P.parse_write(data)
+        _, t1, t2 = fields
         stats = self.stats
         stats["commands"] += 1
-        if not self.physics.command(t1, t2):
+        self.last_command = time.perf_counter_ns()
+        if self.fault is not None or not self.physics.command(t1, t2):
             if t1 or t2:
                 stats["torques_after_disable"] += 1
             return True
@@ -412,28 +560,31 @@ class RigServer:
             stats["over_limit"] += 1
         return True
 
-    def on_enable(self, data: bytes, addr: tuple) -> bool:
-        """``E``: enable the drives; the first enable starts the physics and the rig's clock.
+    def on_enable(self, fields: tuple, addr: tuple) -> bool:
+        """``E``: enable the drives (not once the rig stopped itself); the first enable starts the physics.
 
         Parameters
         ----------
-        data : bytes
-            The request.
+        fields : tuple
+            ``()``.
         addr : tuple
             Its sender.
         """
+        if self.fault is not None:
+            return True
         if self.physics.enable():
             self.t0 = time.perf_counter_ns()
             self.next_tick = self.t0 + self.tick_ns
+        self.last_command = time.perf_counter_ns()  # the watchdog counts from the enable
         return True
 
-    def on_disable(self, data: bytes, addr: tuple) -> bool:
+    def on_disable(self, fields: tuple, addr: tuple) -> bool:
         """``D``: zero the torques and disable the drives.
 
         Parameters
         ----------
-        data : bytes
-            The request.
+        fields : tuple
+            ``()``.
         addr : tuple
             Its sender.
         """
@@ -441,66 +592,110 @@ class RigServer:
         self.stats["last_tau"] = [0.0, 0.0]
         return True
 
-    def on_tilt(self, data: bytes, addr: tuple) -> bool:
-        """``T``: fault injection, set the tilt.
+    def on_tilt(self, fields: tuple, addr: tuple) -> bool:
+        """``T``: fault injection, set the tilt (any float: a NaN makes the model fail at its next tick).
 
         Parameters
         ----------
-        data : bytes
-            The request.
+        fields : tuple
+            ``(phi, theta)``, rad.
         addr : tuple
             Its sender.
         """
-        self.physics.set_tilt(*P.parse_tilt(data))
+        self.physics.set_tilt(*fields)
         return True
 
-    def on_stats(self, data: bytes, addr: tuple) -> bool:
-        """``S``: answer the statistics as ``J`` + JSON.
+    def on_stats(self, fields: tuple, addr: tuple) -> bool:
+        """``S``: answer the statistics as ``J`` + JSON (to any sender with the token: a monitor may ask).
 
         Parameters
         ----------
-        data : bytes
-            The request.
+        fields : tuple
+            ``()``.
         addr : tuple
             Its sender.
         """
         physics = self.physics
-        reply = dict(self.stats, enabled=physics.enabled, status=physics.status, t=physics.t, z=physics.z.tolist())
+        reply = dict(self.stats, enabled=physics.enabled, status=physics.status, t=physics.t, z=physics.z.tolist(),
+                     tau=physics.tau.tolist(), pid=os.getpid())
         self.reply(P.JSON + json.dumps(reply).encode(), addr)
         return True
 
-    def on_quit(self, data: bytes, addr: tuple) -> bool:
-        """``Q``: end the rig.
+    def on_quit(self, fields: tuple, addr: tuple) -> bool:
+        """``Q``: zero the torque, disable the drives, and end the rig.
 
         Parameters
         ----------
-        data : bytes
-            The request.
+        fields : tuple
+            ``()``.
         addr : tuple
             Its sender.
         """
+        self.physics.disable()
         return False
 
 
-def serve(config: RigConfig) -> None:
-    """The rig process: build the physics, print the port on stdout, serve until told to quit.
+def serve(config: RigConfig, *, token: bytes, parent_pid: int | None = None, parent_pipe: int | None = None) -> str:
+    """The rig process: build the physics, print the port on stdout, serve until told to quit or stopped.
+
+    SIGINT is ignored (the rig also runs in its own session, away from the
+    terminal's Ctrl-C: the loop stops it); SIGTERM stops it safely.
 
     Parameters
     ----------
     config : RigConfig
         The rig.
+    token : bytes
+        The run's token.
+    parent_pid : int, optional
+        The loop's process id (see :class:`RigServer`).
+    parent_pipe : int, optional
+        A descriptor whose end of file means the parent is gone (see :class:`RigServer`).
+
+    Returns
+    -------
+    str
+        Why it ended (:meth:`RigServer.serve`).
     """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     physics = RigPhysics(config)
     gc.collect()
     gc.disable()
     P.measurement(0, 0, (0.0, 0.0, 0.0, 0.0))  # warm the answer path before the first request
-    server = RigServer(config, physics)
+    server = RigServer(config, physics, token=token, parent_pid=parent_pid, parent_pipe=parent_pipe)
+
+    def on_term(signum, frame):
+        server.signalled = "stopped by SIGTERM"
+
+    signal.signal(signal.SIGTERM, on_term)
     print(server.port, flush=True)
-    server.serve()
+    try:
+        return server.serve()
+    finally:
+        server.sock.close()
+
+
+def _main() -> None:  # pragma: no cover - the child process; tested through SimPlant
+    import stat
+
+    start = json.loads(sys.stdin.buffer.readline())
+    stdin_is_pipe = stat.S_ISFIFO(os.fstat(0).st_mode)
+    serve(RigConfig(**start["config"]), token=bytes.fromhex(start["token"]), parent_pid=start.get("parent_pid"),
+          parent_pipe=0 if stdin_is_pipe else None)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)  # at once: the interpreter's teardown (numba's included) takes a while and has nothing to save
 
 
 class SimPlant:
     """The :class:`~sipfbm.realtime.plant.Plant` of a simulated rig in a child process.
+
+    :meth:`open` starts the rig in its own session (the terminal's Ctrl-C
+    reaches the loop, which stops the rig, and not the rig itself), draws the
+    run's token and hands it to the rig on its standard input with the
+    configuration (so that no other process can read it from the command
+    line), and keeps that pipe open: its end tells the rig that the loop is
+    gone. The rig's stderr goes to a temporary file, quoted when the rig fails.
 
     Parameters
     ----------
@@ -514,6 +709,18 @@ class SimPlant:
         self.proc: subprocess.Popen | None = None
         self.sock: socket.socket | None = None
         self.seq = 0
+        self._token = b""
+        self._stderr = None
+
+    @property
+    def token(self) -> bytes:
+        """The run's token (empty before :meth:`open`): whoever holds it may ask the rig for its statistics."""
+        return self._token
+
+    @property
+    def port(self) -> int | None:
+        """The rig's UDP port on 127.0.0.1 (None before :meth:`open`)."""
+        return None if self.sock is None else self.sock.getpeername()[1]
 
     def open(self) -> None:
         """Start the rig's process and connect to its port (drives disabled).
@@ -521,16 +728,48 @@ class SimPlant:
         Raises
         ------
         PlantError
-            If the rig did not start (its last line of stderr is quoted).
+            If the rig did not start (its exit status and its last line of stderr are quoted).
         """
-        self.proc = subprocess.Popen([sys.executable, "-m", "sipfbm.realtime.simrig", json.dumps(asdict(self.config))],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        import secrets
+        import tempfile
+
+        self._token = secrets.token_bytes(P.TOKEN_BYTES)
+        self._stderr = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen([sys.executable, "-m", "sipfbm.realtime.simrig"], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=self._stderr, text=True, start_new_session=True)
+        start = {"config": asdict(self.config), "token": self._token.hex(), "parent_pid": os.getpid()}
+        try:
+            self.proc.stdin.write(json.dumps(start) + "\n")
+            self.proc.stdin.flush()
+        except OSError:
+            pass  # the rig died at once: said below
         line = self.proc.stdout.readline()
         if not line.strip().isdigit():
-            err = self.proc.stderr.read() if self.proc.poll() is not None else ""
-            raise PlantError(f"the simulated rig did not start: {err.strip().splitlines()[-1:] or line!r}")
+            raise PlantError(f"the simulated rig did not start: {self._fate(wait_s=2.0) or repr(line)}")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.connect(("127.0.0.1", int(line)))
+
+    def _fate(self, wait_s: float = 0.1) -> str:
+        """What became of the rig's process: its exit status and the last line of its stderr."""
+        if self.proc is None:
+            return ""
+        try:
+            code = self.proc.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            status = "its process is still running"
+        else:
+            status = (f"killed by {signal.Signals(-code).name}" if code < 0 else f"it exited with status {code}")
+        said = ""
+        if self._stderr is not None:
+            self._stderr.seek(0, 2)
+            size = self._stderr.tell()
+            self._stderr.seek(max(0, size - 4096))
+            lines = [ln.strip() for ln in self._stderr.read().decode("utf-8", "replace").splitlines() if ln.strip()]
+            said = f": {lines[-1]}" if lines else ""
+        return status + said
+
+    def _gone(self, exc: OSError) -> PlantError:
+        return PlantError(f"the simulated rig is not answering ({exc.strerror or exc}); {self._fate()}")
 
     def _send(self, payload: bytes) -> None:
         if self.sock is None:
@@ -538,7 +777,7 @@ class SimPlant:
         try:
             self.sock.send(payload)
         except OSError as exc:
-            raise PlantError(f"the simulated rig is not answering: {exc}") from None
+            raise self._gone(exc) from None
 
     def read(self, timeout_s: float) -> Reading:
         """Read the encoders.
@@ -554,10 +793,12 @@ class SimPlant:
             No answer to this request within ``timeout_s`` (late answers to
             earlier requests are dropped).
         PlantError
-            The rig is gone (its port refuses), or the plant is not open.
+            The rig stopped itself (its reason is quoted), is gone (its port
+            refuses: its exit status and last words are quoted), or the plant
+            is not open.
         """
         self.seq += 1
-        self._send(P.read_request(self.seq))
+        self._send(P.read_request(self._token, self.seq))
         deadline = time.perf_counter() + timeout_s
         while True:
             remaining = deadline - time.perf_counter()
@@ -565,11 +806,13 @@ class SimPlant:
                 raise PlantTimeout(f"no reading within {timeout_s * 1e3:.2f} ms (request {self.seq})")
             self.sock.settimeout(remaining)
             try:
-                data = self.sock.recv(256)
+                data = self.sock.recv(2048)
             except socket.timeout:
                 raise PlantTimeout(f"no reading within {timeout_s * 1e3:.2f} ms (request {self.seq})") from None
             except OSError as exc:  # ECONNREFUSED: the rig's port is closed
-                raise PlantError(f"the simulated rig is not answering: {exc}") from None
+                raise self._gone(exc) from None
+            if data[:1] == P.FAULT:
+                raise PlantError(f"the simulated rig stopped: {data[1:].decode('utf-8', 'replace')}")
             if data[:1] != P.MEASUREMENT:
                 continue
             seq, t_ns, angles = P.parse_measurement(data)
@@ -585,19 +828,19 @@ class SimPlant:
         tau : numpy.ndarray, shape (2,)
             [tau1, tau2], N m (already checked by the supervisor).
         """
-        self._send(P.write_request(self.seq, float(tau[0]), float(tau[1])))
+        self._send(P.write_request(self._token, self.seq, float(tau[0]), float(tau[1])))
 
     def enable(self) -> None:
         """Enable the drives (the first enable releases the pendulum and starts the rig's clock)."""
-        self._send(P.ENABLE)
+        self._send(P.request(P.ENABLE, self._token))
 
     def disable(self) -> None:
         """Send zero torque, then disable the drives; harmless on a closed plant or a dead rig."""
         if self.sock is None:
             return
         try:
-            self.sock.send(P.write_request(self.seq, 0.0, 0.0))
-            self.sock.send(P.DISABLE)
+            self.sock.send(P.write_request(self._token, self.seq, 0.0, 0.0))
+            self.sock.send(P.request(P.DISABLE, self._token))
         except OSError:
             pass  # the rig is gone: nothing left to disable
 
@@ -613,10 +856,13 @@ class SimPlant:
         -------
         dict
             ``commands``, ``reads``, ``dropped_in``, ``dropped_out``,
-            ``enabled``, ``last_tau``, ``max_abs_tau``, ``over_limit``,
-            ``torques_after_disable``, ``status``, ``t`` (s) and ``z`` (8,).
+            ``enabled``, ``last_tau``, ``tau`` (the torque held),
+            ``max_abs_tau``, ``over_limit``, ``torques_after_disable``,
+            ``malformed``, ``foreign``, ``fault`` (why the rig stopped itself,
+            or None) and ``fault_at_ns`` (:func:`time.monotonic_ns`),
+            ``status``, ``t`` (s), ``z`` (8,) and ``pid``.
         """
-        self._send(P.STATS)
+        self._send(P.request(P.STATS, self._token))
         deadline = time.perf_counter() + timeout_s
         while time.perf_counter() < deadline:
             self.sock.settimeout(max(1e-3, deadline - time.perf_counter()))
@@ -638,7 +884,7 @@ class SimPlant:
         theta : float
             The tilt theta, rad.
         """
-        self._send(P.tilt_request(phi, theta))
+        self._send(P.tilt_request(self._token, phi, theta))
 
     def kill(self) -> None:
         """Fault injection: kill the rig's process."""
@@ -647,25 +893,31 @@ class SimPlant:
             self.proc.wait()
 
     def close(self) -> None:
-        """Ask the rig to quit, close the socket, and reap its process (killed after 2 s)."""
+        """Ask the rig to quit, close the socket and the rig's stdin, and reap its process (killed after 2 s)."""
         if self.sock is not None:
             try:
-                self.sock.send(P.QUIT)
+                self.sock.send(P.request(P.QUIT, self._token))
             except OSError:
                 pass
             self.sock.close()
             self.sock = None
         if self.proc is not None:
+            for stream in (self.proc.stdin,):
+                try:
+                    stream.close()  # its end tells the rig that the loop is gone, should the quit be lost
+                except OSError:
+                    pass
             try:
                 self.proc.wait(timeout=2.0)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
-            for stream in (self.proc.stdout, self.proc.stderr):
-                if stream:
-                    stream.close()
+            self.proc.stdout.close()
             self.proc = None
+        if self._stderr is not None:
+            self._stderr.close()
+            self._stderr = None
 
 
 if __name__ == "__main__":  # pragma: no cover - the child process
-    serve(RigConfig(**json.loads(sys.argv[1])))
+    _main()
