@@ -288,38 +288,43 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
             spin_us=300.0, lock_memory=False, params_file=None) -> None:
     """Balance the pendulum in real time at 1 kHz (the paper's experiment, Sec. 4.3.2).
 
-    Exit status: 0 when the run completed, 1 when the supervisor, the watchdog
-    or a signal stopped it (outputs zeroed, drives disabled, the log kept),
-    2 on bad input.
+    Exit status: 0 when the run completed, 1 when the supervisor, the watchdog,
+    the plant, the log (a full disk) or a signal stopped it (outputs zeroed,
+    drives disabled, the summary printed), or when the log's last rows or
+    summary could not be written; 2 on bad input.
     """
     import math
 
     from . import scenario as sc
     from .realtime.config import RunConfig
     from .realtime.runner import run_loop
+    from .realtime.scheduling import stop_on_signals
 
-    with _options_named(_RUN_OPTIONS):
-        config = RunConfig(
-            scenario=sc.load(scenario_name), plant=plant_kind, duration_s=duration, period_s=period, gains=gains,
-            params=None if params_file is None else Parameters.from_toml(params_file), cutoff_hz=cutoff_hz,
-            tau_limit=tau_limit, tilt_limit=math.radians(tilt_limit_deg), watchdog_s=watchdog_ms * 1e-3,
-            latency_s=latency_us * 1e-6, loss=loss, seed=seed, calibration=calibration, rt_priority=rt_priority,
-            spin_s=spin_us * 1e-6, lock_memory=lock_memory, log_path=log_path, overwrite=overwrite)
-        plant, controller, supervisor = config.make_plant(), config.controller(), config.supervisor()
-        log = _open_log(config)
-    click.echo(f"running {duration:g} s at {1 / period:g} Hz on the {plant_kind} plant "
-               f"(gains: {gains}, log: {log.path}); Ctrl-C stops cleanly", err=True)
-    result = run_loop(plant, controller, supervisor, duration_s=config.duration_s, period_s=config.period_s,
-                      cutoff_hz=config.cutoff_hz, log=log, rt_priority=config.rt_priority or None,
-                      spin_s=config.spin_s, lock_memory=config.lock_memory)
-    summary = result.summary()
-    if plant_kind == "sim":
-        summary["plant"] = "sim"
-    if as_json:
-        click.echo(dumps(summary, indent=2))
-    else:
-        _print_run(summary, getattr(result, "timing_warning", lambda: None)())
-    if result.stop_reason != "completed":
+    # From here a Ctrl-C or SIGTERM stops the run (one during the start opens nothing) and never interrupts the
+    # command: the report is printed whatever follows, and after a signal the command exits ignoring the next ones.
+    with stop_on_signals(ignore_after_a_signal=True) as stop:
+        with _options_named(_RUN_OPTIONS):
+            config = RunConfig(
+                scenario=sc.load(scenario_name), plant=plant_kind, duration_s=duration, period_s=period, gains=gains,
+                params=None if params_file is None else Parameters.from_toml(params_file), cutoff_hz=cutoff_hz,
+                tau_limit=tau_limit, tilt_limit=math.radians(tilt_limit_deg), watchdog_s=watchdog_ms * 1e-3,
+                latency_s=latency_us * 1e-6, loss=loss, seed=seed, calibration=calibration, rt_priority=rt_priority,
+                spin_s=spin_us * 1e-6, lock_memory=lock_memory, log_path=log_path, overwrite=overwrite)
+            plant, controller, supervisor = config.make_plant(), config.controller(), config.supervisor()
+            log = _open_log(config)
+        click.echo(f"running {duration:g} s at {1 / period:g} Hz on the {plant_kind} plant "
+                   f"(gains: {gains}, log: {log.path}); Ctrl-C stops cleanly", err=True)
+        result = run_loop(plant, controller, supervisor, duration_s=config.duration_s, period_s=config.period_s,
+                          cutoff_hz=config.cutoff_hz, log=log, rt_priority=config.rt_priority or None,
+                          spin_s=config.spin_s, lock_memory=config.lock_memory, stop=stop)
+        summary = result.summary()
+        if plant_kind == "sim":
+            summary["plant"] = "sim"
+        if as_json:
+            click.echo(dumps(summary, indent=2))
+        else:
+            _print_run(summary, result.timing_warning())
+    if result.stop_reason != "completed" or result.log_error:
         sys.exit(1)
 
 
@@ -373,6 +378,8 @@ def _print_run(summary: dict, warning: str | None) -> None:
                f"p99 {_fmt(summary['compute_p99_us'], 'us')}")
     click.echo(f"scheduler         {summary['scheduler']}")
     click.echo(f"log               {summary['log']} (the run's description: {summary['log']}.json)")
+    if summary.get("log_error"):
+        click.echo(f"log error         {summary['log_error']}")
     if warning:
         click.echo(f"warning           {warning}")
 

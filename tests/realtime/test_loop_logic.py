@@ -7,10 +7,13 @@ effective rate, the log's rows.
 """
 
 import dataclasses
+import errno
 import gc
+import io
 import json
 import math
 import os
+import pathlib
 import re
 import signal
 
@@ -83,10 +86,11 @@ def test_the_summary_keeps_its_keys_and_adds_the_honest_figures():
     old = ("balanced", "max_tilt_deg", "final_tilt_deg", "stop_reason", "cycles", "duration_s", "period_p50_us",
            "period_p99_us", "period_error_p99_us", "worst_late_us", "late_p99_us", "overruns", "compute_p50_us",
            "compute_p99_us", "packets_lost", "torque_clipped_cycles", "scheduler", "log")
-    new = ("elapsed_s", "deadlines_missed", "deadlines_skipped", "effective_rate_hz")
+    new = ("elapsed_s", "deadlines_missed", "deadlines_skipped", "effective_rate_hz", "timing_warning", "log_error")
     assert set(summary) == set(old + new)
     assert (summary["elapsed_s"], summary["deadlines_missed"], summary["effective_rate_hz"]) == (
         result.elapsed_s, 0, pytest.approx(1000.0))
+    assert summary["timing_warning"] is None and summary["log_error"] is None
 
 
 def test_deadlines_stay_absolute_when_every_wake_up_is_late():
@@ -462,3 +466,237 @@ def test_spinning_the_whole_period_under_a_throttled_fifo_is_refused_before_the_
     scheduling.check_spin(1e-3, 1e-3, 50)
     with pytest.raises(sipfbm.SettingsError, match="non-negative"):
         scheduling.check_spin(-1e-6, 1e-3, None)
+
+
+# ------------------------------------------------------------ a plant's bad reading (finding 17)
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_non_finite_reading_is_the_plants_failure_checked_before_the_controller(tmp_path, bad):
+    from sipfbm.outputs import dumps
+
+    calls = []
+
+    def controller(t, y):
+        calls.append(t)
+        return np.array([0.05, 0.0])
+
+    def glitch(plant, n, timeout_s):
+        if n == 10:
+            plant.angles[S.THETA] = bad
+
+    plant = FakePlant(FakeClock(), on_read=glitch)
+    log = tmp_path / "r.csv"
+    result = run(plant, controller, duration_s=0.1, log=LogWriter(log))
+    assert result.stop_reason.startswith("plant failed: a reading that is not finite: angles [")
+    assert "(request 10)" in result.stop_reason
+    assert len(calls) == 1 + 9 and result.cycles == 9  # the warm-up, then 9 cycles; never on the bad reading
+    assert ends_safely(plant) and len(plant.writes()) == 9
+    assert math.isfinite(result.max_tilt_deg) and math.isfinite(result.final_tilt_deg)
+    text = dumps(result.summary())
+    assert "NaN" not in text and "Infinity" not in text
+    side = json.loads(sidecar_path(log).read_text())
+    assert side["summary"]["stop_reason"] == result.stop_reason and len(read_log(log, params=PARAMS).t) == 9
+
+
+# ------------------------------------------------------------ a disk that fills up (finding 12)
+class FullDisk(io.RawIOBase):
+    """A file that takes ``room`` bytes, part of the write that fills it, then raises ENOSPC."""
+
+    def __init__(self, fh, room):
+        self.fh, self.room = fh, room
+
+    def writable(self):
+        return True
+
+    def write(self, b):
+        if self.room <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        n = min(len(b), self.room)
+        self.fh.write(bytes(b[:n]))
+        self.fh.flush()
+        self.room -= n
+        return n
+
+    def close(self):
+        self.fh.close()
+        super().close()
+
+
+def full_disk_for(monkeypatch, path, room):
+    """Open ``path`` (the CSV) as a disk with ``room`` bytes left; every other file as usual."""
+    real_open = pathlib.Path.open
+
+    def opener(self, mode="r", *args, **kw):
+        if self == path and mode == "w":
+            return io.TextIOWrapper(io.BufferedWriter(FullDisk(real_open(self, "wb"), room)), newline="",
+                                    encoding="utf-8")
+        return real_open(self, mode, *args, **kw)
+
+    monkeypatch.setattr(pathlib.Path, "open", opener)
+
+
+def test_a_full_disk_stops_the_run_safely_and_the_summary_says_why(tmp_path, monkeypatch):
+    log = tmp_path / "r.csv"
+    full_disk_for(monkeypatch, log, room=10_000)  # a few hundred rows of the fake plant
+    plant = FakePlant(FakeClock())
+    result = run(plant, lambda t, y: [0.1, -0.1], duration_s=1.0, log=LogWriter(log))
+    assert result.stop_reason == f"log: No space left on device ({log})"
+    assert 0 < result.cycles < 1000 and ends_safely(plant)
+    assert plant.writes()[-1].tolist() == [0.1, -0.1]  # the cycle whose row failed had sent its command
+    assert result.log_error is None  # the failure is the stop reason; the rows after it are known lost
+    summary = json.loads(sidecar_path(log).read_text())["summary"]
+    assert summary["stop_reason"] == result.stop_reason and summary["cycles"] == result.cycles
+    assert not (tmp_path / "r.csv.json.tmp").exists()
+    traj = read_log(log, params=PARAMS)  # the complete rows, the cut one dropped
+    assert 0 < len(traj.t) <= result.cycles and traj.meta.get("rows_dropped", 0) <= 1
+
+
+def test_a_summary_that_cannot_be_written_is_reported_not_raised(tmp_path, monkeypatch):
+    log = tmp_path / "r.csv"
+    writer = LogWriter(log, {"plant": "fake"})
+
+    def no_space(summary):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(writer, "finish", no_space)
+    result = run(FakePlant(FakeClock()), duration_s=0.05, log=writer)
+    assert result.stop_reason == "completed"
+    assert result.log_error == "the summary was not written: No space left on device"
+    assert json.loads(sidecar_path(log).read_text()) == {"run": {"plant": "fake"}}  # the description, intact
+    assert not (tmp_path / "r.csv.json.tmp").exists()  # the reserved space given back
+
+
+def test_last_rows_that_cannot_be_flushed_are_reported(tmp_path, monkeypatch):
+    log = tmp_path / "r.csv"
+    full_disk_for(monkeypatch, log, room=len(",".join(LOG_COLUMNS)) + 2)  # the header (and its CRLF) only
+    result = run(FakePlant(FakeClock()), duration_s=0.05, log=LogWriter(log))  # 50 rows: never flushed in the run
+    assert result.stop_reason == "completed" and result.cycles == 50
+    assert result.log_error == f"the last rows were not written: No space left on device ({log})"
+    assert json.loads(sidecar_path(log).read_text())["summary"]["log_error"] == result.log_error
+
+
+def test_the_summary_reaches_the_description_on_a_full_disk(tmp_path, monkeypatch):
+    """The space for the summary was taken when the log was opened: writing it needs no new block."""
+    log = tmp_path / "r.csv"
+    writer = LogWriter(log, {"plant": "fake"})
+    reserve = tmp_path / "r.csv.json.tmp"
+    assert reserve.stat().st_size >= 16384
+    real_open = open
+
+    def full(path, mode="r", *args, **kw):  # from now on only space already taken can be written
+        if "w" in mode or "a" in mode or "x" in mode:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_open(path, mode, *args, **kw)
+
+    monkeypatch.setattr("builtins.open", full)
+    writer.finish({"stop_reason": "log: No space left on device"})
+    monkeypatch.undo()
+    assert json.loads(sidecar_path(log).read_text())["summary"] == {"stop_reason": "log: No space left on device"}
+    assert not reserve.exists()
+    writer.close()
+
+
+# ------------------------------------------------------------ signals before and during the shutdown (13, 15)
+def test_a_stop_before_the_start_opens_nothing():
+    from sipfbm.realtime.scheduling import StopFlag
+
+    stop = StopFlag()
+    stop.request("stopped by SIGINT")
+    plant = FakePlant(FakeClock())
+    result = run(plant, duration_s=0.1, stop=stop)
+    assert result.stop_reason == "stopped by SIGINT" and result.cycles == 0 and plant.kinds() == []
+
+
+def test_a_stop_while_the_plant_opens_never_enables_it():
+    from sipfbm.realtime.scheduling import StopFlag
+
+    stop = StopFlag()
+
+    class SlowToOpen(FakePlant):
+        def open(self):
+            super().open()
+            stop.request("stopped by SIGINT")  # Ctrl-C while the rig starts
+
+    plant = SlowToOpen(FakeClock())
+    result = run(plant, duration_s=0.1, stop=stop)
+    assert result.stop_reason == "stopped by SIGINT" and plant.kinds() == ["open", "disable", "close"]
+
+
+def test_signals_during_the_shutdown_change_nothing(tmp_path):
+    """Ctrl-C hammered: the first stops the loop; those during the disable, the close and the summary do nothing."""
+    before = signal.getsignal(signal.SIGINT)
+
+    class Hammered(FakePlant):
+        def disable(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            super().disable()
+            os.kill(os.getpid(), signal.SIGINT)
+
+        def close(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            super().close()
+
+    class HammeredLog(LogWriter):
+        def close(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            super().close()
+
+        def finish(self, summary):
+            os.kill(os.getpid(), signal.SIGINT)
+            super().finish(summary)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    def first(plant, n, timeout_s):
+        if n == 20:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    plant = Hammered(FakeClock(), on_read=first)
+    log = tmp_path / "r.csv"
+    result = run(plant, lambda t, y: [0.1, 0.0], duration_s=0.1, log=HammeredLog(log))
+    assert result.stop_reason == "stopped by SIGINT" and ends_safely(plant)
+    assert json.loads(sidecar_path(log).read_text())["summary"]["stop_reason"] == "stopped by SIGINT"
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_a_command_ignores_the_signals_after_one_stopped_it():
+    from sipfbm.realtime.scheduling import stop_on_signals
+
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        with stop_on_signals(ignore_after_a_signal=True) as stop:
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)
+        assert stop.reason == "stopped by SIGINT" and stop.signals == 2
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        os.kill(os.getpid(), signal.SIGINT)  # ignored: no KeyboardInterrupt
+    finally:
+        signal.signal(signal.SIGINT, before)
+    with stop_on_signals(ignore_after_a_signal=True):
+        pass
+    assert signal.getsignal(signal.SIGINT) is before  # no signal: given back
+
+
+# ------------------------------------------------------------ the CLI's report of a slow loop
+def test_cli_run_prints_the_timing_warning_of_a_slow_controller(tmp_path, monkeypatch, capsys):
+    """A 5 ms controller in a 1 kHz run: `completed`, and the report's last line says what the rate was."""
+    from sipfbm.cli import main
+    from sipfbm.realtime import runner
+    from sipfbm.realtime.config import RunConfig
+
+    clock = FakeClock()
+
+    def slow(t, y):
+        clock.advance(5e-3)
+        return np.zeros(2)
+
+    monkeypatch.setattr(runner, "SYSTEM_CLOCK", clock)
+    monkeypatch.setattr(RunConfig, "make_plant", lambda self: FakePlant(clock))
+    monkeypatch.setattr(RunConfig, "controller", lambda self: slow)
+    assert main(["run", "--duration", "0.1", "--log", str(tmp_path / "r.csv"), "--rt-priority", "0"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["stop", "reason", "completed"]
+    assert lines[-1].startswith("warning           timing: 80.0 % of the deadlines missed (80 of 100: "
+                                "80 skipped after overruns, 0 lost to read timeouts); 20 commands in 0.100 s, "
+                                "200 Hz effective against 1000 Hz nominal")
+    assert main(["run", "--duration", "0.1", "--log", str(tmp_path / "j.csv"), "--rt-priority", "0", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["timing_warning"] == lines[-1].removeprefix("warning           ")

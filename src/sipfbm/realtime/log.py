@@ -5,6 +5,14 @@ was started (plant, gains, scenario, knocks) as soon as the log is opened, and
 the run's summary (stop reason, timing) when the loop ends. It is replaced
 atomically, so it is never half-written; :func:`sipfbm.readers.read_log` uses it
 to shade the knocks and mark the stop on the figures.
+
+A disk that fills up during the run: the failing write raises ``OSError``
+(the loop stops on it, saying so), the CSV keeps what reached the disk (its
+last line may be cut; :func:`~sipfbm.readers.read_log` reads the complete
+rows), and the summary still reaches ``LOG.json``: the space for it is taken
+when the log is opened (:data:`SUMMARY_RESERVE` bytes beyond the description,
+preallocated in ``LOG.json.tmp``) and the summary is written into that space
+and renamed into place.
 """
 
 from __future__ import annotations
@@ -32,6 +40,8 @@ LOG_COLUMNS = (("t",) + S.Q_NAMES + tuple(f"{n}_est" for n in S.STATE_NAMES[4:])
 
 #: Rows between flushes (100 ms at 1 kHz).
 FLUSH_EVERY = 100
+#: Bytes set aside beside the log, beyond the run's description, for the summary written at the end.
+SUMMARY_RESERVE = 16384
 
 
 def sidecar_path(path: str | Path) -> Path:
@@ -56,33 +66,82 @@ class LogWriter:
         What the run is (JSON-ready): written at once to :func:`sidecar_path`,
         e.g. ``{"plant": "sim", "gains": "paper", "knocks": [{"t": 6.0,
         "duration": 0.02, ...}]}`` (knock times in s on the log's clock).
+
+    Attributes
+    ----------
+    error : OSError or None
+        The first failure to write the CSV (None while all is well).
     """
 
     def __init__(self, path: str | Path, info: Mapping[str, Any] | None = None) -> None:
         self.path = Path(path)
         self.info = dict(info or {})
+        self.error: OSError | None = None
         self._fh: io.TextIOWrapper = self.path.open("w", newline="", encoding="utf-8")
         self._w = csv.writer(self._fh)
         self._w.writerow(LOG_COLUMNS)
         self._fh.flush()
         self._rows = 0
-        self._write_sidecar({"run": self.info})
+        description = self._write_sidecar({"run": self.info})
+        self._reserved = self._reserve(len(description) + SUMMARY_RESERVE)
 
-    def _write_sidecar(self, content: dict) -> None:
+    def _tmp(self) -> Path:
         side = sidecar_path(self.path)
-        tmp = side.with_name(side.name + ".tmp")
-        tmp.write_text(dumps(content, indent=2, default=str) + "\n", encoding="utf-8")
-        os.replace(tmp, side)  # atomic: the file is the old one or the new one, never half of either
+        return side.with_name(side.name + ".tmp")
+
+    def _write_sidecar(self, content: dict) -> bytes:
+        data = (dumps(content, indent=2, default=str) + "\n").encode("utf-8")
+        tmp = self._tmp()
+        try:
+            tmp.write_bytes(data)
+        except OSError:
+            tmp.unlink(missing_ok=True)
+            raise
+        os.replace(tmp, sidecar_path(self.path))  # atomic: the file is the old one or the new one, never half
+        return data
+
+    def _reserve(self, size: int) -> bool:
+        """Preallocate the summary's file; False where the file system cannot (then finish() writes anew)."""
+        try:
+            fd = os.open(self._tmp(), os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        except OSError:
+            return False
+        try:
+            os.posix_fallocate(fd, 0, size)
+            return True
+        except (OSError, AttributeError):
+            return False
+        finally:
+            os.close(fd)
 
     def finish(self, summary: Mapping[str, Any]) -> None:
-        """Record the run's summary in the sidecar, beside the run's info.
+        """Record the run's summary in the sidecar, beside the run's info (atomically, in the reserved space).
 
         Parameters
         ----------
         summary : mapping
             JSON-ready (``stop_reason``, timing, ...); non-finite numbers are written as null.
+
+        Raises
+        ------
+        OSError
+            The summary could not be written (the description stays as it was).
         """
-        self._write_sidecar({"run": self.info, "summary": dict(summary)})
+        content = {"run": self.info, "summary": dict(summary)}
+        if not self._reserved:
+            self._write_sidecar(content)
+            return
+        data = (dumps(content, indent=2, default=str) + "\n").encode("utf-8")
+        tmp = self._tmp()
+        try:
+            with open(tmp, "r+b") as fh:  # into the space taken at the start: no new blocks on a full disk
+                fh.write(data)
+                fh.truncate(len(data))
+        except OSError:
+            tmp.unlink(missing_ok=True)
+            raise
+        self._reserved = False
+        os.replace(tmp, sidecar_path(self.path))
 
     def row(self, values) -> None:
         """Append one cycle.
@@ -91,20 +150,50 @@ class LogWriter:
         ----------
         values : sequence
             One value per column of :data:`LOG_COLUMNS`, in that order.
+
+        Raises
+        ------
+        OSError
+            The CSV could not be written (e.g. ``ENOSPC``); kept in :attr:`error`.
         """
-        self._w.writerow([f"{v:.9g}" if isinstance(v, float) else v for v in values])
-        self._rows += 1
-        if self._rows % FLUSH_EVERY == 0:
-            self._fh.flush()
+        try:
+            self._w.writerow([f"{v:.9g}" if isinstance(v, float) else v for v in values])
+            self._rows += 1
+            if self._rows % FLUSH_EVERY == 0:
+                self._fh.flush()
+        except OSError as exc:
+            self.error = self.error or exc
+            raise
 
     def close(self) -> None:
-        """Flush and close the CSV (the sidecar is complete after each write)."""
-        if not self._fh.closed:
-            self._fh.flush()
-            self._fh.close()
+        """Flush and close the CSV (the sidecar is complete after each write); the file is closed whatever happens.
+
+        Raises
+        ------
+        OSError
+            The last rows could not be written, unless :attr:`error` already
+            holds a failure (the rows after it are known to be lost).
+        """
+        if self._fh.closed:
+            return
+        try:
+            self._fh.close()  # flushes; closes the file even when the flush fails
+        except OSError as exc:
+            if self.error is None:
+                self.error = exc
+                raise
+
+    def release(self) -> None:
+        """Give back the space set aside for the summary, if :meth:`finish` did not use it (nothing to do after it)."""
+        if self._reserved:
+            self._reserved = False
+            self._tmp().unlink(missing_ok=True)
 
     def __enter__(self) -> "LogWriter":
         return self
 
     def __exit__(self, *exc) -> None:
-        self.close()
+        try:
+            self.close()
+        finally:
+            self.release()

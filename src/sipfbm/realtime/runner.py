@@ -39,8 +39,8 @@ from ..sensors import filter_gain
 from .clock import SYSTEM_CLOCK, Clock
 from .log import LogWriter
 from .plant import Plant, PlantError, PlantTimeout
-from .scheduling import (check_spin, collector_paused, fifo_scheduling, locked_memory, rt_throttling,  # noqa: F401
-                         stop_on_signals, wait_until)
+from .scheduling import (StopFlag, check_spin, collector_paused, fifo_scheduling, locked_memory,  # noqa: F401
+                         rt_throttling, stop_on_signals, wait_until)
 from .supervisor import Supervisor
 
 # check_spin, rt_throttling and wait_until live in .scheduling; importable from here as before.
@@ -102,6 +102,11 @@ class RunResult:
         (``packets_lost``).
     deadlines_skipped : int
         Deadlines skipped by the catch-up after an overrun (not caught up).
+    log_error : str or None
+        Why the log's last rows or its summary (in ``LOG.json``) could not be
+        written after the run, e.g. a full disk (None: the log is complete,
+        or there was none). A failure while the loop ran stops it instead,
+        with the stop reason ``"log: ..."``.
     """
 
     stop_reason: str
@@ -123,6 +128,7 @@ class RunResult:
     elapsed_s: float = 0.0
     deadlines_missed: int = 0
     deadlines_skipped: int = 0
+    log_error: str | None = None
 
     @property
     def effective_rate_hz(self) -> float:
@@ -168,7 +174,8 @@ class RunResult:
             The keys of the earlier reports (``cycles``, ``duration_s``,
             ``period_p50_us``, ``worst_late_us``, ``overruns``, ...) and
             ``elapsed_s``, ``deadlines_missed``, ``deadlines_skipped``,
-            ``effective_rate_hz``.
+            ``effective_rate_hz``, ``timing_warning`` (:meth:`timing_warning`)
+            and ``log_error``.
         """
 
         def pct(a, q):
@@ -198,6 +205,8 @@ class RunResult:
             "torque_clipped_cycles": self.clipped,
             "scheduler": self.scheduler,
             "log": self.log,
+            "timing_warning": self.timing_warning(),
+            "log_error": self.log_error,
         }
 
 
@@ -251,6 +260,11 @@ class _Series:
 
     def array(self) -> np.ndarray:
         return self.data[: self.n].copy()
+
+
+def _reason(exc: OSError) -> str:
+    """An OSError's reason, without the file name the caller names itself: ``"No space left on device"``."""
+    return exc.strerror or str(exc) or type(exc).__name__
 
 
 def _two_floats(tau) -> tuple[float, float]:
@@ -323,6 +337,7 @@ class _Loop:
         self.t0: int | None = None
         self.last_good = 0
         self.stopped_at = 0
+        self.log_error: str | None = None
 
     def trip(self, reason: str) -> None:
         """Trip the supervisor (first reason wins) and stop the run with its reason."""
@@ -363,6 +378,10 @@ class _Loop:
             self.trip(f"plant failed: {exc}")
             return None
         self.last_good = self.clock.now_ns()
+        if not np.isfinite(reading.angles).all():  # the plant's fault, named before any estimate or control
+            self.trip(f"plant failed: a reading that is not finite: angles {reading.angles.tolist()} "
+                      f"(request {reading.seq})")
+            return None
         t = self._estimate(reading)
         c0 = self.clock.now_ns()
         try:
@@ -375,15 +394,24 @@ class _Loop:
         sent = self.tau_zero if verdict.tripped else verdict.tau
         self.plant.write(sent)
         self.tilts.append(max(abs(self.y[S.PHI]), abs(self.y[S.THETA])))
-        if self.log is not None:  # the cycle that trips is logged too, with tripped = 1 and zero torque sent
-            cmd1, cmd2 = _two_floats(tau_cmd)
-            self.log.row([t, *self.y.tolist(), float(sent[0]), float(sent[1]), cmd1, cmd2, (start - self.t0) / 1e9,
-                          self.periods.last(), late / 1e3, self.computes.last(), self.lost, int(verdict.tripped)])
+        logged = self.log is None or self._log_row(t, sent, tau_cmd, start, late, verdict.tripped)
         if verdict.tripped:
             self.stop_reason = verdict.reason
             return None
-        self.cycles += 1
-        return self._next_deadline(k + 1)
+        self.cycles += 1  # the command was sent, logged or not
+        return self._next_deadline(k + 1) if logged else None
+
+    def _log_row(self, t: float, sent, tau_cmd, start: int, late: int, tripped: bool) -> bool:
+        """Log the cycle (the cycle that trips too, with tripped = 1 and zero torque sent); a log that cannot be
+        written (a full disk) stops the run: False."""
+        cmd1, cmd2 = _two_floats(tau_cmd)
+        try:
+            self.log.row([t, *self.y.tolist(), float(sent[0]), float(sent[1]), cmd1, cmd2, (start - self.t0) / 1e9,
+                          self.periods.last(), late / 1e3, self.computes.last(), self.lost, int(tripped)])
+        except OSError as exc:
+            self.trip(f"log: {_reason(exc)} ({self.log.path})")
+            return False
+        return True
 
     def _lost(self, k: int) -> int | None:
         """A read timed out: deadline ``k`` is lost; trip if the plant has been silent too long."""
@@ -432,13 +460,13 @@ class _Loop:
             log=None if self.log is None else str(self.log.path), stopped_at_ns=self.stopped_at,
             scheduler=scheduler, nominal_us=self.period_s * 1e6,
             elapsed_s=0.0 if self.t0 is None else (self.stopped_at - self.t0) / 1e9,
-            deadlines_missed=self.skipped + self.lost, deadlines_skipped=self.skipped)
+            deadlines_missed=self.skipped + self.lost, deadlines_skipped=self.skipped, log_error=self.log_error)
 
 
 def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: float, period_s: float = 1e-3,
              cutoff_hz: float = 20.0, log: LogWriter | None = None, spin_s: float = 3e-4,
              balanced_tilt_deg: float = 5.0, rt_priority: int | None = None,
-             lock_memory: bool = False, clock: Clock | None = None) -> RunResult:
+             lock_memory: bool = False, clock: Clock | None = None, stop: StopFlag | None = None) -> RunResult:
     """Run the control loop on ``plant`` for ``duration_s`` seconds (or until a stop).
 
     Each cycle: wait for its deadline; stop if a signal asked; read the plant
@@ -490,13 +518,25 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
         Where the loop reads the time and how it sleeps (``now_ns()``,
         ``sleep(seconds)``); default the machine's
         (:data:`~sipfbm.realtime.clock.SYSTEM_CLOCK`). Tests pass a fake one.
+    stop : StopFlag, optional
+        A stop flag whose signal handlers the caller installed
+        (:func:`~sipfbm.realtime.scheduling.stop_on_signals`), e.g. for a
+        whole command, so that a signal before the run or after it never
+        interrupts the command. None: SIGINT and SIGTERM are caught for the
+        run, from before the plant is opened until the summary is written
+        (further signals during the shutdown change nothing), and given back
+        after. A stop asked before the plant is opened opens nothing; one
+        asked before the drives are enabled does not enable them.
 
     Returns
     -------
     RunResult
         The stop reason, the tilt, and the timing as it happened
         (``elapsed_s``, ``deadlines_missed``, ``effective_rate_hz``,
-        :meth:`RunResult.timing_warning`).
+        :meth:`RunResult.timing_warning`). A log that cannot be written
+        stops the run (``"log: No space left on device (PATH)"``); one whose
+        last rows or summary cannot be written after the run says so in
+        ``log_error``. Either way the result is returned.
 
     Raises
     ------
@@ -511,22 +551,46 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
     _warm_up(controller, supervisor)
     if hasattr(controller, "reset"):
         controller.reset()
-    with ExitStack() as stack:  # unwound in reverse: drives disabled first, the log closed last
+    with ExitStack() as signals:  # the handlers stay until the summary is written: the shutdown is not interrupted
+        if stop is None:
+            stop = signals.enter_context(stop_on_signals())
         if log is not None:
-            stack.callback(log.close)
-        stop = stack.enter_context(stop_on_signals())
-        scheduler = stack.enter_context(fifo_scheduling(rt_priority))
-        memory = stack.enter_context(locked_memory(lock_memory))
-        stack.enter_context(collector_paused())  # no collector pauses inside the loop
-        try:
+            signals.callback(log.release)  # the summary's reserved space, if the summary never came
+        with ExitStack() as stack:  # unwound in reverse: drives disabled first, the log closed last
+            if log is not None:
+                stack.callback(_close_log, log, loop)
+            scheduler = stack.enter_context(fifo_scheduling(rt_priority))
+            memory = stack.enter_context(locked_memory(lock_memory))
+            stack.enter_context(collector_paused())  # no collector pauses inside the loop
+            _run_plant(loop, plant, stop, stack)
+        result = loop.result(balanced_tilt_deg=balanced_tilt_deg,
+                             scheduler=f"{scheduler}, {memory}" if memory else scheduler)
+        if log is not None:
+            try:
+                log.finish(result.summary())
+            except OSError as exc:
+                result.log_error = result.log_error or f"the summary was not written: {_reason(exc)}"
+    return result
+
+
+def _run_plant(loop: _Loop, plant: Plant, stop: StopFlag, stack: ExitStack) -> None:
+    """Open the plant (closed by ``stack``), enable it and run the cycles, unless a stop came first."""
+    try:
+        if stop.reason is None:  # a stop asked during the start (Ctrl-C) opens nothing
             stack.enter_context(_plant_session(plant))
+        if stop.reason is None:  # nor enables the drives
             plant.enable()
             loop.run(stop)
-        except PlantError as exc:
-            loop.trip(f"plant failed: {exc}")
-        loop.stopped_at = clock.now_ns()
-    result = loop.result(balanced_tilt_deg=balanced_tilt_deg,
-                         scheduler=f"{scheduler}, {memory}" if memory else scheduler)
-    if log is not None:
-        log.finish(result.summary())
-    return result
+        else:
+            loop.stop_reason = stop.reason
+    except PlantError as exc:
+        loop.trip(f"plant failed: {exc}")
+    loop.stopped_at = loop.clock.now_ns()
+
+
+def _close_log(log: LogWriter, loop: _Loop) -> None:
+    """Close the log last; a failure of its last rows (a full disk) is the run's ``log_error``, not an exception."""
+    try:
+        log.close()
+    except OSError as exc:
+        loop.log_error = f"the last rows were not written: {_reason(exc)} ({log.path})"

@@ -201,12 +201,15 @@ class StopFlag:
     ----------
     reason : str or None
         None until a stop is requested; then, e.g., ``"stopped by SIGTERM"``.
+    signals : int
+        How many of the caught signals arrived (the first stops; the others change nothing).
     """
 
-    __slots__ = ("reason",)
+    __slots__ = ("reason", "signals")
 
     def __init__(self) -> None:
         self.reason: str | None = None
+        self.signals = 0
 
     def request(self, reason: str) -> None:
         """Ask the loop to stop at its next cycle (the first reason wins).
@@ -229,21 +232,30 @@ class StopFlag:
         frame : frame or None
             The interrupted frame (unused; the signal module passes it).
         """
+        self.signals += 1
         self.request(f"stopped by {signal.Signals(signum).name}")
 
 
 @contextmanager
-def stop_on_signals(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[StopFlag]:
+def stop_on_signals(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM), *,
+                    ignore_after_a_signal: bool = False) -> Iterator[StopFlag]:
     """Turn ``signals`` into a :class:`StopFlag` for the body (Ctrl-C and SIGTERM stop the loop cleanly).
 
-    The previous handlers are restored afterwards. Outside the main thread
-    (where Python cannot install handlers) the flag is returned without
-    handlers; :meth:`StopFlag.request` still works.
+    Inside the body a signal only sets the flag, however many come (a user
+    hammering Ctrl-C interrupts neither the loop nor its shutdown). The
+    previous handlers are restored afterwards. Outside the main thread (where
+    Python cannot install handlers) the flag is returned without handlers;
+    :meth:`StopFlag.request` still works.
 
     Parameters
     ----------
     signals : tuple of int
         The signals to catch (default SIGINT and SIGTERM).
+    ignore_after_a_signal : bool
+        For a caller that exits after the body (a command): when a signal
+        came, the signals are ignored afterwards instead of restored, so that
+        the next Ctrl-C cannot interrupt the exit (a ``KeyboardInterrupt``
+        in the interpreter's shutdown, a wrong exit status).
 
     Yields
     ------
@@ -257,8 +269,9 @@ def stop_on_signals(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) 
                 old[sig] = signal.signal(sig, flag.handle_signal)
         yield flag
     finally:
+        keep_ignoring = ignore_after_a_signal and flag.signals > 0
         for sig, handler in old.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, signal.SIG_IGN if keep_ignoring else handler)
 
 
 # ------------------------------------------------------------------ waiting for a deadline
