@@ -7,7 +7,13 @@ key of :func:`figures`  content                                     paper
 ``pendulum_errors``    position errors of phi, theta vs time, deg  Fig. 7 (sim.), 9
 ``torques``            applied torques tau1, tau2 vs time, N m     Figs. 10, 11
 ``base_path``          path of the pendulum base in the plane, mm  --
+``tracking_path``      base path against the reference, mm         -- (tracking runs)
+``tracking_error``     tracking error and tilt vs time, mm, deg    -- (tracking runs)
 =====================  ==========================================  ==================
+
+A run with a ``reference`` attribute (n, 2) that is not None (a tracking run,
+:attr:`sipfbm.trajectory.Trajectory.reference`) gets the two tracking figures too
+(:func:`figure_keys`). :func:`plot_workspace` draws a :class:`sipfbm.workspace.WorkspaceMap`.
 
 Errors are the paper's, desired minus actual (:attr:`sipfbm.trajectory.Trajectory.errors`; any :class:`PlottableRun` can be plotted).
 On the time plots, the event that stopped a run (``traj.t_event``) is drawn
@@ -84,6 +90,21 @@ class PlottableRun(Protocol):
 
 #: Keys of the dict returned by :func:`figures`, in the order :func:`save` writes them.
 FIGURE_KEYS: Final = ("joint_errors", "pendulum_errors", "torques", "base_path")
+#: The figures a tracking run adds.
+TRACKING_FIGURE_KEYS: Final = ("tracking_path", "tracking_error")
+#: Every figure a run may have (an output directory's figures of an earlier run are among these).
+ALL_FIGURE_KEYS: Final = FIGURE_KEYS + TRACKING_FIGURE_KEYS
+
+
+def figure_keys(traj: Any) -> tuple[str, ...]:
+    """The keys of the figures :func:`figures` draws for ``traj``.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The run; a ``reference`` that is not None adds :data:`TRACKING_FIGURE_KEYS`.
+    """
+    return ALL_FIGURE_KEYS if getattr(traj, "reference", None) is not None else FIGURE_KEYS
 
 #: Size of the time plots, in.
 TIME_FIGSIZE: Final = (7.0, 3.5)
@@ -347,15 +368,86 @@ def figures(traj: PlottableRun, title: str | None = None, *,
         "base_path": (lambda tr, ax: plot_base_path(tr, ax, params=params),
                       "path of the pendulum base"),
     }
+    contents.update({
+        "tracking_path": (plot_tracking_path, "base path against the reference"),
+        "tracking_error": (plot_tracking_error, "tracking error of the base and tilt"),
+    })
     figs: dict[str, Figure] = {}
-    for key in FIGURE_KEYS:
+    for key in figure_keys(traj):
         plot, content = contents[key]
-        size = PATH_FIGSIZE if key == "base_path" else TIME_FIGSIZE
+        size = PATH_FIGSIZE if key in ("base_path", "tracking_path") else TIME_FIGSIZE
         fig = Figure(figsize=size, layout="constrained")
         plot(traj, fig.add_subplot())
         fig.suptitle(_compose_title(title, content), fontsize="medium")
         figs[key] = fig
     return figs
+
+
+# --------------------------------------------------------------------------- tracking
+
+def plot_tracking_path(traj: Any, ax: Axes | None = None) -> Axes:
+    """The base path of a tracking run against its reference, mm, equal aspect.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        A run with ``reference`` (n, 2) and ``base`` (n, 2), m.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; default a new 6.5 x 4.5 in figure.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The reference (dashed black), the base path (blue), the start and the end.
+    """
+    ax = _axes(ax, PATH_FIGSIZE)
+    ref = 1e3 * np.asarray(traj.reference, dtype=float).reshape(-1, 2)
+    base = 1e3 * np.asarray(traj.base, dtype=float).reshape(-1, 2)
+    ax.plot(ref[:, 0], ref[:, 1], color="black", linestyle="--", linewidth=1.2, label="reference", zorder=3)
+    ax.plot(base[:, 0], base[:, 1], color="tab:blue", linewidth=1.0, label="base path")
+    if len(base):
+        ax.plot(*base[0], linestyle="none", marker="o", markersize=7, color="tab:green", label="start", zorder=4)
+        end_label = "end" if traj.status == "completed" else f"end ({traj.status})"
+        ax.plot(*base[-1], linestyle="none", marker="s", markersize=6, color="tab:red", label=end_label, zorder=4)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("$x_b$ (mm)")
+    ax.set_ylabel("$y_b$ (mm)")
+    ax.grid(True, alpha=0.4)
+    ax.legend(**_LEGEND_STYLE)
+    return ax
+
+
+def plot_tracking_error(traj: Any, ax: Axes | None = None) -> Axes:
+    """The tracking error ``|base - reference|`` (mm, left axis) and the tilt (deg, right axis) vs time.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        A run with ``reference`` (n, 2), ``base`` (n, 2) and ``tilt`` (n,).
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; default a new 7 x 3.5 in figure.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The left axes (the error, and its x and y components); the tilt is on a twin axes.
+    """
+    ax = _axes(ax, TIME_FIGSIZE)
+    err = 1e3 * (np.asarray(traj.base, float) - np.asarray(traj.reference, float))
+    t = np.asarray(traj.t, float)
+    ax.plot(t, np.hypot(err[:, 0], err[:, 1]), color="tab:blue", linewidth=1.2, label=r"$|e|$ (mm)")
+    ax.plot(t, err[:, 0], color="tab:cyan", linewidth=0.8, label=r"$e_x$ (mm)")
+    ax.plot(t, err[:, 1], color="tab:purple", linewidth=0.8, label=r"$e_y$ (mm)")
+    twin = ax.twinx()
+    tilt = np.degrees(np.maximum(np.abs(traj.z[:, S.PHI]), np.abs(traj.z[:, S.THETA])))
+    twin.plot(t, tilt, color="tab:orange", linewidth=0.9, label="tilt (deg)")
+    twin.set_ylabel("tilt max(|phi|, |theta|) (deg)", color="tab:orange")
+    _decorate_time_axes(ax, traj, "tracking error base - reference (mm)")
+    lines = ax.get_legend_handles_labels()
+    extra = twin.get_legend_handles_labels()
+    ax.legend(lines[0] + extra[0], lines[1] + extra[1], loc="upper left", bbox_to_anchor=(1.12, 1.0),
+              borderaxespad=0.0)
+    return ax
 
 
 def save(figs: Mapping[str, Figure], outdir: str | Path, *, dpi: int = DPI) -> list[Path]:

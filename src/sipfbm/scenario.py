@@ -3,7 +3,7 @@
 The package ships ``paper-simulation``, ``paper-experiment`` and ``free-fall``
 (``sipfbm scenarios`` lists them); a user's own file works the same way.
 
-Keys (all optional but ``z0_deg``)::
+Keys (all optional but ``z0_deg``, which a tracking scenario may leave out)::
 
     description = "..."
     t_final = 5.0                    # s
@@ -19,6 +19,11 @@ Keys (all optional but ``z0_deg``)::
     [sensors]     counts_per_rev = [..4], noise_std_deg = [..4], velocity = "true"|"filtered",
                   cutoff_hz = 50.0, seed = 0
     [[knocks]]    t = 6.0, duration = 0.02, force = [Fx, Fy], arm = 0.31 (optional, m)
+    [reference]   kind = "circle", center_mm = [127, 127], radius_mm = 30, period = 4.0, ...
+                  (a tracking run: see :mod:`sipfbm.tracking` for the keys)
+
+A scenario with a ``[reference]`` table is a tracking run: the controller follows the reference
+(:func:`sipfbm.tracking.build_controller`), and its trajectory records the reference beside the state.
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ from .sensors import Sensors
 from .stops import FALL_LIMIT, MIN_FALL_LIMIT
 
 _TOP_KEYS = {"description", "t_final", "dt", "method", "substeps", "gains", "tau_limit", "delay",
-             "fall_limit_deg", "z0_deg", "parameters", "sensors", "knocks"}
+             "fall_limit_deg", "z0_deg", "parameters", "sensors", "knocks", "reference"}
 _SENSOR_KEYS = {"counts_per_rev", "noise_std_deg", "velocity", "cutoff_hz", "seed"}
 _KNOCK_KEYS = {"t", "duration", "force", "arm"}
 
@@ -86,6 +91,8 @@ class Scenario:
         Impulsive disturbances on the pendulum.
     description : str
         One line saying what the run shows.
+    reference : ReferenceSpec or None
+        The ``[reference]`` table of a tracking run (:class:`sipfbm.tracking.ReferenceSpec`); None otherwise.
     """
 
     name: str
@@ -102,6 +109,7 @@ class Scenario:
     sensors: Sensors = field(default_factory=Sensors)
     knocks: tuple[Knock, ...] = ()
     description: str = ""
+    reference: Any = None
 
 
 def _number(data: dict, key: str, where: str, *, positive=False, integer=False, default=None,
@@ -128,7 +136,7 @@ def _unknown(data: dict, allowed: set, where: str) -> None:
         raise ScenarioError(f"{where}: unknown key {extra[0]!r} (known: {', '.join(sorted(allowed))})")
 
 
-def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
+def from_dict(data: dict[str, Any], name: str = "scenario", base_dir: str | Path | None = None) -> Scenario:
     """Build a :class:`Scenario` named ``name`` from ``data`` (parsed TOML), checking every key.
 
     Parameters
@@ -137,6 +145,9 @@ def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
         The parsed TOML document; its keys are those of the module docstring.
     name : str
         Name of the scenario, used in it and in every error message.
+    base_dir : str or pathlib.Path, optional
+        Directory that relative file names in the ``[reference]`` table are taken from (the
+        scenario file's; default the working directory).
 
     Returns
     -------
@@ -149,10 +160,15 @@ def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
     """
     where = name
     _unknown(data, _TOP_KEYS, where)
-    if "z0_deg" not in data:
+    if "z0_deg" not in data and "reference" not in data:
         raise ScenarioError(f"{where}: missing key 'z0_deg' (initial state, deg and deg/s)")
-    z0 = np.radians(_vector(data, "z0_deg", where, 8))
-    t_final = _number(data, "t_final", where, positive=True, default=5.0)
+    z0 = np.radians(_vector(data, "z0_deg", where, 8)) if "z0_deg" in data else None
+    params = _parameters(data, where)
+    reference = _reference(data, where, z0, params, base_dir)
+    if z0 is None:
+        z0 = _start_of(reference, params, where)
+    t_final = _number(data, "t_final", where, positive=True,
+                      default=5.0 if reference is None else _tracking_duration(reference))
     dt_raw = data.get("dt", "continuous")
     if dt_raw == "continuous":
         dt = None
@@ -171,10 +187,6 @@ def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
         raise ScenarioError(f"{where}: key 'delay' must be 0 or 1 (samples), got {delay!r}")
     if dt is None and delay:
         raise ScenarioError(f"{where}: key 'delay' needs a sampling period 'dt'")
-    try:
-        params = Parameters.from_dict(data.get("parameters", {}), source=f"{where}: [parameters]")
-    except ParameterError as exc:
-        raise ScenarioError(str(exc)) from None
     sensors = Sensors()
     if "sensors" in data:
         s = data["sensors"]
@@ -218,8 +230,53 @@ def from_dict(data: dict[str, Any], name: str = "scenario") -> Scenario:
         tau_limit=_number(data, "tau_limit", where, positive=True), delay=delay,
         fall_limit=math.radians(_number(data, "fall_limit_deg", where, default=30.0,
                                         minimum=math.degrees(MIN_FALL_LIMIT), maximum=180.0)),
-        params=params, sensors=sensors, knocks=tuple(knocks), description=description,
+        params=params, sensors=sensors, knocks=tuple(knocks), description=description, reference=reference,
     )
+
+
+def _parameters(data: dict, where: str) -> Parameters:
+    try:
+        return Parameters.from_dict(data.get("parameters", {}), source=f"{where}: [parameters]")
+    except ParameterError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def _reference(data: dict, where: str, z0, params: Parameters, base_dir):
+    """The ``[reference]`` table as a :class:`~sipfbm.tracking.ReferenceSpec`, or None."""
+    if "reference" not in data:
+        return None
+    from . import kinematics as kin
+    from .errors import KinematicsError
+    from .tracking import spec_from_table
+
+    start_base = None
+    if z0 is not None:
+        try:
+            start_base = kin.direct(z0[0], z0[3], params)
+        except KinematicsError as exc:
+            raise ScenarioError(f"{where}: key 'z0_deg': the start cannot be assembled: {exc}") from None
+    return spec_from_table(data["reference"], f"{where}: [reference]", error=ScenarioError, start_base=start_base,
+                           base_dir=None if base_dir is None else Path(base_dir))
+
+
+def _start_of(spec, params: Parameters, where: str) -> np.ndarray:
+    """Balanced at rest where the reference starts (a tracking scenario without ``z0_deg``)."""
+    from . import kinematics as kin
+    from . import state as S
+    from .errors import KinematicsError
+
+    xb, yb = spec.reference.position(0.0)
+    try:
+        q1, q2 = kin.inverse(xb, yb, params)
+    except KinematicsError as exc:
+        raise ScenarioError(f"{where}: [reference]: its start is out of reach: {exc}") from None
+    return S.upright_state(q1, q2)
+
+
+def _tracking_duration(spec) -> float:
+    from .tracking import SETTLE_TIME
+
+    return float(spec.reference.end + SETTLE_TIME)
 
 
 def shipped() -> dict[str, str]:
@@ -259,7 +316,7 @@ def load(name_or_path: str | Path) -> Scenario:
             and candidate.is_file():
         return from_dict(tomllib.loads(candidate.read_text(encoding="utf-8")), str(name_or_path))
     if path.suffix == ".toml" or path.exists():
-        return from_dict(read_toml(path, ScenarioError, "scenario file"), str(path))
+        return from_dict(read_toml(path, ScenarioError, "scenario file"), str(path), base_dir=path.parent)
     names = [e.name[:-5] for e in shipped_dir.iterdir() if e.name.endswith(".toml")]
     raise ScenarioError(f"unknown scenario {str(name_or_path)!r} (shipped: {', '.join(sorted(names))}; "
                         "or give the path of a .toml file)")
@@ -274,7 +331,19 @@ def controller_for(scenario: Scenario, gains: str | None = None):
     gains : str, optional
         Overrides ``scenario.gains``; see :func:`sipfbm.control.design_controller`
         (``dlqr`` is designed at the scenario's ``dt``, 1 ms if continuous).
+
+    Returns
+    -------
+    controller
+        An :class:`~sipfbm.control.LQRController`, or for a tracking scenario a
+        :class:`~sipfbm.control.schedule.TrackingController` (an infeasible reference is refused with
+        :class:`~sipfbm.references.InfeasibleReferenceError`, before any run).
     """
+    if scenario.reference is not None:
+        from .tracking import build_controller
+
+        return build_controller(scenario.reference, scenario.params, gains=gains or scenario.gains, dt=scenario.dt,
+                                tau_limit=scenario.tau_limit)
     try:
         return design_controller(gains or scenario.gains, scenario.params, scenario.dt, scenario.tau_limit)
     except SettingsError as exc:
@@ -321,4 +390,9 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
                     fall_limit=scenario.fall_limit, method=scenario.method, substeps=scenario.substeps)
     traj.meta.update({"scenario": scenario.name, "gains": gains or scenario.gains,
                       "description": scenario.description})
+    if scenario.reference is not None:
+        from .control.schedule import describe
+
+        traj.reference = scenario.reference.reference.position(traj.t)
+        traj.meta.update({"reference": scenario.reference.describe(), "tracking": describe(controller)})
     return traj

@@ -13,6 +13,10 @@ from . import state as S
 
 #: Header of the CSV written by :meth:`Trajectory.to_csv`.
 CSV_COLUMNS = ("t",) + S.STATE_NAMES + ("beta1", "beta2", "tau1", "tau2", "xb", "yb")
+#: The columns a tracking run adds after :data:`CSV_COLUMNS`: the reference's base position, m.
+REFERENCE_COLUMNS = ("xb_ref", "yb_ref")
+#: Header of the CSV of a tracking run (a :class:`Trajectory` with a ``reference``).
+TRACKING_CSV_COLUMNS = CSV_COLUMNS + REFERENCE_COLUMNS
 
 #: Tilt band of the settling time, rad (0.5 deg).
 SETTLING_BAND = math.radians(0.5)
@@ -194,6 +198,9 @@ class Trajectory:
         Free-form description of the run (scenario, gains, dt, wall time, ...).
     model : SIPFBM or None
         The model the derived quantities are computed from when they are not given.
+    reference : numpy.ndarray or None, shape (n, 2)
+        For a tracking run, the reference's base position (xb_ref, yb_ref) at each time, m; its
+        CSV has the columns :data:`TRACKING_CSV_COLUMNS` and its summary a ``tracking`` entry.
 
     Notes
     -----
@@ -205,8 +212,9 @@ class Trajectory:
 
     def __init__(self, t, z, tau, beta=None, base=None, energy=None, closure=None, *, z_eq=None,
                  status: str = "completed", message: str = "", t_event: float | None = None, y=None,
-                 meta: dict[str, Any] | None = None, model=None) -> None:
+                 meta: dict[str, Any] | None = None, model=None, reference=None) -> None:
         self.t = t
+        self.reference = None if reference is None else np.asarray(reference, dtype=float).reshape(-1, 2)
         self.z = z
         self.tau = tau
         self.z_eq = S.PAPER_EQUILIBRIUM.copy() if z_eq is None else np.asarray(z_eq, float)
@@ -280,7 +288,45 @@ class Trajectory:
             "max_closure_residual_m": float(self.closure.max()),
             "wall_time_s": wall,
             "real_time_factor": (duration / wall) if wall else None,
+            **({"tracking": self.tracking_summary()} if self.reference is not None else {}),
         }
+
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """Base position minus the reference's, (n, 2), m; raises AttributeError for a run without a reference."""
+        if self.reference is None:
+            raise AttributeError("this run has no reference (not a tracking run)")
+        return self.base - self.reference
+
+    def tracking_summary(self, after: float | None = None) -> dict[str, Any]:
+        """RMS and peak tracking error of the base, in mm, over the run and after ``after`` s.
+
+        Parameters
+        ----------
+        after : float, optional
+            Start of the second window, s (default: the reference's start plus its spin-up, from
+            ``meta["reference"]["ramp"]`` when recorded; else the whole run).
+
+        Returns
+        -------
+        dict
+            ``rms_error_mm``, ``peak_error_mm`` (whole run), ``rms_error_after_mm``,
+            ``peak_error_after_mm`` and ``after_s``; the error is ``|base - reference|``.
+        """
+        err = np.hypot(*self.tracking_error.T)
+        if after is None:
+            ref = self.meta.get("reference", {}) if isinstance(self.meta, dict) else {}
+            ramp = ref.get("ramp")
+            after = float(ref.get("start_s", 0.0) + ramp) if ramp is not None else float(self.t[0])
+        late = self.t >= after
+        late = late if late.any() else np.ones_like(late)
+
+        def rms(e):
+            return float(1e3 * np.sqrt(np.mean(e**2))) if e.size else None
+
+        return {"rms_error_mm": rms(err), "peak_error_mm": float(1e3 * err.max()) if err.size else None,
+                "rms_error_after_mm": rms(err[late]), "peak_error_after_mm": float(1e3 * err[late].max()),
+                "after_s": float(after)}
 
     def to_csv(self, path: str | Path) -> Path:
         """Write the trajectory as CSV with the header :data:`CSV_COLUMNS`; returns the path.
@@ -305,10 +351,16 @@ class Trajectory:
             staged.commit()
         return path
 
+    @property
+    def csv_columns(self) -> tuple[str, ...]:
+        """The header of this run's CSV: :data:`CSV_COLUMNS`, plus :data:`REFERENCE_COLUMNS` for a tracking run."""
+        return CSV_COLUMNS if self.reference is None else TRACKING_CSV_COLUMNS
+
     def _write_csv(self, fh) -> None:
-        data = np.column_stack([self.t, self.z, self.beta, self.tau, self.base])
+        parts = [self.t, self.z, self.beta, self.tau, self.base]
+        data = np.column_stack(parts + ([self.reference] if self.reference is not None else []))
         writer = csv.writer(fh)
-        writer.writerow(CSV_COLUMNS)
+        writer.writerow(self.csv_columns)
         for row in data:
             writer.writerow([repr(float(v)) for v in row])
 
@@ -347,7 +399,8 @@ class Trajectory:
         from .outputs import Staged, dumps
 
         summary = {**self.summary(), **(extra or {})}
-        names = ["trajectory.csv", "summary.json"] + ([f"{k}.png" for k in plots.FIGURE_KEYS] if figures else [])
+        keys = plots.figure_keys(self)
+        names = ["trajectory.csv", "summary.json"] + ([f"{k}.png" for k in keys] if figures else [])
         summary["files"] = [str(Path(outdir) / n) for n in names]
         with Staged(outdir) as staged:
             staged.write("trajectory.csv", self._write_csv)
@@ -357,12 +410,15 @@ class Trajectory:
                 for key, fig in plots.figures(self, title=title).items():
                     staged.write(f"{key}.png", lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=plots.DPI),
                                  binary=True)
-            files = staged.commit(remove=() if figures else tuple(f"{k}.png" for k in plots.FIGURE_KEYS))
+            stale = [k for k in plots.ALL_FIGURE_KEYS if not (figures and k in keys)]
+            files = staged.commit(remove=tuple(f"{k}.png" for k in stale))
         return summary, files
 
     @classmethod
     def from_csv(cls, path: str | Path, z_eq=None) -> "Trajectory":
         """Read a CSV written by :meth:`to_csv` (energy and closure are not stored: NaN).
+
+        A tracking run's CSV (header :data:`TRACKING_CSV_COLUMNS`) gives a trajectory with its ``reference``.
 
         Parameters
         ----------
@@ -373,16 +429,27 @@ class Trajectory:
         Raises
         ------
         StateError
-            If the file has no rows, or a row is not ``len(CSV_COLUMNS)`` numbers
+            If the file has no rows, or a row is not as many numbers as the header has columns
             (the message names the line).
         """
-        data = read_numeric_csv(path, len(CSV_COLUMNS))
+        from ._files import MAX_CSV_BYTES, check_regular
+        from .errors import StateError
+
+        path = check_regular(path, MAX_CSV_BYTES, StateError, "the CSV file")
+        try:
+            with open(path, encoding="utf-8-sig") as fh:
+                header = tuple(fh.readline().strip().split(","))
+        except (OSError, UnicodeDecodeError) as exc:
+            raise StateError(f"cannot read {str(path)!r}: {exc}") from None
+        tracking = header == TRACKING_CSV_COLUMNS
+        data = read_numeric_csv(path, len(TRACKING_CSV_COLUMNS if tracking else CSV_COLUMNS))
         n = data.shape[0]
         t = data[:, 0]
         z = data[:, 1:9]
         return cls(t=t, z=z, beta=data[:, 9:11], tau=data[:, 11:13], base=data[:, 13:15],
                    energy=np.full(n, np.nan), closure=np.full(n, np.nan),
-                   z_eq=S.PAPER_EQUILIBRIUM.copy() if z_eq is None else np.asarray(z_eq, float))
+                   z_eq=S.PAPER_EQUILIBRIUM.copy() if z_eq is None else np.asarray(z_eq, float),
+                   reference=data[:, 15:17] if tracking else None)
 
     def plot(self, outdir: str | Path | None = None, *, title: str | None = None):
         """Figures in the style of the paper (Figs. 6-11) and the base path.
