@@ -417,7 +417,7 @@ def _size(text: str | None) -> tuple[int, int] | None:
 
 @cli.command(short_help="A run as an MP4, a GIF or an HTML 3-D viewer.")
 @click.argument("run")
-@click.option("-o", "--output", "output", type=click.Path(dir_okay=False), required=True,
+@click.option("-o", "--output", "output", metavar="FILE", required=True,
               help="FILE.mp4, FILE.gif or FILE.html (written all or nothing).")
 @click.option("--speed", type=float, default=1.0, show_default=True,
               help="Run seconds per second of video (0.25: four times slower).")

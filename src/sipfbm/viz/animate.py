@@ -69,8 +69,10 @@ def output_kind(path: str | Path) -> str:
     Raises
     ------
     SettingsError
-        An unknown extension (the message lists the known ones).
+        An unknown extension (the message lists the known ones) or a NUL in the name.
     """
+    if "\0" in str(path):
+        raise SettingsError(f"the output's name {str(path)!r} has a NUL character", ("output",))
     ext = Path(path).suffix.lower()
     if ext not in FORMATS:
         raise SettingsError(f"cannot tell what to write from {str(path)!r}: the file must end in "
