@@ -108,7 +108,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.runs):
             log = LogWriter(Path(tmp) / f"run{i}.csv")
-            r = run_loop(SimPlant(RigConfig(z0=z0)), sipfbm.LQRController(sipfbm.PAPER_K), Supervisor(limits, params=sipfbm.Parameters()),
+            rig = SimPlant(RigConfig(z0=z0, watchdog_s=limits.read_timeout))  # the rig as patient as the loop
+            r = run_loop(rig, sipfbm.LQRController(sipfbm.PAPER_K), Supervisor(limits, params=sipfbm.Parameters()),
                          duration_s=args.duration, log=log, rt_priority=args.rt_priority,
                          lock_memory=args.lock_memory, spin_s=args.spin_us * 1e-6)
             s = r.summary()
