@@ -49,11 +49,26 @@ def cli() -> None:
 @cli.command(short_help="The paper's linearization and LQR gains, computed vs printed.")
 @_params_option
 @click.option("--dt", type=float, default=1e-3, show_default=True, help="Sampling period of the discrete design, s.")
+@click.option("--schedule", "schedule", is_flag=True,
+              help="Design a gain schedule over the workspace instead, and save it (-o FILE.npz).")
+@click.option("--grid", type=int, default=17, show_default=True, help="--schedule: grid nodes per axis.")
+@click.option("--discrete", is_flag=True, help="--schedule: discrete LQR on the ZOH model at --dt (else continuous).")
+@click.option("-o", "--output", "output", type=click.Path(dir_okay=False), default=None,
+              help="--schedule: the .npz file to write.")
 @_json_option
-def gains(params_file: str | None, dt: float, as_json: bool) -> None:
-    """Linearize at the paper's equilibrium and design the LQR gains (Sec. 4.2)."""
+def gains(params_file: str | None, dt: float, as_json: bool, schedule: bool = False, grid: int = 17,
+          discrete: bool = False, output: str | None = None) -> None:
+    """Linearize at the paper's equilibrium and design the LQR gains (Sec. 4.2).
+
+    With --schedule: LQR designs at a grid of upright equilibria over the workspace, saved to -o FILE.npz
+    with the rig's parameters (a scenario's [reference] schedule_file, or `track --schedule-file`, uses it).
+    """
     from .control import PAPER_K, dlqr, gain_comparison, lqr
     from .dynamics import SIPFBM
+
+    if schedule or output is not None:
+        _gains_schedule(params_file, dt, grid, discrete, output, as_json)
+        return
 
     model = SIPFBM(_load_params(params_file))
     A, B = model.linearize()
@@ -199,6 +214,17 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
         click.echo(f"scenario          {sc_obj.name} (gains: {gains or sc_obj.gains}, "
                    f"{'continuous' if sc_obj.dt is None else f'dt = {sc_obj.dt:g} s'})")
         _print_summary(summary, files)
+        _print_tracking(summary)
+
+
+def _print_tracking(summary: dict) -> None:
+    """The tracking lines of a run with a reference (nothing for another run)."""
+    tr = summary.get("tracking")
+    if tr is None:
+        return
+    click.echo(f"tracking error    RMS {_fmt(tr['rms_error_mm'], 'mm')}, peak {_fmt(tr['peak_error_mm'], 'mm')}; "
+               f"after {tr['after_s']:.3g} s: RMS {_fmt(tr['rms_error_after_mm'], 'mm')}, "
+               f"peak {_fmt(tr['peak_error_after_mm'], 'mm')}")
 
 
 @cli.command()
@@ -491,6 +517,163 @@ def codegen(check: bool) -> None:
         return
     path = cg.write()
     click.echo(f"wrote {path}")
+
+
+def _gains_schedule(params_file, dt, grid, discrete, output, as_json) -> None:
+    """`gains --schedule`: design, save, print."""
+    from .control.schedule import design_schedule
+
+    if output is None:
+        raise CLIError("--schedule needs -o FILE.npz (where to save the schedule)")
+    with _options_named({"grid": "--grid", "dt": "--dt", "bounds": "--grid", "schedule": "-o"}):
+        params = _load_params(params_file)
+        prepare_directory(Path(output).parent if str(Path(output).parent) else ".")
+        sched = design_schedule(params, grid=grid, dt=dt if discrete else None)
+        path = sched.save(output)
+    out = {"file": str(path), "nodes": int(len(sched.nodes)), "grid": grid,
+           "spacing_mm": [1e3 * v for v in sched.spacing], "dt": sched.dt, "margin": sched.margin,
+           "design": "discrete LQR (ZOH)" if discrete else "continuous LQR"}
+    if as_json:
+        click.echo(dumps(out, indent=2))
+        return
+    click.echo(f"gain schedule     {out['nodes']} designs ({out['design']}) on a {grid} x {grid} grid, spacing "
+               f"{out['spacing_mm'][0]:.1f} x {out['spacing_mm'][1]:.1f} mm, singularity margin {sched.margin:g}")
+    click.echo(f"wrote             {path}")
+
+
+_KIND_DEFAULTS = {"circle": {"center_mm": [127.0, 127.0], "radius_mm": 30.0, "period": 4.0},
+                  "figure-eight": {"center_mm": [127.0, 100.0], "amplitude_mm": [90.0, 50.0], "period": 6.0}}
+_SENSOR_MODELS = {"ideal": None, "paper-experiment": {"counts_per_rev": [4096] * 4, "velocity": "filtered",
+                                                      "cutoff_hz": 20.0, "seed": 2015}}
+
+
+def _track_scenario(kind: str, given: dict, start: float, dt: float, sensors: str, gains: str, feedforward: bool,
+                    schedule: bool, t_final, params_file):
+    """The scenario `sipfbm track` runs, built from its options as a scenario file's tables would be."""
+    from . import scenario as sc
+
+    table = {"kind": kind, **_KIND_DEFAULTS.get(kind, {}),
+             **{k: (list(v) if isinstance(v, tuple) else v) for k, v in given.items() if v is not None}}
+    if kind not in ("hold", "file"):
+        table["start"] = start
+    table.update({"feedforward": feedforward, "schedule": schedule})
+    data = {"dt": dt, "gains": gains, "reference": table, "description": f"sipfbm track {kind}",
+            **({"t_final": t_final} if t_final is not None else {})}
+    if _SENSOR_MODELS[sensors] is not None:
+        data.update({"sensors": dict(_SENSOR_MODELS[sensors]), "delay": 1})
+    if params_file is not None:
+        rig = _load_params(params_file)
+        data["parameters"] = {k: getattr(rig, k) for k in Parameters.__dataclass_fields__}
+    return sc.from_dict(data, f"track {kind}", base_dir=Path.cwd())
+
+
+@cli.command(short_help="Carry the balanced pendulum along a reference (a tracking run).")
+@click.argument("kind", type=click.Choice(["hold", "step", "line", "circle", "figure-eight", "file"]))
+@click.option("--center-mm", nargs=2, type=float, default=None, help="circle, figure-eight: centre, mm.")
+@click.option("--radius-mm", type=float, default=None, help="circle: radius, mm (default 30).")
+@click.option("--amplitude-mm", nargs=2, type=float, default=None, help="figure-eight: half-widths, mm.")
+@click.option("--period", type=float, default=None, help="circle, figure-eight: s per turn.")
+@click.option("--cycles", type=float, default=None, help="circle, figure-eight: turns (default 1).")
+@click.option("--ramp", type=float, default=None, help="Spin-up and slow-down time, s.")
+@click.option("--from-mm", "from_mm", nargs=2, type=float, default=None, help="step, line: start, mm.")
+@click.option("--to-mm", "to_mm", nargs=2, type=float, default=None, help="step, line: end, mm; hold: the point.")
+@click.option("--duration", type=float, default=None, help="step, line: length of the move, s.")
+@click.option("--start", type=float, default=0.5, show_default=True, help="When the reference starts moving, s.")
+@click.option("--path", "path", type=click.Path(dir_okay=False), default=None, help="file: CSV t,xb,yb (s, m, m).")
+@click.option("--dt", type=float, default=1e-3, show_default=True, help="Sampling period of the controller, s.")
+@click.option("--sensors", type=click.Choice(sorted(_SENSOR_MODELS)), default="ideal", show_default=True,
+              help="paper-experiment: 4096-count encoders, 20 Hz filtered velocities, one-sample delay.")
+@click.option("--gains", type=click.Choice(["paper", "lqr", "dlqr"]), default="lqr", show_default=True,
+              help="The fixed gains with --no-schedule; dlqr: a discrete schedule.")
+@click.option("--no-feedforward", is_flag=True, help="Regulate to the moving set point instead (the baseline).")
+@click.option("--no-schedule", is_flag=True, help="Fixed gains (--gains) instead of the schedule.")
+@click.option("--schedule-file", type=click.Path(dir_okay=False), default=None, help="A saved schedule (.npz).")
+@click.option("--t-final", "t_final", type=float, default=None, help="Duration, s (default: the reference's + 1 s).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="sipfbm-track", show_default=True)
+@click.option("--no-figures", is_flag=True, help="Write only the CSV and the summary.")
+@_params_option
+@_json_option
+def track(kind, center_mm, radius_mm, amplitude_mm, period, cycles, ramp, from_mm, to_mm, duration, start, path,
+          dt, sensors, gains, no_feedforward, no_schedule, schedule_file, t_final, out_dir, no_figures, params_file,
+          as_json) -> None:
+    """A tracking run: the base follows a reference of KIND (as a scenario's [reference] table would say).
+
+    Writes DIR/trajectory.csv (with xb_ref, yb_ref), DIR/summary.json (with the tracking error) and the
+    figures; an infeasible reference (out of reach, near a singularity, too much lean) is refused before
+    the run, and nothing is written.
+    """
+    from . import scenario as sc
+
+    given = {"center_mm": center_mm, "radius_mm": radius_mm, "amplitude_mm": amplitude_mm, "period": period,
+             "cycles": cycles, "ramp": ramp, "from_mm": from_mm, "duration": duration, "path": path,
+             "schedule_file": schedule_file, ("at_mm" if kind == "hold" else "to_mm"): to_mm}
+    sc_obj = _track_scenario(kind, given, start, dt, sensors, gains, not no_feedforward, not no_schedule, t_final,
+                             params_file)
+    controller = sc.controller_for(sc_obj)  # refuses an infeasible reference before anything is written
+    prepare_directory(out_dir)
+    traj = sc.run(sc_obj, controller=controller)
+    summary, files = traj.save(out_dir, figures=not no_figures, title=f"track {kind}",
+                               extra={"scenario": sc_obj.name, "reference": traj.meta.get("reference")})
+    if as_json:
+        click.echo(dumps(summary, indent=2))
+        return
+    ref, how = traj.meta["reference"], traj.meta["tracking"]
+    click.echo(f"reference         {ref['kind']}, moving from {ref['start_s']:.3g} s to {ref['end_s']:.3g} s; "
+               f"{how['controller']} ({'feedforward' if how['feedforward'] else 'no feedforward'}, "
+               f"{how['gains']} gains)")
+    _print_summary(summary, files)
+    _print_tracking(summary)
+
+
+@cli.command(short_help="Map the workspace: reach, singularities, where the gains stabilize.")
+@click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False), default="sipfbm-workspace",
+              show_default=True, help="Directory for workspace.png and workspace.json.")
+@click.option("--resolution", type=int, default=41, show_default=True, help="Points per axis.")
+@click.option("--schedule-file", type=click.Path(dir_okay=False), default=None,
+              help="Map a saved schedule (default: design one for the rig).")
+@_params_option
+@_json_option
+def workspace(out_dir: str, resolution: int, schedule_file: str | None, params_file: str | None,
+              as_json: bool) -> None:
+    """The reachable base workspace (mode ++), both singularity curves, the references' margin, and the
+    stability margin of the paper's fixed K and of the gain schedule at every upright equilibrium."""
+    from . import plots
+    from .control.schedule import GainSchedule
+    from .outputs import Staged
+    from .workspace import workspace_map
+
+    with _options_named({"resolution": "--resolution", "schedule": "--schedule-file"}):
+        params = _load_params(params_file)
+        sched = None if schedule_file is None else GainSchedule.load(schedule_file, params)
+        prepare_directory(out_dir)
+        wmap = workspace_map(params, resolution=resolution, schedule=sched)
+    summary = wmap.summary()
+    fig = plots.plot_workspace(wmap)
+    fig.suptitle("workspace of the five-bar (mode ++): where LQR gains stabilize the upright pendulum",
+                 fontsize="medium")
+    with Staged(out_dir) as staged:
+        staged.write("workspace.png", lambda fh: fig.savefig(fh, format="png", dpi=plots.DPI), binary=True)
+        staged.write_text("workspace.json", dumps(summary, indent=2) + "\n")
+        files = staged.commit()
+    summary["files"] = [str(f) for f in files]
+    if as_json:
+        click.echo(dumps(summary, indent=2))
+        return
+    _print_workspace(summary, resolution, files)
+
+
+def _print_workspace(summary: dict, resolution: int, files) -> None:
+    near = summary["paper_K_nearest_unstable_point"]
+    click.echo(f"admissible points {summary['admissible_points']} of {resolution}^2 (singularity measures >= "
+               f"{summary['margin']:g})")
+    click.echo(f"paper's K         stable at {100 * summary['paper_K_stable_fraction']:.0f} % of them"
+               + ("" if near is None else f"; unstable from {near['distance_mm']:.0f} mm of the square, first at "
+                  f"({near['xb_mm']:.0f}, {near['yb_mm']:.0f}) mm"))
+    click.echo(f"schedule          covers {100 * summary['schedule_covered_fraction']:.0f} %, stable at "
+               f"{100 * summary['schedule_stable_fraction_of_covered']:.0f} % of those (worst real part "
+               f"{_fmt(summary['schedule_worst_real_part'], '1/s')})")
+    for f in files:
+        click.echo(f"wrote             {f}")
 
 
 #: Longest error line the CLI prints, characters (a 5 MB value in a file would otherwise be one 5 MB line).

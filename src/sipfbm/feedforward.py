@@ -18,16 +18,20 @@ How
    equations in four unknowns, solved by Newton's method on the compiled forward dynamics, all
    samples at once. For a point-mass pendulum and a constant base acceleration ``a`` this is the
    closed form: the pendulum axis along ``(a_x, a_y, g)``.
-3. **Inverse dynamics** (``method="inverse-dynamics"``, the default). The lean found in 2 is not held
-   still: it changes with the acceleration and with the turning of link 2 (phi and theta are measured
-   in its frame). Fit a quintic spline to the lean, take its rates and accelerations, and solve 2
-   again with them (``phid, thetad`` in the state, ``phidd, thetadd`` among the targets); repeat until
-   the lean changes by less than ``tol``. The fixed point is a solution of the full reduced model
-   along the reference (up to the spline's interpolation error), found without integrating the
-   unstable pendulum forward. It converges when the reference is slow compared with the pendulum's
-   own time constant (``sqrt((Ipx + mp lcp^2) / (mp g lcp))``, 0.16 s on the paper's rig): its
-   contraction factor is about ``(omega / omega_p)^2`` for a reference of angular frequency ``omega``.
-   A reference too fast for it is refused.
+3. **Inverse dynamics** (``method="inverse-dynamics"``, the default): stable inversion. The lean
+   found in 2 is not held still: it changes with the acceleration and with the turning of link 2
+   (phi and theta are measured in its frame), and the pendulum must start leaning before the base
+   moves. The lean is sought as a whole on the samples: with its rates and accelerations by central
+   differences, and the torques that give the joints their reference accelerations, the pendulum's
+   two rows of (13) leave a residual; Newton's method on the two-point problem (the linearized
+   operator ``I - T D2``, ``T`` the lean's sensitivity to its own acceleration, ``D2`` the second
+   difference: well-posed, since the inverted pendulum's symbol ``1 + T omega^2`` never vanishes)
+   drives it to zero, until the lean changes by less than ``tol``. The result solves the full reduced
+   model along the reference (to the second-order accuracy of the differences), without integrating
+   the unstable pendulum forward. (Iterating ``lean <- quasi_static(lean'')`` instead diverges: it
+   amplifies the samples' high frequencies by ``(omega / omega_p)^2`` per pass, ``omega_p = 1 / tau``
+   with ``tau`` of :func:`pendulum_time_constant`, 0.16 s on the paper's rig.) A reference whose
+   iteration does not converge is refused.
 
 The stable inversion is not causal: the pendulum must start to lean before the base moves (the base
 of an inverted pendulum is a non-minimum-phase output). The samples therefore begin ``preview`` s
@@ -46,7 +50,7 @@ import numpy as np
 
 from . import state as S
 from ._checks import real
-from .errors import SettingsError
+from .errors import SettingsError, SipfbmError
 from .params import Parameters
 from .references import (DEFAULT_LEAN_LIMIT, DEFAULT_MARGIN, InfeasibleReferenceError, Reference,
                          check_reference)
@@ -182,34 +186,61 @@ def _states(q, qd, lean, lean_rate) -> np.ndarray:
     return z
 
 
-def _newton(model, z, target, guess, tau_guess):
-    """Solve ``f(z(lean), tau)[rates] = target`` for lean (n, 2) and tau (n, 2), all rows at once.
+def _jacobian(model, z, tau):
+    """``f(z, tau)[rates]`` (n, 4) and its Jacobian (n, 4, 4) in (phi, theta, tau1, tau2), all rows at once."""
+    f = model.forward_dynamics(z, tau)[:, S.VEL]
+    J = np.empty(f.shape + (4,))
+    for col, index in enumerate((S.PHI, S.THETA)):
+        zp, zm = z.copy(), z.copy()
+        zp[:, index] += _H_ANGLE
+        zm[:, index] -= _H_ANGLE
+        J[..., col] = (model.forward_dynamics(zp, tau) - model.forward_dynamics(zm, tau))[:, S.VEL] / (2 * _H_ANGLE)
+    for k in range(S.N_INPUT):
+        e = np.zeros(S.N_INPUT)
+        e[k] = 1.0
+        J[..., 2 + k] = model.forward_dynamics(z, tau + e)[:, S.VEL] - f  # f is affine in tau
+    return f, J
 
-    Also returns the sensitivity (n, 2, 2) of the lean to the lean-acceleration targets.
-    """
+
+def _newton(model, z, target, guess, tau_guess):
+    """Solve ``f(z(lean), tau)[rates] = target`` for lean (n, 2) and tau (n, 2), all rows at once."""
     lean, tau = guess.copy(), tau_guess.copy()
     for _ in range(_NEWTON_ITER):
         z[:, S.PHI], z[:, S.THETA] = lean[:, 0], lean[:, 1]
-        F = model.forward_dynamics(z, tau)[:, S.VEL] - target
-        J = np.empty(F.shape + (4,))
-        for col, index in enumerate((S.PHI, S.THETA)):
-            zp, zm = z.copy(), z.copy()
-            zp[:, index] += _H_ANGLE
-            zm[:, index] -= _H_ANGLE
-            J[..., col] = (model.forward_dynamics(zp, tau) - model.forward_dynamics(zm, tau))[:, S.VEL] / (2 * _H_ANGLE)
-        for k in range(S.N_INPUT):
-            e = np.zeros(S.N_INPUT)
-            e[k] = 1.0
-            J[..., 2 + k] = model.forward_dynamics(z, tau + e)[:, S.VEL] - (F + target)
-        Jinv = np.linalg.inv(J)
-        delta = -(Jinv @ F[..., None])[..., 0]
+        f, J = _jacobian(model, z, tau)
+        delta = -np.linalg.solve(J, (f - target)[..., None])[..., 0]
         lean += delta[:, :2]
         tau += delta[:, 2:]
         if np.max(np.abs(delta[:, :2])) < _NEWTON_TOL:
             break
     z[:, S.PHI], z[:, S.THETA] = lean[:, 0], lean[:, 1]
-    # d lean / d (phidd, thetadd target): how the solution moves with the lean's own acceleration
-    return lean, tau, Jinv[:, :2, 1:3]
+    return lean, tau
+
+
+def _torques(model, z, qdd) -> np.ndarray:
+    """The torques (n, 2) that give the joints their reference accelerations ``qdd`` (n, 2) at the states ``z``."""
+    zero = np.zeros((z.shape[0], S.N_INPUT))
+    a = model.forward_dynamics(z, zero)[:, S.VEL]
+    cols = [model.forward_dynamics(z, zero + e)[:, S.VEL] - a for e in np.eye(S.N_INPUT)]
+    Mb = np.stack(cols, axis=-1)[:, list(S.ACTUATED), :]
+    return np.linalg.solve(Mb, (qdd - a[:, list(S.ACTUATED)])[..., None])[..., 0]
+
+
+def _bvp_step(model, q, qd, qdd, lean, h, D2):
+    """One Newton step of the stable inversion: the lean's correction and the torques at the current lean.
+
+    With the torques chosen for the joints' accelerations, the pendulum's rows leave a residual ``e``
+    (rad/s^2); the correction solves the linearized two-point problem ``(I - T D2) delta = -T e``,
+    ``T`` the sensitivity of the lean to its acceleration (from the Jacobian).
+    """
+    rate, acc = _derivatives(lean, h, D2)
+    z = _states(q, qd, lean, rate)
+    tau = _torques(model, z, qdd)
+    f, J = _jacobian(model, z, tau)
+    e = np.column_stack([f[:, S.PHI] - acc[:, 0], f[:, S.THETA] - acc[:, 1]])
+    sensitivity = np.linalg.inv(J)[:, :2, 1:3]
+    delta = _correction(-(sensitivity @ e[..., None])[..., 0], sensitivity, D2)
+    return delta, tau, rate
 
 
 def _targets(qdd: np.ndarray, lean_acc: np.ndarray) -> np.ndarray:
@@ -352,23 +383,29 @@ def feedforward(reference: Reference, params: Parameters, *, method: str = "inve
     lean = _point_mass_guess(q, s.acceleration, params, branch)
     h = float(t[1] - t[0])
     D2 = _second_difference(len(t), h)
-    rate, acc = np.zeros_like(lean), np.zeros_like(lean)
-    tau = np.zeros((len(t), S.N_INPUT))
-    lean, tau, sensitivity = _newton(model, _states(q, qd, lean, rate), _targets(qdd, acc), lean, tau)
-    quasi_static = lean.copy()
+    zero = np.zeros_like(lean)
+    try:
+        lean, tau = _newton(model, _states(q, qd, lean, zero), _targets(qdd, zero), lean,
+                            np.zeros((len(t), S.N_INPUT)))
+    except (np.linalg.LinAlgError, SipfbmError):
+        _refuse_dynamics(reference, t, s.position, 0, math.inf)
+    quasi_static, rate = lean.copy(), zero
     iterations, change = 0, 0.0
     while method != "quasi-static":
-        rate, acc = _derivatives(lean, h, D2)
-        new, tau, sensitivity = _newton(model, _states(q, qd, lean, rate), _targets(qdd, acc), lean, tau)
-        residual = new - lean
-        change = float(np.max(np.abs(residual)))
-        if change < tol:
-            lean = new
-            break
+        try:
+            delta, tau, rate = _bvp_step(model, q, qd, qdd, lean, h, D2)
+        except (np.linalg.LinAlgError, SipfbmError):  # the iterate left the region where the model makes sense
+            _refuse_dynamics(reference, t, s.position, iterations, math.inf)
+        change = float(np.max(np.abs(delta)))
         iterations += 1
-        if iterations > max_iterations or not np.all(np.isfinite(new)):
+        if iterations > max_iterations or not np.isfinite(change) or change > 0.5:
             _refuse_dynamics(reference, t, s.position, iterations, change)
-        lean = lean + _correction(residual, sensitivity, D2)
+        lean = lean + delta
+        if change < tol:
+            break
+    if method != "quasi-static":
+        rate, _ = _derivatives(lean, h, D2)
+        tau = _torques(model, _states(q, qd, lean, rate), qdd)
     z = _states(q, qd, lean, rate)
     ff = Feedforward(t, z, tau, s.position, quasi_static, reference, params,
                      {"method": method, "iterations": iterations, "last_change_rad": change if iterations else 0.0,

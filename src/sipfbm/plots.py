@@ -485,3 +485,76 @@ def save(figs: Mapping[str, Figure], outdir: str | Path, *, dpi: int = DPI) -> l
         fig.savefig(path, dpi=dpi)
         paths.append(path)
     return paths
+
+
+# --------------------------------------------------------------------------- workspace
+
+#: Size of the workspace map, in.
+WORKSPACE_FIGSIZE: Final = (11.0, 5.0)
+#: Colour scale of the stability margin on the workspace map, 1/s (clipped beyond).
+WORKSPACE_SCALE: Final = 10.0
+
+
+def plot_workspace(wmap: Any, fig: Figure | None = None) -> Figure:
+    """The workspace map: stability margin of the paper's K (left) and of the schedule (right), mm.
+
+    Parameters
+    ----------
+    wmap : WorkspaceMap
+        From :func:`sipfbm.workspace.workspace_map`.
+    fig : matplotlib.figure.Figure, optional
+        Where to draw (two axes are added); default a new 11 x 5 in figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        On each panel: the largest real part of the closed-loop poles as a heatmap (blue stable, red
+        unstable, clipped at +-10 1/s), its zero contour (black: where the gain stops stabilizing), the
+        reach of the five-bar (grey), the serial (purple) and parallel (orange) singularity curves, the
+        references' margin (green, dashed), and the paper's square (+).
+    """
+    from matplotlib.colors import TwoSlopeNorm
+
+    fig = Figure(figsize=WORKSPACE_FIGSIZE, layout="constrained") if fig is None else fig
+    axes = fig.subplots(1, 2, sharey=True)
+    X, Y = np.meshgrid(1e3 * wmap.xs, 1e3 * wmap.ys, indexing="ij")
+    norm = TwoSlopeNorm(vcenter=0.0, vmin=-WORKSPACE_SCALE, vmax=WORKSPACE_SCALE)
+    mesh = None
+    for ax, values, name in ((axes[0], wmap.paper_margin, "the paper's fixed K"),
+                             (axes[1], wmap.schedule_margin, "the gain schedule")):
+        data = np.clip(values, -WORKSPACE_SCALE, WORKSPACE_SCALE)
+        mesh = ax.pcolormesh(X, Y, np.ma.masked_invalid(data), cmap="RdBu_r", norm=norm, shading="nearest")
+        finite = np.nan_to_num(values, nan=-WORKSPACE_SCALE)
+        if np.nanmax(values) > 0 > np.nanmin(values):
+            ax.contour(X, Y, finite, levels=[0.0], colors="black", linewidths=1.6)
+        _workspace_curves(ax, wmap, X, Y)
+        L = 1e3 * wmap.params.L
+        ax.plot(L, L, marker="+", markersize=14, markeredgewidth=2, color="black", linestyle="none")
+        ax.set_title(f"largest closed-loop real part, {name}", fontsize="medium")
+        ax.set_aspect("equal")
+        ax.set_xlabel("$x_b$ (mm)")
+    axes[0].set_ylabel("$y_b$ (mm)")
+    fig.colorbar(mesh, ax=list(axes), label="max Re(eig(A - B K)) (1/s), clipped at +-10", shrink=0.8)
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=c, linestyle=s, linewidth=w) for c, s, w in
+               (("black", "-", 1.6), ("0.4", "-", 1.0), ("tab:purple", "-", 1.0), ("tab:orange", "-", 1.0),
+                ("tab:green", "--", 1.2))]
+    labels = ["stability boundary (0)", "reach", "serial singularity", "parallel singularity",
+              f"references' margin ({wmap.margin:g})"]
+    fig.legend(handles, labels, loc="outside lower center", ncol=5, fontsize="small")
+    return fig
+
+
+def _workspace_curves(ax: Axes, wmap: Any, X: np.ndarray, Y: np.ndarray) -> None:
+    """Reach, singularity curves and the references' margin on a workspace panel."""
+    reach = wmap.reachable.astype(float)
+    if 0 < reach.mean() < 1:
+        ax.contour(X, Y, reach, levels=[0.5], colors="0.4", linewidths=1.0)
+    for values, colour in ((wmap.serial, "tab:purple"), (wmap.parallel, "tab:orange")):
+        filled = np.nan_to_num(values, nan=1.0)
+        if filled.min() < 0.03:
+            ax.contour(X, Y, filled, levels=[0.03], colors=colour, linewidths=1.0)
+    adm = wmap.admissible.astype(float)
+    if 0 < adm.mean() < 1:
+        ax.contour(X, Y, adm, levels=[0.5], colors="tab:green", linestyles="--", linewidths=1.2)

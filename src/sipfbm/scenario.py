@@ -350,7 +350,7 @@ def controller_for(scenario: Scenario, gains: str | None = None):
         raise ScenarioError(str(exc)) from None
 
 
-def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None = None):
+def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None = None, controller=None):
     """Simulate a scenario; returns the :class:`~sipfbm.trajectory.Trajectory`.
 
     Parameters
@@ -361,6 +361,9 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
         Overrides the scenario's choice of controller (see :func:`controller_for`).
     t_final : float, optional
         Overrides the scenario's duration, s.
+    controller : object, optional
+        The controller to use, already built by :func:`controller_for` (e.g. to refuse an infeasible
+        reference before preparing outputs); default: built here.
 
     Returns
     -------
@@ -378,7 +381,7 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
     from .simulation import simulate
 
     model = SIPFBM(scenario.params)
-    controller = controller_for(scenario, gains)
+    controller = controller_for(scenario, gains) if controller is None else controller
     if t_final is not None and not (math.isfinite(t_final) and t_final > 0):
         raise ScenarioError(f"t_final must be a positive number of seconds, got {t_final!r}")
     try:
@@ -394,5 +397,6 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
         from .control.schedule import describe
 
         traj.reference = scenario.reference.reference.position(traj.t)
+        traj.z_eq = np.array(controller.plan.at(math.inf)[0])  # errors against where the reference ends
         traj.meta.update({"reference": scenario.reference.describe(), "tracking": describe(controller)})
     return traj
