@@ -14,6 +14,9 @@ Where things live (each room imports only rooms listed above it):
 * control: ``control/`` (``lqr`` design, ``controllers`` the runtime objects,
   ``design`` the named choices);
 * the offline simulator: ``simulation``, ``sweep``, ``scenario``;
+* tracking: ``references`` (base paths), ``feedforward`` (the model's lean and torques along them),
+  ``control/schedule`` (gain schedule, tracking controllers), ``tracking`` (a scenario's
+  ``[reference]``), ``workspace`` (the map);
 * the runtime: ``realtime/`` (plants, loop, supervisor, logs), which never
   imports the simulator;
 * analysis: ``trajectory``, ``readers``, ``plots``; ``export/``; ``cli``.
@@ -31,9 +34,10 @@ from .errors import (
     UnreachableError,
 )
 from .params import Parameters
-from . import kinematics, state
-from .control import (PAPER_G, PAPER_K, PAPER_Q, Controller, LQRController, LQRDesign, ZeroController,
-                      design_controller, dlqr, lqr)
+from . import feedforward, kinematics, references, state
+from .control import (PAPER_G, PAPER_K, PAPER_Q, Controller, GainSchedule, LQRController, LQRDesign,
+                      ScheduledLQRController, TrackingController, ZeroController, design_controller,
+                      design_schedule, dlqr, lqr)
 from .disturbances import Knock
 from .dynamics import SIPFBM
 from .sensors import Sensors
@@ -51,6 +55,12 @@ __all__ = [
     "Trajectory",
     "ZeroController",
     "simulate",
+    "GainSchedule",
+    "ScheduledLQRController",
+    "TrackingController",
+    "design_schedule",
+    "feedforward",
+    "references",
     "StopCode",
     "design_controller",
     "LQRDesign",

@@ -660,10 +660,12 @@ def _first_failure(t, x, y, acc, params, margin, lean_limit, mode, branch):
         return "unreachable", int(np.argmin(ok)), f"out of reach of the five-bar (mode {mode})"
     try:
         q1, q2 = kin.inverse(x, y, params, mode=mode)
+    except KinematicsError as exc:
+        return "serial", _index_in(str(exc), len(t)), "a leg folded onto its base joint (serial singularity)"
+    try:
         b = np.atleast_1d(kin.branch_of(q1, q2, x, y, params))
     except KinematicsError as exc:
-        idx = _index_in(str(exc), len(t))
-        return "serial", idx, f"{exc}"
+        return "parallel", _index_in(str(exc), len(t)), "links 2 and 3 collinear (parallel singularity)"
     if np.any(b != branch):
         i = int(np.argmax(b != branch))
         return "branch", i, (f"the inverse kinematics in mode {mode} assembles on branch {int(b[i]):+d}, "

@@ -397,6 +397,7 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
         from .control.schedule import describe
 
         traj.reference = scenario.reference.reference.position(traj.t)
-        traj.z_eq = np.array(controller.plan.at(math.inf)[0])  # errors against where the reference ends
+        end = scenario.reference.reference.end + 1.0
+        traj.z_eq = np.array(controller.plan.at(end)[0])  # errors against where the reference ends
         traj.meta.update({"reference": scenario.reference.describe(), "tracking": describe(controller)})
     return traj
