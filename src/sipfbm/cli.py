@@ -625,7 +625,7 @@ def track(kind, center_mm, radius_mm, amplitude_mm, period, cycles, ramp, from_m
     _print_tracking(summary)
 
 
-@cli.command(short_help="Map the workspace: reach, singularities, where the gains stabilize.")
+@cli.command(short_help="Map reach, singularities and where gains stabilize.")
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False), default="sipfbm-workspace",
               show_default=True, help="Directory for workspace.png and workspace.json.")
 @click.option("--resolution", type=int, default=41, show_default=True, help="Points per axis.")
