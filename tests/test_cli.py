@@ -115,12 +115,12 @@ def test_export_mjcf_writes_a_loadable_model(capsys, tmp_path):
 
 
 def test_the_command_list_is_not_truncated(capsys):
-    from sipfbm.cli import main
+    from sipfbm.cli import cli, main
 
     assert main(["--help"]) == 0
     listing = capsys.readouterr().out.split("Commands:")[1]
     lines = [line for line in listing.splitlines() if line.strip()]
-    assert len(lines) == 9 and not any(line.rstrip().endswith("...") for line in lines)
+    assert len(lines) == len(cli.commands) and not any(line.rstrip().endswith("...") for line in lines)
 
 
 @pytest.mark.parametrize("args, words", [

@@ -46,7 +46,7 @@ equality constraint::
   and the universal joint, the motor housings, and a site ``pendulum_tip`` at
   ``2 lcp`` along the pendulum. None of it has mass, collides or constrains
   anything: the physics is that of ``visual=False``
-  (``tests/viz/test_scene.py`` checks both give the same masses, inertias and motion).
+  (``tests/viz/test_render.py`` checks both give the same masses, inertias and motion).
 * No contacts: the visual geoms have ``contype = conaffinity = 0`` and the
   contact flag is disabled; the inertias come from ``<inertial>`` only
   (``inertiafromgeom="false"``). Gravity ``(0, 0, -g)``, integrator RK4,

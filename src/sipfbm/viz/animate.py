@@ -202,11 +202,13 @@ def _video(kind, traj, path, params, speed, fps, width, height, hold) -> Animate
 
 def _html(traj, path, params, speed, fps, title) -> AnimateResult:
     from ..outputs import write_text
+    from .video import _readable
     from .viewer import viewer_html
 
     t0 = time.perf_counter()
     anim = Animation.from_trajectory(traj, params, fps=fps, speed=1.0, hold=0.0)
     written = write_text(path, viewer_html(anim, title=title, speed=speed))
+    _readable(written)  # a page to share, not a private file
     dt = time.perf_counter() - t0
     return AnimateResult(Path(written), len(anim), anim.duration / speed, written.stat().st_size, 0.0,
                          1e3 * dt / max(len(anim), 1), "")

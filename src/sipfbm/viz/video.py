@@ -49,6 +49,13 @@ class EncodeStats:
     size: int
 
 
+def _readable(path: Path) -> None:
+    """Give ``path`` the permissions of a newly created file (mkstemp makes it private, 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 @contextlib.contextmanager
 def staged_path(target: str | Path, suffix: str) -> Iterator[Path]:
     """A temporary path beside ``target``, renamed to ``target`` if the ``with`` block succeeds.
@@ -75,6 +82,7 @@ def staged_path(target: str | Path, suffix: str) -> Iterator[Path]:
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=directory)
     os.close(fd)
     tmp = Path(tmp)
+    _readable(tmp)
     try:
         yield tmp
         with open(tmp, "rb+") as fh:

@@ -8,7 +8,8 @@
   const rig = DATA.rig;
   const NPT = 7;  // points per frame: A, C1, B, C2, D, B3, P (sipfbm.viz.frames.POINT_NAMES)
   const run = { t: [], pts: [], tilt: [], tau: [], base: [], knocks: [], tEvent: null, status: '', message: '' };
-  const view = { k: 0, time: 0, playing: false, speed: DATA.speed || 1, dirty: true, live: false };
+  const view = { k: 0, time: 0, playing: false, speed: DATA.speed || 1, dirty: true, live: false, stale: false,
+                 arrivals: [], staticAt: -1e9 };
   const $ = (id) => document.getElementById(id);
   const slider = $('slider');
 
@@ -27,7 +28,9 @@
     if (batch.message !== undefined) run.message = batch.message;
     slider.max = Math.max(0, run.t.length - 1);
     view.dirty = true;
-    if (view.live && $('follow').checked && run.t.length) setFrame(run.t.length - 1);
+    view.arrivals.push(performance.now());
+    if (view.live && $('follow').checked && run.t.length) { view.k = run.t.length - 1; view.time = run.t[view.k]; }
+    view.stale = true;  // drawn by the next animation frame: a burst of messages costs one redraw
   }
 
   // ---- the 3-D scene (z up, metres, the base frame Sigma_0) ----
@@ -44,8 +47,9 @@
   const controls = new THREE.OrbitControls(camera, canvas);
   controls.target.copy(target);
   controls.update();
-  scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8f99, 1.6));
-  const sun = new THREE.DirectionalLight(0xffffff, 1.4);
+  controls.addEventListener('change', () => { view.redraw = true; });
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8f99, 2.2));
+  const sun = new THREE.DirectionalLight(0xffffff, 1.8);
   sun.position.set(rig.L + 0.3, -0.5, 1.5);
   scene.add(sun);
   const floor = new THREE.Mesh(new THREE.PlaneGeometry(8 * rig.L, 8 * rig.L),
@@ -97,7 +101,7 @@
 
   function knockAt(t) {
     const step = run.t.length > 1 ? run.t[1] - run.t[0] : 0;
-    return run.knocks.find((kn) => kn.t <= t && t < kn.t + Math.max(kn.duration, step)) || null;
+    return run.knocks.find((kn) => kn.t <= t && t < kn.t + Math.max(kn.duration, step, 0.3 * view.speed)) || null;  // on screen 0.3 s at least
   }
 
   function showKnock(kn, p) {
@@ -211,8 +215,11 @@
   }
   function show() {
     const k = view.k, p = run.pts[k];
+    view.stale = false;
+    view.redraw = true;
     if (!p) return;
-    if (view.dirty) drawStatic();
+    // the plots' traces: at once for a file, at most 4 times a second while a live stream grows them
+    if (view.dirty && (!view.live || performance.now() - view.staticAt > 250)) { drawStatic(); view.staticAt = performance.now(); }
     pose(p);
     const kn = knockAt(run.t[k]);
     showKnock(kn, p);
@@ -255,11 +262,11 @@
       const end = run.t[run.t.length - 1];
       if (view.time >= end && !view.live) { view.time = end; setPlaying(false); }
       const k = indexAt(view.time);
-      if (k !== view.k) { view.k = k; slider.value = k; show(); }
+      if (k !== view.k) { view.k = k; view.stale = true; }
     }
+    if (view.stale || (view.dirty && view.live)) { slider.value = view.k; show(); }
     last = now;
-    controls.update();
-    renderer.render(scene, camera);
+    if (view.redraw) { renderer.render(scene, camera); view.redraw = false; }  // only when something moved
     requestAnimationFrame(tick);
   }
 
@@ -281,5 +288,6 @@
   const liveUrl = new URLSearchParams(location.search).get('live') || (DATA.live && DATA.live.url);
   if (liveUrl) connect(liveUrl);
   requestAnimationFrame(tick);
-  window.sipfbmViewer = { append, setFrame, setPlaying, state: () => ({ k: view.k, n: run.t.length, t: view.time, playing: view.playing }) };
+  window.sipfbmViewer = { append, setFrame, setPlaying, state: () => ({ k: view.k, n: run.t.length, t: view.time, playing: view.playing,
+                                                       batches: view.arrivals.length - 1, arrivals: view.arrivals.slice(1) }) };
 })();
