@@ -95,3 +95,12 @@ def test_output_error_is_a_sipfbm_error():
 
     with pytest.raises(SipfbmError):
         raise OutputError("x")
+
+
+def test_outputs_get_the_usual_mode_not_mkstemps_private_one(tmp_path):
+    mask = os.umask(0o022)
+    try:
+        path = write_text(tmp_path / "a.txt", "x")
+    finally:
+        os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o644

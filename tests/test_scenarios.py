@@ -16,8 +16,11 @@ def run(capsys, *args):
     return code, out, err
 
 
-def test_the_three_shipped_scenarios():
-    assert set(sc.shipped()) == {"paper-simulation", "paper-experiment", "free-fall"}
+SHIPPED = {"paper-simulation", "paper-experiment", "free-fall", "track-circle", "track-figure-eight", "track-move"}
+
+
+def test_the_shipped_scenarios():
+    assert set(sc.shipped()) == SHIPPED
     sim = sc.load("paper-simulation")
     np.testing.assert_allclose(sim.z0, [0, math.radians(5), -math.radians(5), math.pi / 2, 0, 0, 0, 0])
     assert sim.dt is None and sim.t_final == 5.0 and sim.gains == "paper"
@@ -107,7 +110,7 @@ def test_unwritable_output_directory(capsys, tmp_path):
 
 def test_scenarios_command(capsys):
     code, out, _ = run(capsys, "scenarios", "--json")
-    assert code == 0 and set(json.loads(out)) == {"paper-simulation", "paper-experiment", "free-fall"}
+    assert code == 0 and set(json.loads(out)) == SHIPPED
 
 
 def test_sweep_command(capsys):

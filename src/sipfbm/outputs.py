@@ -23,6 +23,12 @@ class OutputError(SipfbmError):
     """An output could not be written; the message names the file and the reason."""
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _reason(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
@@ -106,6 +112,7 @@ class Staged:
             raise OutputError(f"cannot write {str(target)!r}: {_reason(exc)}") from None
         self._staged.append((Path(tmp), target))
         try:
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; an output gets the usual mode
             with (os.fdopen(fd, "wb") if binary else os.fdopen(fd, "w", encoding="utf-8", newline="")) as fh:
                 write(fh)
                 fh.flush()

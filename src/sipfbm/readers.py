@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from .errors import StateError
-from .trajectory import CSV_COLUMNS, Trajectory
+from .trajectory import CSV_COLUMNS, TRACKING_CSV_COLUMNS, Trajectory
 
 
 def read_run(path: str | Path, params=None) -> Trajectory:
@@ -34,7 +34,7 @@ def read_run(path: str | Path, params=None) -> Trajectory:
             header = fh.readline().strip()
     except (OSError, UnicodeDecodeError) as exc:
         raise StateError(f"cannot read {str(path)!r}: {getattr(exc, 'strerror', None) or exc}") from None
-    if header == ",".join(CSV_COLUMNS):
+    if header in (",".join(CSV_COLUMNS), ",".join(TRACKING_CSV_COLUMNS)):
         return Trajectory.from_csv(path)
     return read_log(path, params=params)
 

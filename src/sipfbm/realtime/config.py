@@ -163,7 +163,16 @@ class RunConfig:
         return self._limits
 
     def controller(self):
-        """The controller of :attr:`gains`, designed for :attr:`rig_params` at :attr:`period_s`."""
+        """The controller of :attr:`gains`, designed for :attr:`rig_params` at :attr:`period_s`.
+
+        For a scenario with a ``[reference]`` table, its tracking controller (feedforward and
+        scheduled gains for this rig); an infeasible reference is refused here, before the plant
+        is touched (:class:`~sipfbm.references.InfeasibleReferenceError`, a SettingsError).
+        """
+        if self.scenario.reference is not None:
+            from ..tracking import build_controller
+
+            return build_controller(self.scenario.reference, self.rig_params, gains=self.gains, dt=self.period_s)
         return design_controller(self.gains, self.rig_params, self.period_s)
 
     def supervisor(self) -> Supervisor:
@@ -215,7 +224,8 @@ class RunConfig:
         knocks = [dict(k.to_dict(), arm=arm) for k in self.scenario.knocks] if self.plant == "sim" else []
         return {"sipfbm": __version__, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "plant": self.plant,
                 "gains": self.gains, "scenario": self.scenario.name, "period_s": self.period_s,
-                "duration_s": self.duration_s, "knocks": knocks, "params": dataclasses.asdict(self.rig_params)}
+                "duration_s": self.duration_s, "knocks": knocks, "params": dataclasses.asdict(self.rig_params),
+                "reference": None if self.scenario.reference is None else self.scenario.reference.describe()}
 
     def resolved_log_path(self) -> Path:
         """The log's path: :attr:`log_path`, or a timestamped name."""
