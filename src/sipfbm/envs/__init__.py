@@ -1,0 +1,24 @@
+"""Gymnasium environments of the SIP+FBM (needs the ``[rl]`` extra: ``pip install 'sipfbm[rl]'``).
+
+Importing this package registers ``sipfbm/Balance-v0`` (:class:`BalanceEnv`) and
+its native vectorised form (``gymnasium.make_vec("sipfbm/Balance-v0",
+vectorization_mode="vector_entry_point")``, :class:`BalanceVectorEnv`).
+Importing :mod:`sipfbm` itself never imports Gymnasium.
+"""
+
+from __future__ import annotations
+
+try:
+    import gymnasium
+except ImportError as exc:  # pragma: no cover - exercised by a subprocess test
+    raise ImportError("sipfbm.envs needs Gymnasium 1.x: pip install 'sipfbm[rl]'") from exc
+
+from .balance import BalanceEnv
+from .config import EnvConfig
+from .vector import BalanceVectorEnv
+
+__all__ = ["BalanceEnv", "BalanceVectorEnv", "EnvConfig"]
+
+if "sipfbm/Balance-v0" not in gymnasium.registry:
+    gymnasium.register(id="sipfbm/Balance-v0", entry_point="sipfbm.envs.balance:BalanceEnv",
+                       vector_entry_point="sipfbm.envs.vector:BalanceVectorEnv")

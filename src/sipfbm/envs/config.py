@@ -1,0 +1,370 @@
+"""What a balance environment is: its rig, periods, limits, sensors, reward and start; shared by the
+single and the vectorised environment so that both follow one rule.
+
+The reward of a step is shaped like the LQR cost of :data:`sipfbm.PAPER_Q`, :data:`sipfbm.PAPER_G`:
+
+.. math::
+
+    c = e^T Q e + \\tau^T G \\tau, \\quad e = z - z_{eq}, \\qquad
+    r = 1 - \\min(c / c_{ref}, 1), \\quad c_{ref} = Q_{\\phi\\phi}\\, \\phi_{max}^2
+
+with ``z`` the true state after the step, ``tau`` the applied torques (N m) and
+``phi_max`` the fall limit: r is in [0, 1], 1 at the upright equilibrium with no
+torque, 0 for a cost as large as a tilt at the fall limit (finite everywhere).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping
+
+import numpy as np
+
+from .. import state as S
+from .._checks import is_real
+from ..control.lqr import PAPER_G, PAPER_Q
+from ..disturbances import Knock
+from ..errors import ParameterError, SettingsError
+from ..params import Parameters
+from ..sensors import Sensors
+from ..stops import FALL_LIMIT, SINGULARITY_LIMIT
+
+#: Torque limit when neither the caller nor the scenario gives one, N m (the rig supervisor's default).
+DEFAULT_TORQUE_LIMIT = 1.0
+#: Largest physics step, s.
+MAX_PHYSICS_DT = 1e-3
+#: Smallest and largest control period, s.
+MIN_CONTROL_DT, MAX_CONTROL_DT = 1e-3, 0.1
+#: Bound of the observed q1 and q2, rad: the base angles stay in (-2 pi, 2 pi) or the episode ends.
+Q_BOUND = 2.0 * math.pi
+#: Bound of the observed rates, rad/s (observations are clipped to it; Gymnasium wants finite bounds).
+RATE_BOUND = 100.0
+#: Keys of ``reset(options=...)``.
+RESET_OPTIONS = ("knocks", "randomize", "z0")
+
+
+def _positive(value: Any, name: str, lo: float, hi: float) -> float:
+    if not (is_real(value) and lo <= value <= hi):
+        raise SettingsError(f"{name} must be a number from {lo:g} to {hi:g}, got {value!r}", (name,))
+    return float(value)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of a balance environment, validated once.
+
+    Attributes
+    ----------
+    params : Parameters
+        The nominal rig (Table 1, or the scenario's).
+    control_dt : float
+        Control period, s, from 1 ms to 100 ms (default 10 ms).
+    physics_dt : float
+        RK4 step of the plant, s, at most 1 ms; ``control_dt`` must be a whole multiple of it.
+    torque_limit : float
+        The torque of an action of 1, N m (action ``a`` applies ``torque_limit * a``).
+    time_limit : float
+        Episode length, s; the episode is truncated there.
+    fall_limit : float
+        Largest |phi|, |theta|, rad; terminated beyond.
+    init_tilt : float
+        The start's phi and theta are uniform in ``[-init_tilt, init_tilt]``, rad.
+    sensors : Sensors
+        Sensor model of the observation (its ``seed`` is unused: noise comes from the env's generator).
+    randomize : dict
+        ``{Parameters field: (low, high)}``, SI units: each sampled uniformly at every reset.
+    """
+
+    params: Parameters = field(default_factory=Parameters)
+    control_dt: float = 0.01
+    physics_dt: float = 0.001
+    torque_limit: float = DEFAULT_TORQUE_LIMIT
+    time_limit: float = 5.0
+    fall_limit: float = FALL_LIMIT
+    init_tilt: float = math.radians(3.0)
+    sensors: Sensors = field(default_factory=Sensors)
+    randomize: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, Parameters):
+            raise SettingsError(f"params must be a Parameters, got {self.params!r}", ("params",))
+        if not isinstance(self.sensors, Sensors):
+            raise SettingsError(f"sensors must be a Sensors, got {self.sensors!r}", ("sensors",))
+        cdt = _positive(self.control_dt, "control_dt", MIN_CONTROL_DT, MAX_CONTROL_DT)
+        pdt = _positive(self.physics_dt, "physics_dt", 1e-6, MAX_PHYSICS_DT)
+        if abs(cdt / pdt - round(cdt / pdt)) > 1e-9 * cdt / pdt:
+            raise SettingsError(f"control_dt ({cdt:g} s) must be a whole multiple of physics_dt ({pdt:g} s)",
+                                ("control_dt", "physics_dt"))
+        object.__setattr__(self, "control_dt", cdt)
+        object.__setattr__(self, "physics_dt", cdt / round(cdt / pdt))
+        object.__setattr__(self, "torque_limit", _positive(self.torque_limit, "torque_limit", 1e-6, 1e3))
+        object.__setattr__(self, "time_limit", _positive(self.time_limit, "time_limit", cdt, 1e6))
+        object.__setattr__(self, "fall_limit", _positive(self.fall_limit, "fall_limit", 1e-4, math.pi / 2))
+        object.__setattr__(self, "init_tilt", _positive(self.init_tilt, "init_tilt", 0.0, self.fall_limit))
+        object.__setattr__(self, "randomize", check_ranges(self.params, self.randomize))
+
+    @property
+    def substeps(self) -> int:
+        """RK4 steps per control period."""
+        return round(self.control_dt / self.physics_dt)
+
+    @property
+    def max_steps(self) -> int:
+        """Control steps of an episode before truncation."""
+        return int(math.floor(self.time_limit / self.control_dt + 1e-9))
+
+    @property
+    def cost_ref(self) -> float:
+        """The cost of a tilt at the fall limit, the cost of a zero reward."""
+        return float(PAPER_Q[S.PHI, S.PHI] * self.fall_limit**2)
+
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the observation (float32), see :class:`sipfbm.envs.BalanceEnv`'s table.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(low, high)``, shape (8,) each.
+        """
+        high = np.full(S.N_STATE, RATE_BOUND, dtype=np.float32)
+        high[[S.Q1, S.Q2]] = Q_BOUND
+        high[[S.PHI, S.THETA]] = math.pi / 2
+        return -high, high
+
+
+def check_ranges(params: Parameters, ranges: Any) -> dict[str, tuple[float, float]]:
+    """Validate domain-randomization ranges: known fields, finite ``low <= high``, a valid rig at both ends.
+
+    Parameters
+    ----------
+    params : Parameters
+        The nominal rig (fields not randomized keep its values).
+    ranges : Mapping
+        ``{field: (low, high)}``, SI units.
+
+    Returns
+    -------
+    dict
+        The ranges as floats.
+
+    Raises
+    ------
+    SettingsError
+        Not a mapping, an unknown field, a range that is not two finite numbers in order;
+        or a rig that is invalid at the low or high end (``exc.settings`` names the fields).
+    """
+    if not isinstance(ranges, Mapping):
+        raise SettingsError(f"randomize must be a mapping {{field: (low, high)}}, got {ranges!r}", ("randomize",))
+    names = {f.name for f in fields(Parameters)}
+    out = {}
+    for name, rng in ranges.items():
+        if name not in names:
+            raise SettingsError(f"randomize: unknown Parameters field {name!r}", ("randomize",))
+        try:
+            lo, hi = rng
+        except (TypeError, ValueError):
+            lo = hi = None
+        if not (is_real(lo) and is_real(hi) and lo <= hi):
+            raise SettingsError(f"randomize[{name!r}] must be (low, high), finite with low <= high, got {rng!r}",
+                                ("randomize",))
+        out[str(name)] = (float(lo), float(hi))
+    for end in (0, 1):
+        try:
+            params.replace(**{k: v[end] for k, v in out.items()})
+        except ParameterError as exc:
+            raise SettingsError(f"randomize: the rig at the {('low', 'high')[end]} end of the ranges is "
+                                f"invalid: {exc}", ("randomize",)) from exc
+    return out
+
+
+def sample_params(config: EnvConfig, ranges: Mapping[str, tuple[float, float]], rng: np.random.Generator):
+    """The rig of an episode: the nominal one with each randomized field drawn uniformly.
+
+    Parameters
+    ----------
+    config : EnvConfig
+        The environment's settings.
+    ranges : Mapping
+        Validated ranges (:func:`check_ranges`); empty: the nominal rig, and nothing is drawn.
+    rng : numpy.random.Generator
+        The environment's generator.
+
+    Returns
+    -------
+    Parameters
+    """
+    if not ranges:
+        return config.params
+    return config.params.replace(**{k: float(rng.uniform(lo, hi)) for k, (lo, hi) in ranges.items()})
+
+
+def initial_state(config: EnvConfig, rng: np.random.Generator) -> np.ndarray:
+    """A start: the paper's equilibrium with phi and theta uniform in ``[-init_tilt, init_tilt]``.
+
+    Parameters
+    ----------
+    config : EnvConfig
+        The environment's settings.
+    rng : numpy.random.Generator
+        The environment's generator (two draws).
+
+    Returns
+    -------
+    numpy.ndarray, shape (8,)
+    """
+    z = np.array(S.PAPER_EQUILIBRIUM, dtype=float)
+    z[[S.PHI, S.THETA]] = rng.uniform(-config.init_tilt, config.init_tilt, size=2)
+    return z
+
+
+def check_knocks(knocks: Any) -> tuple[Knock, ...]:
+    """Knocks of an episode from ``Knock`` objects or their dicts (:meth:`Knock.from_dict`).
+
+    Parameters
+    ----------
+    knocks : sequence of Knock or dict
+
+    Returns
+    -------
+    tuple of Knock
+
+    Raises
+    ------
+    SettingsError
+        Not a sequence, or an invalid knock.
+    """
+    if isinstance(knocks, (str, bytes, Mapping)) or not hasattr(knocks, "__iter__"):
+        raise SettingsError(f"knocks must be a sequence of Knock (or their dicts), got {knocks!r}", ("knocks",))
+    return tuple(k if isinstance(k, Knock) else Knock.from_dict(k) for k in knocks)
+
+
+def check_options(options: Any) -> dict[str, Any]:
+    """The options of ``reset``: None or a dict with keys of :data:`RESET_OPTIONS` only.
+
+    Parameters
+    ----------
+    options : dict or None
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    SettingsError
+        Not a dict, or an unknown key.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise SettingsError(f"options must be a dict or None, got {options!r}", ("options",))
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise SettingsError(f"unknown reset option(s) {unknown}; known: {', '.join(RESET_OPTIONS)}", ("options",))
+    return dict(options)
+
+
+def check_action(action: Any, n: int | None = None) -> np.ndarray:
+    """The action(s) as float64 in [-1, 1]: shape (2,) (or (n, 2)), a floating dtype, finite.
+
+    Finite values outside [-1, 1] are clipped (the torque saturates).
+
+    Parameters
+    ----------
+    action : array_like
+    n : int, optional
+        Number of environments of a vectorised action; None for one.
+
+    Returns
+    -------
+    numpy.ndarray
+
+    Raises
+    ------
+    StateError
+        Wrong shape, a non-floating dtype, or a NaN/inf entry.
+    """
+    from ..errors import StateError
+
+    a = np.asarray(action)
+    shape = (S.N_INPUT,) if n is None else (n, S.N_INPUT)
+    if a.shape != shape:
+        raise StateError(f"action must have shape {shape} (tau1, tau2 scaled to [-1, 1]), got shape {a.shape}")
+    if not np.issubdtype(a.dtype, np.floating):
+        raise StateError(f"action must be floating point (float32 or float64), got dtype {a.dtype}")
+    if not np.all(np.isfinite(a)):
+        raise StateError(f"action must be finite, got {a.tolist()}")
+    return np.clip(a.astype(np.float64), -1.0, 1.0)
+
+
+def reward(config: EnvConfig, z: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The reward of the module docstring, for a state (8,) or states (N, 8) and their torques.
+
+    Parameters
+    ----------
+    config : EnvConfig
+        The environment's settings.
+    z : numpy.ndarray, shape (8,) or (N, 8)
+        True states after the step.
+    tau : numpy.ndarray, shape (2,) or (N, 2)
+        Applied torques, N m.
+
+    Returns
+    -------
+    numpy.ndarray
+        Rewards in [0, 1] (0 where the cost is not finite).
+    """
+    e = z - S.PAPER_EQUILIBRIUM
+    cost = np.einsum("...i,ij,...j->...", e, PAPER_Q, e) + np.einsum("...i,ij,...j->...", tau, PAPER_G, tau)
+    cost = np.where(np.isfinite(cost), cost, np.inf)
+    return 1.0 - np.minimum(cost / config.cost_ref, 1.0)
+
+
+def make_config(*, scenario: str | None = None, sensors: Any = None, control_dt: float = 0.01,
+                physics_dt: float = 0.001, torque_limit: float | None = None, time_limit: float = 5.0,
+                fall_limit: float | None = None, init_tilt: float = math.radians(3.0),
+                randomize: Mapping[str, tuple[float, float]] | None = None) -> EnvConfig:
+    """The settings of an environment from its keyword arguments (see :class:`sipfbm.envs.BalanceEnv`).
+
+    Parameters
+    ----------
+    scenario : str, optional
+        A shipped scenario's name or a TOML file: its rig, torque limit and fall limit become the defaults.
+    sensors : Sensors or "scenario" or None
+        The observation's sensor model: None, exact; ``"scenario"``, the scenario's.
+    control_dt : float
+        Control period, s.
+    physics_dt : float
+        RK4 step, s.
+    torque_limit : float, optional
+        N m per unit of action; default the scenario's, else :data:`DEFAULT_TORQUE_LIMIT`.
+    time_limit : float
+        Episode length, s.
+    fall_limit : float, optional
+        rad; default the scenario's, else :data:`sipfbm.stops.FALL_LIMIT`.
+    init_tilt : float
+        Half-width of the start's phi and theta, rad.
+    randomize : Mapping, optional
+        ``{Parameters field: (low, high)}``.
+
+    Returns
+    -------
+    EnvConfig
+    """
+    params, tau, fall, sens = Parameters(), None, FALL_LIMIT, Sensors()
+    if scenario is not None:
+        from ..scenario import load
+
+        sc = load(scenario)
+        params, tau, fall, sens = sc.params, sc.tau_limit, sc.fall_limit, sc.sensors
+    if sensors is None:
+        sens = Sensors()
+    elif not (isinstance(sensors, str) and sensors == "scenario"):
+        sens = sensors
+    elif scenario is None:
+        raise SettingsError("sensors='scenario' needs a scenario", ("sensors",))
+    return EnvConfig(params=params, control_dt=control_dt, physics_dt=physics_dt,
+                     torque_limit=torque_limit if torque_limit is not None else (tau or DEFAULT_TORQUE_LIMIT),
+                     time_limit=time_limit, fall_limit=fall if fall_limit is None else fall_limit,
+                     init_tilt=init_tilt, sensors=sens, randomize={} if randomize is None else randomize)
