@@ -38,14 +38,6 @@ def test_sincos_is_within_1e_15_of_libm(lo, hi, n):
     assert np.abs(c - np.cos(x)).max() <= 1e-15
 
 
-def test_the_compiled_lockstep_knows_the_generated_body_it_was_compiled_against():
-    """A regeneration must update GENERATED_BODY, which also makes numba recompile _lockstep."""
-    header = gen.__file__
-    with open(header, encoding="utf-8") as f:
-        body = next(line.split(": ")[1].strip() for line in f if line.startswith("# body-sha256"))
-    assert _lockstep.GENERATED_BODY == body
-
-
 def _trig_args(rho):
     out = []
     for v in rho:

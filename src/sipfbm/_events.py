@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import math
 
-import numba
-
+from . import _jitcache
 from ._kernels import passive_angles
 from .stops import StopCode
 
@@ -17,7 +16,7 @@ _OK = int(StopCode.OK)
 _FELL = int(StopCode.FELL)
 _NEAR_SINGULAR = int(StopCode.NEAR_SINGULAR)
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = _jitcache.njit(nogil=True)
 
 
 @_jit

@@ -3,7 +3,9 @@
 This module imports numba and JIT-compiles the generated functions of
 :mod:`sipfbm._generated`; it is imported lazily, on the first call that needs it,
 so that ``import sipfbm`` and ``sipfbm gains`` stay fast. Compiled code is cached
-on disk (``cache=True``): the first run on a machine pays the compilation once.
+on disk (:func:`sipfbm._jitcache.njit`, whose stamp also covers ``_generated.py``
+and ``kinematics.py``): the first run on a machine, and the first after any
+change to the compiled chain, pays the compilation once.
 
 Status codes returned by the kernels (translated to exceptions by
 :mod:`sipfbm.dynamics`): see ``STATUS_*``.
@@ -13,10 +15,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from . import _generated as gen
+from . import _jitcache
 from .kinematics import W_COINCIDE, W_MERGED, W_UNREACHABLE, elbow_distance_sq
 from .stops import StopCode
 
@@ -27,15 +29,15 @@ STATUS_UNREACHABLE = int(StopCode.UNREACHABLE)
 STATUS_SINGULAR = int(StopCode.SINGULAR)
 STATUS_NOT_PD = int(StopCode.NOT_PD)
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = _jitcache.njit(nogil=True)
 # Functions that allocate nothing are compiled without Numba's reference counting (NRT): called
 # from compiled code, each would otherwise incref and decref every array it is passed. The pieces
 # of dynamics_core are also inlined into it in Numba's IR (``_piece``). Measured on 10,000 states
 # (benchmarks/bench_model.py's batch): split into plain compiled calls, dynamics_core took twice
 # the time per evaluation; without NRT, 14 % more; inlined and without NRT, the time of the
 # single 95-line function it replaced (0.38 us per evaluation), with bit-identical results.
-_leaf = numba.njit(cache=True, nogil=True, _nrt=False)
-_piece = numba.njit(cache=True, nogil=True, _nrt=False, inline="always")
+_leaf = _jitcache.njit(nogil=True, _nrt=False)
+_piece = _jitcache.njit(nogil=True, _nrt=False, inline="always")
 
 forward_terms = _leaf(gen.forward_terms)
 pendulum_axis_jacobians = _leaf(gen.pendulum_axis_jacobians)

@@ -31,10 +31,9 @@ Two entry points: :func:`step_lanes` (states and torques in, states and
 per-lane statuses out: for a vectorised environment) and :func:`sweep_linear`
 (whole sampled LQR runs with ideal sensors, for :func:`sipfbm.sweep.sweep`).
 
-Numba's disk cache sees only this file: after regenerating ``_generated.py``
-or editing ``_sincos.py``/``kinematics.py``, clear ``__pycache__/_lockstep*``
-(the ``GENERATED_BODY`` constant below is the body hash of the generated file
-these kernels were last compiled against; ``tests/test_lockstep.py`` checks it).
+The compiled entry points are cached on disk by :func:`sipfbm._jitcache.njit`:
+a regeneration of ``_generated.py`` or an edit of ``_sincos.py``/``kinematics.py``
+makes numba compile them again (numba's own stamp sees only this file).
 """
 
 from __future__ import annotations
@@ -46,13 +45,10 @@ import numba
 import numpy as np
 
 from . import _generated as gen
+from . import _jitcache
 from ._sincos import sincos as _sincos_py
 from .kinematics import W_COINCIDE, W_MERGED, W_UNREACHABLE
 from .stops import StopCode
-
-#: The body-sha256 of ``_generated.py`` this file was compiled against (a cache-busting constant:
-#: regenerating changes the generated body; update this line so that numba recompiles).
-GENERATED_BODY = "b4be125dd9f8128b0a587df323079d69812e71bd4e3fe5231ec88da9b77e4d38"
 
 #: Lanes per block (the inner, vectorised loop).
 LANES = 32
@@ -74,8 +70,8 @@ _RK_C = (0.0, 0.5, 0.5, 1.0)
 _RK_W = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)
 
 _inl = numba.njit(inline="always", error_model="numpy", cache=False)
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-_par = numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+_jit = _jitcache.njit(nogil=True, error_model="numpy")
+_par = _jitcache.njit(nogil=True, error_model="numpy", parallel=True)
 
 sincos = _inl(_sincos_py)
 forward_terms_s = _inl(gen.forward_terms_s)
@@ -131,14 +127,25 @@ def _cholesky4(a00, a01, a02, a03, a11, a12, a13, a22, a23, a33, b0, b1, b2, b3)
 @_inl
 def _reduced(ft, j11, j12, j21, j22, t0, t1):
     """qdd from ``forward_terms_s``'s tuple and R's J entries, as ``_kernels._reduced_accelerations``."""
+    # -0.0 is the additive identity (x + -0.0 == x for every x): LLVM drops these terms.
+    return _reduced_q(ft, j11, j12, j21, j22, t0, -0.0, -0.0, -0.0, t1, -0.0)
+
+
+@_inl
+def _reduced_q(ft, j11, j12, j21, j22, e0, e1, e2, e3, e4, e5):
+    """As :func:`_reduced` with a generalized force ``e`` in rho (torques on 0 and 4, a push on all six)."""
     g0 = -ft[42] - ft[36] - ft[0] * ft[48] - ft[1] * ft[49] - ft[2] * ft[50] - ft[3] * ft[51] - ft[4] * ft[52] - ft[5] * ft[53]
     g1 = -ft[43] - ft[37] - ft[6] * ft[48] - ft[7] * ft[49] - ft[8] * ft[50] - ft[9] * ft[51] - ft[10] * ft[52] - ft[11] * ft[53]
     g2 = -ft[44] - ft[38] - ft[12] * ft[48] - ft[13] * ft[49] - ft[14] * ft[50] - ft[15] * ft[51] - ft[16] * ft[52] - ft[17] * ft[53]
     g3 = -ft[45] - ft[39] - ft[18] * ft[48] - ft[19] * ft[49] - ft[20] * ft[50] - ft[21] * ft[51] - ft[22] * ft[52] - ft[23] * ft[53]
     g4 = -ft[46] - ft[40] - ft[24] * ft[48] - ft[25] * ft[49] - ft[26] * ft[50] - ft[27] * ft[51] - ft[28] * ft[52] - ft[29] * ft[53]
     g5 = -ft[47] - ft[41] - ft[30] * ft[48] - ft[31] * ft[49] - ft[32] * ft[50] - ft[33] * ft[51] - ft[34] * ft[52] - ft[35] * ft[53]
-    g0 += t0
-    g4 += t1
+    g0 += e0
+    g1 += e1
+    g2 += e2
+    g3 += e3
+    g4 += e4
+    g5 += e5
     mr0_0 = ft[0] + j11 * ft[1] + j21 * ft[5]
     mr0_1 = ft[6] + j11 * ft[7] + j21 * ft[11]
     mr0_5 = ft[30] + j11 * ft[31] + j21 * ft[35]
@@ -161,10 +168,32 @@ def _reduced(ft, j11, j12, j21, j22, t0, t1):
 @_inl
 def _derivative(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, p, branch):
     """``(qdd0, qdd1, qdd2, qdd3, status)`` of one lane, branch-free; the status as a float."""
-    s1, c1 = sincos(q1)
-    s2, c2 = sincos(q2)
+    # Not _terms + _reduced: parfors' array analysis fails on a tuple unpacked from a nested tuple.
+    s1, c1, s2, c2, sb1, cb1, sb2, cb2, j11, j12, j21, j22, st = _five_bar(q1, q2, p, branch)
     sp_, cp_ = sincos(phi)
     st_, ct_ = sincos(th)
+    db1 = j11 * dq1 + j12 * dq2
+    db2 = j21 * dq1 + j22 * dq2
+    ft = forward_terms_s(s1, c1, sb1, cb1, sp_, cp_, st_, ct_, s2, c2, sb2, cb2,
+                         dq1, db1, dphi, dth, dq2, db2, p)
+    x0, x1, x2, x3, ok = _reduced(ft, j11, j12, j21, j22, t0, t1)
+    return _checked(x0, x1, x2, x3, ok, st)
+
+
+@_inl
+def _checked(x0, x1, x2, x3, ok, st):
+    """The accelerations with their status: NOT_PD for a failed solve, NONFINITE for an overflow."""
+    st = _NOT_PD if (st == _OK and not ok) else st
+    fin = math.isfinite(0.0 * x0 + 0.0 * x1 + 0.0 * x2 + 0.0 * x3)
+    st = _NONFINITE if (st == _OK and not fin) else st
+    return x0, x1, x2, x3, st
+
+
+@_inl
+def _five_bar(q1, q2, p, branch):
+    """Sines and cosines of q1, q2 and of the passive angles, R's J11, J12, J21, J22, the closure status."""
+    s1, c1 = sincos(q1)
+    s2, c2 = sincos(q2)
     u1x, u1y, u2x, u2y, st = _links(s1, c1, s2, c2, branch)
     # beta_i is the angle from link 1 (resp. 4) to u_i: its cosine and sine are the dot and cross products.
     cb1 = c1 * u1x + s1 * u1y
@@ -172,19 +201,22 @@ def _derivative(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, p, branch):
     cb2 = c2 * u2x + s2 * u2y
     sb2 = c2 * u2y - s2 * u2x
     R = projection_s(s1, c1, sb1, cb1, s2, c2, sb2, cb2, p)
-    j11 = R[4]
-    j12 = R[7]
-    j21 = R[20]
-    j22 = R[23]
+    return s1, c1, s2, c2, sb1, cb1, sb2, cb2, R[4], R[7], R[20], R[23], st
+
+
+@_inl
+def _terms(q1, phi, th, q2, dq1, dphi, dth, dq2, p, branch):
+    """``forward_terms_s``'s tuple, J11, J12, J21, J22, the passive angles' sines and cosines
+    (sb1, cb1, sb2, cb2) and the closure status: :func:`_derivative` before the solve, for one
+    lane outside a parallel loop (:mod:`sipfbm._continuous`, which adds a push before solving)."""
+    s1, c1, s2, c2, sb1, cb1, sb2, cb2, j11, j12, j21, j22, st = _five_bar(q1, q2, p, branch)
+    sp_, cp_ = sincos(phi)
+    st_, ct_ = sincos(th)
     db1 = j11 * dq1 + j12 * dq2
     db2 = j21 * dq1 + j22 * dq2
     ft = forward_terms_s(s1, c1, sb1, cb1, sp_, cp_, st_, ct_, s2, c2, sb2, cb2,
                          dq1, db1, dphi, dth, dq2, db2, p)
-    x0, x1, x2, x3, ok = _reduced(ft, j11, j12, j21, j22, t0, t1)
-    st = _NOT_PD if (st == _OK and not ok) else st
-    fin = math.isfinite(0.0 * x0 + 0.0 * x1 + 0.0 * x2 + 0.0 * x3)
-    st = _NONFINITE if (st == _OK and not fin) else st
-    return x0, x1, x2, x3, st
+    return ft, j11, j12, j21, j22, sb1, cb1, sb2, cb2, st
 
 
 @_inl

@@ -6,10 +6,11 @@ gain ``alpha`` is :func:`sipfbm.sensors.filter_gain`.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-_jit = numba.njit(cache=True, nogil=True)
+from . import _jitcache
+
+_jit = _jitcache.njit(nogil=True)
 
 
 @_jit

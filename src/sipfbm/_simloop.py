@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from . import _jitcache
 from ._events import check_events
 from ._kernels import STATUS_OK, dynamics_core, new_work
 from ._sensing import measure
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit = _jitcache.njit(nogil=True)
 
 
 @_jit

@@ -3,7 +3,11 @@
 Two kinds of control:
 
 * continuous (``dt=None``, the paper's simulation): the controller is evaluated
-  inside the ODE right-hand side, integrated by SciPy's ``solve_ivp``;
+  inside the ODE right-hand side. For an :class:`~sipfbm.control.LQRController`
+  the whole run is compiled (``method="fast"``, the default:
+  :mod:`sipfbm._continuous`, Dormand-Prince 5(4) with dense output, events
+  located within the step); any other controller, or ``method="solve_ivp"``
+  (``"reference"``), is integrated by SciPy's ``solve_ivp`` (DOP853), the reference;
 * sampled with zero-order hold at period ``dt`` (the experiment's 1 ms): the
   controller sees a measurement (:class:`~sipfbm.sensors.Sensors`) at each
   sample, its torque is held (optionally one sample late) while the plant
@@ -49,8 +53,10 @@ MAX_SUBSTEPS = 1000
 MAX_EVALS_PER_SECOND = 200_000
 
 
-#: Length of the chunks a continuous run is integrated in, s.
+#: Length of the chunks a continuous run is integrated in by solve_ivp, s.
 _CHUNK = 0.1
+#: The plant integrators :func:`simulate` accepts; "solve_ivp" is another name of "reference".
+METHODS = ("fast", "reference", "solve_ivp")
 
 
 def _event_message(code: int, t: float, fall_limit: float, singularity_limit: float) -> str:
@@ -108,7 +114,7 @@ def check_settings(t_final, dt, *, substeps=1, delay=0, method="fast", fall_limi
     _setting(_is_int(substeps) and 1 <= substeps <= MAX_SUBSTEPS, "substeps", f"an integer in [1, {MAX_SUBSTEPS}]",
              substeps)
     _setting(_is_int(delay) and delay in (0, 1), "delay", "0 or 1 samples", delay)
-    _setting(isinstance(method, str) and method in ("fast", "reference"), "method", "'fast' or 'reference'", method)
+    _setting(isinstance(method, str) and method in METHODS, "method", "'fast', 'reference' or 'solve_ivp'", method)
     _setting(is_real(fall_limit) and MIN_FALL_LIMIT <= fall_limit <= math.pi, "fall_limit",
              f"a tilt in [{MIN_FALL_LIMIT:g}, pi] rad", fall_limit)
     _setting(is_real(singularity_limit) and 0 <= singularity_limit < 1, "singularity_limit",
@@ -151,13 +157,18 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
         The run stops when |phi| or |theta| exceeds this, rad.
     singularity_limit : float
         The run stops when |sin(psi2 - psi1)| drops below this.
-    method : {"fast", "reference"}
-        Plant integrator for sampled control: compiled RK4, or ``solve_ivp``
-        restarted at each sample. Continuous control always uses ``solve_ivp``.
+    method : {"fast", "reference", "solve_ivp"}
+        Plant integrator. Sampled control: compiled RK4, or ``solve_ivp``
+        restarted at each sample ("reference", also called "solve_ivp").
+        Continuous control: "fast" compiles the whole run for an
+        :class:`~sipfbm.control.LQRController` (adaptive Dormand-Prince 5(4)
+        at ``rtol``/``atol``, within 1e-9 rad of the reference on the paper's
+        simulation) and uses ``solve_ivp`` for any other controller;
+        "reference"/"solve_ivp" always use ``solve_ivp`` (DOP853).
     substeps : int
         RK4 steps per sample (fast path).
     rtol, atol : float
-        ``solve_ivp`` tolerances.
+        Tolerances of the adaptive integrators (``solve_ivp`` and the compiled continuous path).
     output_dt : float
         Output spacing of continuous runs, s.
 
@@ -186,6 +197,9 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
     start = _start_event(model, z0, fall_limit, singularity_limit)
     if start is not None:
         traj = start
+    elif dt is None and method == "fast" and _is_linear(controller):
+        traj = _continuous_compiled(model, controller, z0, t_final, knocks, arm, fall_limit, singularity_limit,
+                                    rtol, atol, output_dt)
     elif dt is None:
         traj = _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singularity_limit,
                            rtol, atol, output_dt)
@@ -194,12 +208,23 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
                         singularity_limit, method, substeps, rtol, atol)
     traj.meta.update({
         "wall_time_s": time.perf_counter() - wall0,
-        "dt": dt, "method": "solve_ivp" if dt is None else method, "substeps": substeps, "delay": delay,
+        "dt": dt, "method": _method_used(dt, method, controller), "substeps": substeps, "delay": delay,
         "controller": repr(controller), "sensors": asdict(sensors),
         "knocks": [dict(k.to_dict(), arm=arm) for k in knocks],
         "fall_limit_deg": math.degrees(fall_limit),
     })
     return traj
+
+
+def _is_linear(controller) -> bool:
+    """An LQRController whose call is LQRController's: the compiled paths may evaluate it themselves."""
+    return isinstance(controller, LQRController) and type(controller).__call__ is LQRController.__call__
+
+
+def _method_used(dt, method, controller) -> str:
+    if dt is not None:
+        return "reference" if method == "solve_ivp" else method
+    return "dopri5" if method == "fast" and _is_linear(controller) else "solve_ivp"
 
 
 def _start_event(model, z0, fall_limit, singularity_limit) -> Trajectory | None:
@@ -229,7 +254,9 @@ def _sampled(model, controller, z0, t_final, dt, sensors, delay, knocks, arm, fa
     TAU = np.full((n + 1, 2), np.nan)
     Y = np.full((n + 1, 8), np.nan)
     p = model._p
-    linear = isinstance(controller, LQRController) and type(controller).__call__ is LQRController.__call__
+    linear = _is_linear(controller)
+    if method == "solve_ivp":
+        method = "reference"
     if method == "fast" and linear:
         from . import _simloop
 
@@ -343,15 +370,16 @@ def _trajectory(model, t, Z, TAU, Y, status, message, t_event) -> Trajectory:
 
 
 # --------------------------------------------------------------- continuous
-def _breaks(t_grid: np.ndarray, knocks: Sequence[Knock]) -> list[float]:
-    """The ends of the pieces a continuous run is integrated in: chunks of :data:`_CHUNK` and every knock edge.
+def _breaks(t_grid: np.ndarray, knocks: Sequence[Knock], chunk: float | None = _CHUNK) -> list[float]:
+    """The ends of the pieces a continuous run is integrated in: chunks of ``chunk`` s (None: none) and every
+    knock edge.
 
     An edge within round-off of an output time is moved onto it, so that each output time lies
     in exactly one piece ``(a, b]`` (a knock edge 1e-13 s past an output time had put that time
     outside both of its neighbours' spans).
     """
     t_final = float(t_grid[-1])
-    raw = [*np.arange(0.0, t_final, _CHUNK)[1:].tolist(),
+    raw = [*(np.arange(0.0, t_final, chunk)[1:].tolist() if chunk else []),
            *[b for kn in knocks for b in (kn.t, kn.t + kn.duration) if 0 < b < t_final]]
     snapped = {0.0, t_final}
     tol = 1e-9 * (t_grid[1] - t_grid[0])
@@ -447,5 +475,29 @@ def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singula
     if code:
         status = StopCode(code).word
         t_event = float(t[-1]) if t_event is None else t_event
+        message = _event_message(code, t_event, fall_limit, singularity_limit)
+    return _trajectory(model, t, Z, TAU, Z.copy(), status, message, t_event)
+
+
+def _continuous_compiled(model, controller, z0, t_final, knocks, arm, fall_limit, singularity_limit, rtol, atol,
+                         output_dt) -> Trajectory:
+    """The continuous run of an LQRController, compiled (:func:`sipfbm._continuous.run_lqr`)."""
+    from . import _continuous
+
+    t_grid = np.linspace(0.0, t_final, max(1, int(round(t_final / output_dt))) + 1)
+    edges = np.array(_breaks(t_grid, knocks, chunk=None))
+    forces = force_schedule(knocks, edges[:-1])
+    n = t_grid.size + 1
+    T, Z, TAU = np.empty(n), np.empty((n, S.N_STATE)), np.empty((n, S.N_INPUT))
+    budget = max(1000, int(MAX_EVALS_PER_SECOND * t_final))
+    rows, code, _ = _continuous.run_lqr(z0, model._p, model.branch, controller.K, controller.z_eq,
+                                        controller.tau_limit, edges, forces, arm, t_grid, fall_limit,
+                                        singularity_limit, rtol, atol, budget, T, Z, TAU)
+    rows, code = int(rows), int(code)
+    t, Z, TAU = T[:rows].copy(), Z[:rows].copy(), TAU[:rows].copy()
+    status, message, t_event = "completed", f"completed {t[-1]:.4f} s", None
+    if code:
+        status = StopCode(code).word
+        t_event = float(t[-1])
         message = _event_message(code, t_event, fall_limit, singularity_limit)
     return _trajectory(model, t, Z, TAU, Z.copy(), status, message, t_event)

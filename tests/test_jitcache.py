@@ -1,0 +1,101 @@
+"""Numba's disk cache cannot go stale: every cached kernel's stamp carries the digest of the compiled chain."""
+
+from __future__ import annotations
+
+import ast
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numba
+
+import sipfbm
+from sipfbm import _jitcache
+
+PACKAGE = Path(sipfbm.__file__).resolve().parent
+KERNEL_MODULES = ("_kernels", "_events", "_sensing", "_simloop", "_lockstep", "_continuous")
+
+
+def _cached_dispatchers(module):
+    for name, obj in vars(module).items():
+        if isinstance(obj, numba.core.registry.CPUDispatcher) and obj._cache.__class__.__name__ != "NullCache":
+            if obj.__module__ == module.__name__:
+                yield name, obj
+
+
+def test_every_cached_kernel_is_stamped_with_the_sources_digest():
+    import importlib
+
+    digest = _jitcache.sources_digest()
+    seen = 0
+    for name in KERNEL_MODULES:
+        module = importlib.import_module(f"sipfbm.{name}")
+        for fname, disp in _cached_dispatchers(module):
+            stamp = disp._cache._cache_file._source_stamp
+            assert isinstance(stamp, tuple) and stamp[1] == digest, f"{name}.{fname}"
+            seen += 1
+    assert seen >= 20
+
+
+def test_no_module_caches_kernels_with_numbas_own_stamp():
+    """A kernel module must decorate through _jitcache.njit, never numba.njit(cache=True)."""
+    for path in PACKAGE.rglob("*.py"):
+        text = path.read_text(encoding="utf-8")
+        assert "cache=True" not in text or path.name == "_jitcache.py", path
+
+
+def test_the_digest_covers_every_package_module_the_kernel_modules_import():
+    """A kernel compiled from a module outside KERNEL_SOURCES could go stale: the import graph is checked."""
+    # What the kernels compile comes from these; the rest (errors, params, state) is Python-side only
+    # (its own imports are not followed).
+    python_only = {"errors.py", "params.py", "state.py"}
+    todo, seen = [f"{m}.py" for m in KERNEL_MODULES], set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        if name in python_only:
+            continue
+        tree = ast.parse((PACKAGE / name).read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
+                todo.append(node.module.replace(".", "/") + ".py")
+            elif isinstance(node, ast.ImportFrom) and node.level == 1:
+                todo.extend(f"{a.name}.py" for a in node.names)
+    assert seen - python_only <= set(_jitcache.KERNEL_SOURCES), seen - python_only - set(_jitcache.KERNEL_SOURCES)
+
+
+def test_editing_a_dependency_recompiles_a_cached_kernel(tmp_path):
+    """In a fresh process: a kernel reads a constant from another file; after an edit of that file
+    (not of the kernel's own), numba's plain cache returns the old value, _jitcache's the new one."""
+    (tmp_path / "dep.py").write_text("VALUE = 1.0\n")
+    (tmp_path / "kern.py").write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(PACKAGE.parent)!r})
+        import numba
+        from sipfbm import _jitcache
+        import dep
+
+        @numba.njit(cache=True)
+        def plain():
+            return dep.VALUE
+
+        @_jitcache.njit(sources=[{str(tmp_path / 'dep.py')!r}, __file__])
+        def stamped():
+            return dep.VALUE
+
+        print(plain(), stamped())
+    """))
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(tmp_path)}
+
+    def run():
+        out = subprocess.run([sys.executable, str(tmp_path / "kern.py")], env=env, capture_output=True,
+                             text=True, check=True)
+        return out.stdout.split()
+
+    assert run() == ["1.0", "1.0"]
+    (tmp_path / "dep.py").write_text("VALUE = 2.0\n")
+    assert run() == ["1.0", "2.0"]  # numba's own stamp sees only kern.py: stale
