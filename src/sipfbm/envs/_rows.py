@@ -82,3 +82,39 @@ def measure_rows(z, steps, noise, filtered, alpha, dt, first, y_prev, v, y):
     """
     for n in range(z.shape[0]):
         measure(z[n], steps, noise[n], filtered, alpha, dt, first[n], y_prev[n], v[n], y[n])
+
+
+@_jit
+def reward_rows(z, tau, z_eq, Q, G, cost_ref, out):
+    """The reward of :mod:`sipfbm.envs.config` of each row: ``1 - min(c / cost_ref, 1)``, 0 for a non-finite c.
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (N, 8)
+        States after the step.
+    tau : numpy.ndarray, shape (N, 2)
+        Applied torques, N m.
+    z_eq : numpy.ndarray, shape (8,)
+        The equilibrium.
+    Q : numpy.ndarray, shape (8, 8)
+        State weight.
+    G : numpy.ndarray, shape (2, 2)
+        Input weight.
+    cost_ref : float
+        The cost of a zero reward.
+    out : numpy.ndarray, shape (N,)
+        Output.
+    """
+    e = np.empty(8)
+    for n in range(z.shape[0]):
+        for i in range(8):
+            e[i] = z[n, i] - z_eq[i]
+        c = 0.0
+        for i in range(8):
+            for j in range(8):
+                c += e[i] * Q[i, j] * e[j]
+        for i in range(2):
+            for j in range(2):
+                c += tau[n, i] * G[i, j] * tau[n, j]
+        r = 1.0 - min(c / cost_ref, 1.0)
+        out[n] = r if c == c else 0.0

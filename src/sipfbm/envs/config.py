@@ -28,7 +28,8 @@ from ..disturbances import Knock
 from ..errors import ParameterError, SettingsError
 from ..params import Parameters
 from ..sensors import Sensors
-from ..stops import FALL_LIMIT, SINGULARITY_LIMIT
+from ..stops import FALL_LIMIT
+from ._rows import reward_rows
 
 #: Torque limit when neither the caller nor the scenario gives one, N m (the rig supervisor's default).
 DEFAULT_TORQUE_LIMIT = 1.0
@@ -315,10 +316,11 @@ def reward(config: EnvConfig, z: np.ndarray, tau: np.ndarray) -> np.ndarray:
     numpy.ndarray
         Rewards in [0, 1] (0 where the cost is not finite).
     """
-    e = z - S.PAPER_EQUILIBRIUM
-    cost = np.einsum("...i,ij,...j->...", e, PAPER_Q, e) + np.einsum("...i,ij,...j->...", tau, PAPER_G, tau)
-    cost = np.where(np.isfinite(cost), cost, np.inf)
-    return 1.0 - np.minimum(cost / config.cost_ref, 1.0)
+    single = np.ndim(z) == 1
+    zz, tt = np.atleast_2d(np.asarray(z, dtype=float)), np.atleast_2d(np.asarray(tau, dtype=float))
+    out = np.empty(zz.shape[0])
+    reward_rows(zz, tt, np.asarray(S.PAPER_EQUILIBRIUM, dtype=float), PAPER_Q, PAPER_G, config.cost_ref, out)
+    return out[0] if single else out
 
 
 def make_config(*, scenario: str | None = None, sensors: Any = None, control_dt: float = 0.01,
