@@ -1,8 +1,9 @@
 """Gymnasium environments of the SIP+FBM (needs the ``[rl]`` extra: ``pip install 'sipfbm[rl]'``).
 
-Importing this package registers ``sipfbm/Balance-v0`` (:class:`BalanceEnv`) and
-its native vectorised form (``gymnasium.make_vec("sipfbm/Balance-v0",
-vectorization_mode="vector_entry_point")``, :class:`BalanceVectorEnv`).
+Importing this package registers ``sipfbm/Balance-v0`` (:class:`BalanceEnv`), its
+native vectorised form (``gymnasium.make_vec("sipfbm/Balance-v0",
+vectorization_mode="vector_entry_point")``, :class:`BalanceVectorEnv`) and
+``sipfbm/Track-v0`` (:class:`TrackEnv`, the base along a reference path).
 Importing :mod:`sipfbm` itself never imports Gymnasium.
 """
 
@@ -15,10 +16,13 @@ except ImportError as exc:  # pragma: no cover - exercised by a subprocess test
 
 from .balance import BalanceEnv
 from .config import EnvConfig
+from .track import TrackEnv
 from .vector import BalanceVectorEnv
 
-__all__ = ["BalanceEnv", "BalanceVectorEnv", "EnvConfig"]
+__all__ = ["BalanceEnv", "BalanceVectorEnv", "EnvConfig", "TrackEnv"]
 
 if "sipfbm/Balance-v0" not in gymnasium.registry:
     gymnasium.register(id="sipfbm/Balance-v0", entry_point="sipfbm.envs.balance:BalanceEnv",
                        vector_entry_point="sipfbm.envs.vector:BalanceVectorEnv")
+if "sipfbm/Track-v0" not in gymnasium.registry:
+    gymnasium.register(id="sipfbm/Track-v0", entry_point="sipfbm.envs.track:TrackEnv")

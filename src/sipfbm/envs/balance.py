@@ -150,7 +150,7 @@ class BalanceEnv(gymnasium.Env):
         self._set_params(sample_params(self.config, self._ranges, self.np_random))
         self._knocks = check_knocks(opts.get("knocks", ()))
         self._arm = knock_arm(self._knocks, self.params.lcp)
-        self._z = initial_state(self.config, self.np_random)
+        self._z = self._initial_state()
         if "z0" in opts:
             self._z = _start(opts["z0"])
         self._t, self._steps, self._done = 0.0, 0, False
@@ -182,7 +182,7 @@ class BalanceEnv(gymnasium.Env):
         terminated = bool(codes[0] != StopCode.OK)
         truncated = not terminated and self._steps >= self.config.max_steps
         self._done = terminated or truncated
-        r = float(reward(self.config, self._z, tau))
+        r = self._reward(tau)
         return self._observe(first=False), r, terminated, truncated, {"t": self._t,
                                                                        "stop": StopCode(int(codes[0])).word}
 
@@ -210,15 +210,23 @@ class BalanceEnv(gymnasium.Env):
         self._z = z[0]
         return int(status[0])
 
+    def _initial_state(self) -> np.ndarray:
+        """A start drawn from the env's generator (:func:`sipfbm.envs.config.initial_state`)."""
+        return initial_state(self.config, self.np_random)
+
+    def _reward(self, tau: np.ndarray) -> float:
+        """The reward of the step that reached the current state under ``tau`` (N m)."""
+        return float(reward(self.config, self._z, tau))
+
     def _observe(self, *, first: bool) -> np.ndarray:
-        """The measured state (float32, angles clipped to the bounds)."""
+        """The measured state (float32, clipped to the bounds)."""
         sens = self.config.sensors
         std = np.asarray(sens.noise_std)
         noise = (self.np_random.standard_normal(S.N_Q) * std)[None] if np.any(std) else np.zeros((1, S.N_Q))
         y = np.empty((1, S.N_STATE))
         measure_rows(self._z[None], sens.steps, noise, sens.velocity == "filtered", sens.alpha(self.config.control_dt),
                      self.config.control_dt, np.array([first]), self._y_prev, self._v, y)
-        low, high = self.observation_space.low, self.observation_space.high
+        low, high = self.config.observation_bounds()
         return np.clip(y[0], low, high).astype(np.float32)
 
     @property
