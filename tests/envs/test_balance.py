@@ -194,3 +194,14 @@ def test_render_rgb_array():
     finally:
         env.close()
     assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8
+
+
+def test_a_delay_of_one_period_applies_the_previous_action():
+    acts = np.random.default_rng(3).uniform(-1, 1, (20, 2)).astype(np.float32)
+    late = rollout(BalanceEnv(delay=1), 2, 20, acts)
+    now = rollout(BalanceEnv(delay=0), 2, 20, np.concatenate([np.zeros((1, 2), np.float32), acts[:-1]]))
+    np.testing.assert_array_equal(late[0], now[0])
+    assert BalanceEnv(scenario="paper-experiment", sensors="scenario").config.delay == 1
+    assert BalanceEnv(scenario="paper-experiment").config.delay == 0
+    with pytest.raises(SettingsError, match="delay"):
+        BalanceEnv(delay=2)

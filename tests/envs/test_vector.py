@@ -26,7 +26,8 @@ def run(vec, seed, actions):
 
 
 @pytest.mark.parametrize("kwargs", [{"init_tilt": 0.3, "time_limit": 0.3},
-                                    {"sensors": NOISY, "control_dt": 0.002, "init_tilt": 0.3, "time_limit": 0.2}])
+                                    {"sensors": NOISY, "control_dt": 0.002, "init_tilt": 0.3, "time_limit": 0.2,
+                                     "delay": 1}])
 def test_same_trajectories_as_single_envs_with_the_same_seeds(kwargs):
     n, steps = 37, 120  # more than a block of lanes, not a multiple; episodes end by falls and by the time limit
     actions = np.random.default_rng(2).uniform(-1, 1, (steps, n, 2)).astype(np.float32)

@@ -49,7 +49,8 @@ class BalanceEnv(gymnasium.Env):
 
     ## Action space
     ``Box(-1, 1, (2,), float32)``: ``[tau1, tau2] / torque_limit``; the torque is
-    ``torque_limit * a`` N m, held over the control period (zero-order hold).
+    ``torque_limit * a`` N m, held over the control period (zero-order hold); with ``delay=1`` the
+    torque of a step is that of the previous action (zero on an episode's first step).
     Finite actions outside [-1, 1] are clipped; a wrong shape, a non-floating
     dtype or NaN/inf raise :class:`sipfbm.StateError`.
 
@@ -97,6 +98,8 @@ class BalanceEnv(gymnasium.Env):
     randomize : dict, optional
         Domain randomization ``{Parameters field: (low, high)}``, SI units, sampled at every reset
         from the env's generator; ranges that make an invalid rig raise :class:`sipfbm.SettingsError`.
+    delay : {0, 1}, optional
+        Actuation delay, control periods: default the scenario's with ``sensors="scenario"``, else 0.
 
     Notes
     -----
@@ -154,6 +157,7 @@ class BalanceEnv(gymnasium.Env):
         if "z0" in opts:
             self._z = _start(opts["z0"])
         self._t, self._steps, self._done = 0.0, 0, False
+        self._held = np.zeros(S.N_INPUT)
         self._y_prev, self._v = np.zeros((1, S.N_Q)), np.zeros((1, S.N_Q))
         return self._observe(first=True), {"t": 0.0, "stop": StopCode.OK.word}
 
@@ -173,6 +177,8 @@ class BalanceEnv(gymnasium.Env):
         if self._done:
             raise SettingsError("step() after the episode ended (or before reset()): call reset()", ("reset",))
         tau = check_action(action) * self.config.torque_limit
+        if self.config.delay:
+            tau, self._held = self._held, tau
         status = self._advance(tau)
         codes = np.zeros(1, dtype=np.int64)
         stop_rows(self._z[None], np.array([status]), self._p, BRANCH, self.config.fall_limit, SINGULARITY_LIMIT,

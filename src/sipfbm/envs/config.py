@@ -75,6 +75,9 @@ class EnvConfig:
         Sensor model of the observation (its ``seed`` is unused: noise comes from the env's generator).
     randomize : dict
         ``{Parameters field: (low, high)}``, SI units: each sampled uniformly at every reset.
+    delay : {0, 1}
+        Actuation delay, control periods: with 1, a step applies the previous step's action
+        (zero torque on the first step of an episode).
     """
 
     params: Parameters = field(default_factory=Parameters)
@@ -86,6 +89,7 @@ class EnvConfig:
     init_tilt: float = math.radians(3.0)
     sensors: Sensors = field(default_factory=Sensors)
     randomize: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    delay: int = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, Parameters):
@@ -104,6 +108,8 @@ class EnvConfig:
         object.__setattr__(self, "fall_limit", _positive(self.fall_limit, "fall_limit", 1e-4, math.pi / 2))
         object.__setattr__(self, "init_tilt", _positive(self.init_tilt, "init_tilt", 0.0, self.fall_limit))
         object.__setattr__(self, "randomize", check_ranges(self.params, self.randomize))
+        if not (isinstance(self.delay, int) and not isinstance(self.delay, bool) and self.delay in (0, 1)):
+            raise SettingsError(f"delay must be 0 or 1 control periods, got {self.delay!r}", ("delay",))
 
     @property
     def substeps(self) -> int:
@@ -326,7 +332,7 @@ def reward(config: EnvConfig, z: np.ndarray, tau: np.ndarray) -> np.ndarray:
 def make_config(*, scenario: str | None = None, sensors: Any = None, control_dt: float = 0.01,
                 physics_dt: float = 0.001, torque_limit: float | None = None, time_limit: float = 5.0,
                 fall_limit: float | None = None, init_tilt: float = math.radians(3.0),
-                randomize: Mapping[str, tuple[float, float]] | None = None) -> EnvConfig:
+                randomize: Mapping[str, tuple[float, float]] | None = None, delay: int | None = None) -> EnvConfig:
     """The settings of an environment from its keyword arguments (see :class:`sipfbm.envs.BalanceEnv`).
 
     Parameters
@@ -349,24 +355,27 @@ def make_config(*, scenario: str | None = None, sensors: Any = None, control_dt:
         Half-width of the start's phi and theta, rad.
     randomize : Mapping, optional
         ``{Parameters field: (low, high)}``.
+    delay : {0, 1}, optional
+        Actuation delay, control periods; default the scenario's with ``sensors="scenario"``, else 0.
 
     Returns
     -------
     EnvConfig
     """
-    params, tau, fall, sens = Parameters(), None, FALL_LIMIT, Sensors()
+    params, tau, fall, sens, lag = Parameters(), None, FALL_LIMIT, Sensors(), 0
     if scenario is not None:
         from ..scenario import load
 
         sc = load(scenario)
-        params, tau, fall, sens = sc.params, sc.tau_limit, sc.fall_limit, sc.sensors
+        params, tau, fall, sens, lag = sc.params, sc.tau_limit, sc.fall_limit, sc.sensors, sc.delay
     if sensors is None:
-        sens = Sensors()
+        sens, lag = Sensors(), 0
     elif not (isinstance(sensors, str) and sensors == "scenario"):
-        sens = sensors
+        sens, lag = sensors, 0
     elif scenario is None:
         raise SettingsError("sensors='scenario' needs a scenario", ("sensors",))
     return EnvConfig(params=params, control_dt=control_dt, physics_dt=physics_dt,
                      torque_limit=torque_limit if torque_limit is not None else (tau or DEFAULT_TORQUE_LIMIT),
                      time_limit=time_limit, fall_limit=fall if fall_limit is None else fall_limit,
-                     init_tilt=init_tilt, sensors=sens, randomize={} if randomize is None else randomize)
+                     init_tilt=init_tilt, sensors=sens, randomize={} if randomize is None else randomize,
+                     delay=lag if delay is None else delay)

@@ -69,6 +69,7 @@ class BalanceVectorEnv(VectorEnv):
         self._y, self._noise = np.empty((n, S.N_STATE)), np.zeros((n, S.N_Q))
         self._status, self._codes = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
         self._steps = np.zeros(n, dtype=np.int64)
+        self._held = np.zeros((n, S.N_INPUT))
         self._autoreset = np.zeros(n, dtype=bool)
         self._rngs: list[np.random.Generator] | None = None
         self._z0: np.ndarray | None = None
@@ -118,6 +119,7 @@ class BalanceVectorEnv(VectorEnv):
         for i in np.flatnonzero(rows):
             self._z[i] = initial_state(self.config, self._rngs[i]) if self._z0 is None else self._z0
         self._steps[rows] = 0
+        self._held[rows] = 0.0
 
     def _observe(self, first: np.ndarray) -> np.ndarray:
         """Measured states (float32) of all rows; ``first`` marks first samples of episodes."""
@@ -147,6 +149,8 @@ class BalanceVectorEnv(VectorEnv):
         """
         cfg = self.config
         tau = check_action(actions, self.num_envs) * cfg.torque_limit
+        if cfg.delay:
+            tau, self._held = self._held, tau
         _lockstep.step_lanes(self._z, tau, self._p, BRANCH, cfg.physics_dt, cfg.substeps, self._z, self._status)
         stop_rows(self._z, self._status, self._p, BRANCH, cfg.fall_limit, SINGULARITY_LIMIT, Q_BOUND, self._codes)
         self._steps += 1
