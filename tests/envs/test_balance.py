@@ -194,6 +194,24 @@ def test_render_rgb_array():
     finally:
         env.close()
     assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make("sipfbm/Balance-v0", render_mode="rgb_array").unwrapped)  # with its render check
+
+
+def test_render_without_the_viz_packages_names_the_extra(monkeypatch):
+    import sipfbm.viz.render as render
+
+    def missing(*args, **kwargs):
+        raise ImportError("No module named 'mujoco'")
+
+    monkeypatch.setattr(render, "RigRenderer", missing)
+    env = BalanceEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    with pytest.raises(gym.error.DependencyNotInstalled, match=r"pip install 'sipfbm\[viz\]'"):
+        env.render()
+    with pytest.raises(SettingsError, match="render_mode"):
+        BalanceEnv(render_mode="human")
 
 
 def test_a_delay_of_one_period_applies_the_previous_action():
