@@ -34,8 +34,46 @@ def _wall(cmd, env=None, repeat=5):
     return statistics.median(samples), min(samples), max(samples)
 
 
+def _mj_forward():
+    """Median time of one MuJoCo mj_forward call on the exported rig, s (None without MuJoCo)."""
+    try:
+        import mujoco
+    except ImportError:
+        return None
+    from sipfbm.export.mjcf import mjcf
+
+    m = mujoco.MjModel.from_xml_string(mjcf(timestep=1e-3))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    return _median_per_call(lambda: mujoco.mj_forward(m, d), 20000)
+
+
+def _ratio(t, base):
+    return "" if base is None else f" ({t / base:.2f} x)"
+
+
+def _continuous_rows(model, ctrl):
+    """The paper's simulation (5 s, continuous LQR): the compiled path against solve_ivp."""
+    import sipfbm
+    from sipfbm import scenario
+    from sipfbm.simulation import simulate
+
+    sc = scenario.load("paper-simulation")
+    m = sipfbm.SIPFBM(sc.params)
+    simulate(m, ctrl, sc.z0, sc.t_final, None)
+    t_fast = _median_per_call(lambda: simulate(m, ctrl, sc.z0, sc.t_final, None), 1, repeat=15)
+    fast = simulate(m, ctrl, sc.z0, sc.t_final, None)
+    ref = simulate(m, ctrl, sc.z0, sc.t_final, None, method="solve_ivp")
+    err = float(np.abs(fast.z[:, :4] - ref.z[:, :4]).max())
+    return [("paper simulation, 5 s continuous LQR, compiled DOPRI5", f"{t_fast * 1e3:.1f} ms", "<= 25 ms"),
+            ("  its error against solve_ivp (DOP853, rtol 1e-10)", f"{err:.1e} rad", "<= 1e-9 rad"),
+            ("  the solve_ivp path, same run", f"{ref.meta['wall_time_s'] * 1e3:.0f} ms", "")]
+
+
 def main() -> None:
     import sipfbm
+
+    load0 = os.getloadavg()[0]
 
     rows = []
     model = sipfbm.SIPFBM(sipfbm.Parameters())
@@ -45,8 +83,15 @@ def main() -> None:
     tau = np.array([0.01, -0.02])
     model.forward_dynamics(z, tau)  # load the compiled kernels
 
+    t_mj = _mj_forward()
     t_single = _median_per_call(lambda: model.forward_dynamics(z, tau), 20000)
-    rows.append(("forward_dynamics, single call from Python", f"{t_single * 1e6:.2f} us", "<= 5 us"))
+    out1 = np.empty(8)
+    t_out = _median_per_call(lambda: model.forward_dynamics(z, tau, out1), 20000)
+    if t_mj is not None:
+        rows.append(("MuJoCo mj_forward, one call from Python (baseline)", f"{t_mj * 1e6:.2f} us", ""))
+    rows.append(("forward_dynamics, single call from Python", f"{t_single * 1e6:.2f} us" + _ratio(t_single, t_mj),
+                 "<= 0.35 x mj_forward"))
+    rows.append(("  the same with out=", f"{t_out * 1e6:.2f} us" + _ratio(t_out, t_mj), ""))
 
     from sipfbm import _kernels
 
@@ -55,7 +100,7 @@ def main() -> None:
     p = model.params.as_array()
     z1, tau1 = z.reshape(1, 8), tau.reshape(1, 2)
     t_kernel = _median_per_call(lambda: _kernels.forward_dynamics_batch(z1, tau1, p, 1, out, status), 20000)
-    rows.append(("  of which the compiled kernel call", f"{t_kernel * 1e6:.2f} us", ""))
+    rows.append(("  the batch kernel called with one row (before the fast path)", f"{t_kernel * 1e6:.2f} us", ""))
 
     N = 10_000
     zs = np.tile(z, (N, 1))
@@ -117,6 +162,7 @@ def main() -> None:
     rows.append(("  its error against solve_ivp (DOP853, rtol 1e-10)", f"{err:.1e} rad", "<= 1e-8 rad"))
     t_ref = ref.meta["wall_time_s"]
     rows.append(("  the solve_ivp reference path, same run", f"{t_ref:.2f} s", ""))
+    rows.extend(_continuous_rows(model, ctrl))
     z0s = random_tilts(1000, math.radians(5.0), seed=0)
     sweep(model, ctrl, z0s[:4], 10.0, 1e-3)
     result = sweep(model, ctrl, z0s, 10.0, 1e-3)
@@ -124,7 +170,8 @@ def main() -> None:
                  f"{result.wall_time_s:.2f} s", "<= 1.5 s"))
 
     width = max(len(r[0]) for r in rows)
-    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at the end")
+    print(f"machine: {os.cpu_count()} CPUs, load average {load0:.2f} at the start, "
+          f"{os.getloadavg()[0]:.2f} at the end (others' jobs: read the ratios)")
     print(f"{'benchmark':{width}s}  {'median':>28s}  target")
     print("-" * (width + 48))
     for name, value, target in rows:

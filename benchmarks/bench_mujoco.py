@@ -75,6 +75,10 @@ def main() -> None:
     model.forward_dynamics(z0, tau)  # load the compiled kernels
     t_fd = _median_per_call(lambda: model.forward_dynamics(z0, tau), 20000)
     rows.append(("sipfbm model.forward_dynamics, one call from Python", f"{t_fd * 1e6:.2f} us"))
+    rows.append(("  as a fraction of mj_forward (goal <= 0.35)", f"{t_fd / t_fwd:.2f} x"))
+    out = np.empty(8)
+    t_out = _median_per_call(lambda: model.forward_dynamics(z0, tau, out), 20000)
+    rows.append(("  the same with out= (no allocation)", f"{t_out * 1e6:.2f} us ({t_out / t_fwd:.2f} x)"))
 
     # --- the paper's closed loop, 10 s -------------------------------------
     ctrl = LQRController(K)
@@ -116,7 +120,10 @@ def main() -> None:
     rows.append(("sipfbm 10 s closed loop, solve_ivp reference path (one run)", f"{ref.meta['wall_time_s']:.2f} s"))
 
     width = max(len(r[0]) for r in rows)
-    print(f"MuJoCo {mujoco.__version__}, sipfbm {sipfbm.__version__}; medians, one process")
+    import os
+
+    print(f"MuJoCo {mujoco.__version__}, sipfbm {sipfbm.__version__}; medians, one process; "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} (others' jobs: read the ratios)")
     print(f"{'benchmark':{width}s}  {'value':>12s}")
     print("-" * (width + 14))
     for name, value in rows:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from . import _generated as gen
@@ -437,6 +438,75 @@ def forward_dynamics_batch(z, tau, p, branch, out, status):
         Receives a status per row, as :func:`dynamics_rows`.
     """
     dynamics_rows(z, tau, np.zeros((z.shape[0], 3)), 0.0, p, branch, 0.0, 0, out, status, new_work())
+
+
+#: Length of the flat work area of :func:`forward_one` (one float array per model, carved into views).
+WORK_ONE = 208
+
+
+@_jitcache.njit(_nrt=False)
+def forward_one(p, branch, w, z, tau, out):
+    """zdot of one state into ``out``, with a preallocated work area; returns the status.
+
+    The single-state entry point of :meth:`sipfbm.SIPFBM.forward_dynamics`: the
+    arithmetic of :func:`dynamics_rows` (``nsub == 0``, no force), so results are
+    bit-identical to a batch row, without its per-call allocations. It holds the
+    GIL (no ``nogil``): the model's work area is shared by its callers.
+
+    The model's arguments come first, so that ``functools.partial(entry, p, branch, w)``
+    is the model's own evaluator.
+
+    Parameters
+    ----------
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch.
+    w : numpy.ndarray, shape (WORK_ONE,)
+        Work area (its contents on entry do not matter); its last entry holds the kernel's status
+        (as an int64, viewed).
+    z : numpy.ndarray, shape (8,)
+        State, see :mod:`sipfbm.state` (any values: non-finite ones give STATUS_NONFINITE).
+    tau : numpy.ndarray, shape (2,)
+        Joint torques, N m.
+    out : numpy.ndarray, shape (8,)
+        Receives ``[qd, qdd]`` when the status is STATUS_OK (else left as it was).
+
+    Returns
+    -------
+    int
+        STATUS_OK or the status of :func:`dynamics_rows`.
+    """
+    w[0] = 0.0
+    w[1] = 0.0
+    w[2] = 0.0
+    status = w[207:208].view(np.int64)
+    dynamics_core(z.reshape((1, 8)), tau.reshape((1, 2)), w[0:3].reshape((1, 3)), 0.0, p, branch, 0.0, 0,
+                  out.reshape((1, 8)), status,
+                  w[3:39].reshape((6, 6)), w[39:63].reshape((6, 4)), w[63:81].reshape((3, 6)),
+                  w[81:99].reshape((3, 6)), w[99:115].reshape((4, 4)), w[115:131].reshape((4, 4)), w[131:133],
+                  w[133:139], w[139:145], w[145:151], w[151:157], w[157:163], w[163:167], w[167:171],
+                  w[171:175], w[175:183], w[183:191], w[191:199], w[199:207])
+    return status[0]
+
+
+def forward_one_entry():
+    """:func:`forward_one` compiled for C-contiguous float64 vectors, as a callable without type dispatch.
+
+    Returns
+    -------
+    callable
+        ``entry(p, branch, w, z, tau, out) -> int`` (numba's compiled
+        entry point, ``Dispatcher.compile``); the caller must pass exactly
+        C-contiguous float64 arrays of the documented shapes (``z`` and ``tau``
+        may be read-only: they are only read) and an int ``branch``: no checks
+        are made (:meth:`sipfbm.SIPFBM.forward_dynamics` does them).
+    """
+    # z and tau typed writable (they are only read): the specialization of dynamics_core that
+    # forward_dynamics_batch already uses (a read-only type would compile a second chain).
+    ro = numba.types.Array(numba.float64, 1, "C", readonly=True)
+    rw = numba.types.Array(numba.float64, 1, "C")
+    return forward_one.compile((ro, numba.int64, rw, rw, rw, rw))
 
 
 @_jit

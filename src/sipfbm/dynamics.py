@@ -6,6 +6,7 @@ on the first call; the state layout is :mod:`sipfbm.state`.
 
 from __future__ import annotations
 
+import functools
 from types import ModuleType
 from typing import NamedTuple
 
@@ -135,6 +136,17 @@ def _raise_status(status: int, z: np.ndarray, tau: np.ndarray | None = None, row
     raise RuntimeError(f"unknown kernel status {status}")  # pragma: no cover
 
 
+_F8 = np.dtype(np.float64)
+_SHAPE_Z = (S.N_STATE,)
+_STRIDE = (_F8.itemsize,)
+
+
+def _bad_out(out, shape) -> None:
+    what = (f"{type(out).__name__} of dtype {out.dtype}, shape {out.shape}" if isinstance(out, np.ndarray)
+            else type(out).__name__)
+    raise SettingsError(f"out must be a writable C-contiguous float64 array of shape {shape}, got {what}", ("out",))
+
+
 def _as_states(z, name: str = "z", width: int = S.N_STATE) -> tuple[np.ndarray, bool]:
     if np.iscomplexobj(z):
         raise StateError(f"{name} must be real, got a complex array")
@@ -197,12 +209,22 @@ class SIPFBM:
         self.branch = int(branch)
         self._p = params.as_array()
         self._p.setflags(write=False)
+        self._fast = None  # the single-state evaluator (compiled entry and work area), on first use
 
     def __repr__(self) -> str:
         return f"SIPFBM(params={self.params!r}, branch={self.branch})"
 
+    def __getstate__(self) -> dict:
+        """The model without its compiled single-state entry (rebuilt on first use after unpickling).
+
+        Returns
+        -------
+        dict
+        """
+        return {**self.__dict__, "_fast": None}
+
     # ----------------------------------------------------------- dynamics
-    def forward_dynamics(self, z, tau) -> np.ndarray:
+    def forward_dynamics(self, z, tau, out: np.ndarray | None = None) -> np.ndarray:
         """State derivative of the reduced nonlinear model (13).
 
         Parameters
@@ -211,6 +233,10 @@ class SIPFBM:
             State(s), see :mod:`sipfbm.state`.
         tau : array_like, shape (2,) or (N, 2)
             Joint torques [tau1, tau2], N m.
+        out : numpy.ndarray, optional
+            Receives the result (float64, C-contiguous, writable, the shape of
+            ``z``) and is returned; default a new array. Left as it was when
+            the call raises.
 
         Returns
         -------
@@ -226,9 +252,19 @@ class SIPFBM:
             1e308 N m: no NaN or inf is ever returned.
         UnreachableError, SingularityError
             The five-bar cannot assemble, or links 2 and 3 are collinear.
+        SettingsError
+            ``out`` of the wrong type, dtype, shape or layout, or read-only.
 
         Notes
         -----
+        A single state given as float64 arrays of shapes (8,) and (2,) takes
+        a fast path: one compiled call into the model's preallocated work
+        area, with the checks (shape, finiteness, a non-finite result) made
+        by type tests and by the kernel's status (1.0-1.3 us, about 0.3 x
+        MuJoCo's ``mj_forward``: ``benchmarks/bench_mujoco.py``). Other
+        inputs are converted first; the result is the same (bit for bit, as
+        a row of a batch).
+
         For (N, 8) states each row has a status inside the compiled kernel;
         the call raises for the first row that is not OK, naming it
         (``"... (row n)"``), and returns nothing for the others: a batch is
@@ -236,32 +272,62 @@ class SIPFBM:
         (:meth:`observables` with ``strict=False`` is the per-state
         alternative, with NaN rows).
         """
-        k = _k()
+        # strides == (8,): 1-D and contiguous; with the sizes, shapes (8,) and (2,).
+        if (type(z) is np.ndarray and type(tau) is np.ndarray and z.dtype is _F8 and tau.dtype is _F8
+                and z.strides == _STRIDE and tau.strides == _STRIDE and z.size == S.N_STATE
+                and tau.size == S.N_INPUT):
+            fast = self._fast
+            if fast is not None and out is None:  # the common case, written out (a call costs 0.1 us)
+                out = np.empty(S.N_STATE)
+                if not fast(z, tau, out):
+                    return out
+                out = None
+            return self._forward_one(z, tau, out)
         z, single = _as_states(z)
         tau, tau_single = _as_states(tau, "tau", S.N_INPUT)
         if single:
             if not tau_single:
                 raise StateError(f"tau must have shape (2,) for a single state, got {tau.shape}")
-            out = np.empty((1, S.N_STATE))
-            status = np.zeros(1, dtype=np.int64)
-            k.forward_dynamics_batch(z.reshape(1, S.N_STATE), tau.reshape(1, S.N_INPUT), self._p, self.branch,
-                                     out, status)
-            if status[0]:
-                _raise_status(int(status[0]), z, tau)
-            return out[0]
+            return self._forward_one(np.ascontiguousarray(z), np.ascontiguousarray(tau), out)
+        return self._forward_batch(z, tau, tau_single, out)
+
+    def _forward_one(self, z: np.ndarray, tau: np.ndarray, out: np.ndarray | None) -> np.ndarray:
+        """z, tau: C-contiguous float64 (8,) and (2,) arrays."""
+        fast = self._fast
+        if fast is None:
+            k = _k()
+            fast = self._fast = functools.partial(k.forward_one_entry(), self._p, self.branch, np.zeros(k.WORK_ONE))
+        if out is None:
+            out = np.empty(S.N_STATE)
+        elif not (type(out) is np.ndarray and out.dtype is _F8 and out.shape == _SHAPE_Z and out.strides == _STRIDE
+                  and out.flags.writeable):
+            _bad_out(out, (S.N_STATE,))
+        status = fast(z, tau, out)
+        if status:
+            _raise_status(int(status), z, tau)
+        return out
+
+    def _forward_batch(self, z, tau, tau_single, out) -> np.ndarray:
+        k = _k()
         if tau_single:
             tau = np.broadcast_to(tau, (z.shape[0], S.N_INPUT))
         if tau.shape[0] != z.shape[0]:
             raise StateError(f"z has {z.shape[0]} rows but tau has {tau.shape[0]}")
         z = np.ascontiguousarray(z)
         tau = np.ascontiguousarray(tau)
-        out = np.empty_like(z)
+        if out is not None and not (type(out) is np.ndarray and out.dtype is _F8 and out.shape == z.shape
+                                    and out.flags.c_contiguous and out.flags.writeable):
+            _bad_out(out, z.shape)
+        result = np.empty_like(z)  # a given out is left as it was if a row fails
         status = np.zeros(z.shape[0], dtype=np.int64)
-        k.forward_dynamics_batch(z, tau, self._p, self.branch, out, status)
+        k.forward_dynamics_batch(z, tau, self._p, self.branch, result, status)
         bad = np.flatnonzero(status)
         if bad.size:
             row = int(bad[0])
             _raise_status(int(status[row]), z[row], tau[row], row)
+        if out is None:
+            return result
+        out[...] = result
         return out
 
     def observables(self, z, *, strict: bool = True) -> Observables:
