@@ -255,17 +255,13 @@ def test_cli_gains_with_random_parameter_files(capsys, tmp_path_factory, text):
         assert err.startswith("sipfbm: ") and err.count("\n") == 1
 
 
-def test_run_on_comedi_without_comedilib_is_a_one_line_set_up_error(capsys, tmp_path):
+def test_run_on_comedi_without_comedilib_is_a_one_line_set_up_error(capsys, tmp_path, monkeypatch):
+    import sys
     from importlib import resources
 
-    from sipfbm.realtime.comedi import import_comedi
-    from sipfbm.realtime.plant import PlantError
-
-    try:
-        import_comedi()
-        pytest.skip("comedilib's Python bindings are installed here")
-    except PlantError:
-        pass
+    # The machine may have the bindings (CI installs them): make them unimportable for this test.
+    for name in ("comedi", "comedi.comedi"):
+        monkeypatch.setitem(sys.modules, name, None)
     example = resources.files("sipfbm.realtime").joinpath("calibration-example.toml")
     code, _, err = cli(capsys, "run", "--plant", "comedi", "--calibration", str(example), "--log",
                        tmp_path / "log.csv")
