@@ -55,10 +55,11 @@ def main(duration: float = 2.0) -> dict:
     controller = SoftStartLQR(sipfbm.PAPER_K)
     model = sipfbm.SIPFBM()
     traj = sipfbm.simulate(model, controller, z0, duration, 1e-3, sensors=sipfbm.Sensors(velocity="filtered"))
-    # The rig holds the pendulum at z0 until the loop enables the drives; a patient
-    # watchdog, because this shared machine can stall for tens of ms.
-    result = run_loop(SimPlant(RigConfig(z0=z0.tolist())), controller,
-                      Supervisor(Limits(read_timeout=0.2, max_late_periods=200), params=sipfbm.Parameters()), duration_s=duration)
+    # The rig holds the pendulum at z0 until the loop enables the drives. Patient watchdogs, the
+    # loop's and the rig's own alike, because this shared machine can stall for tens of ms.
+    limits = Limits(read_timeout=0.2, max_late_periods=200)
+    rig = SimPlant(RigConfig(z0=z0.tolist(), watchdog_s=limits.read_timeout))
+    result = run_loop(rig, controller, Supervisor(limits, params=sipfbm.Parameters()), duration_s=duration)
     out = {"simulated": dict(status=traj.status, peak_tilt_deg=float(np.degrees(traj.tilt.max())),
                              final_tilt_deg=float(np.degrees(traj.tilt[-1]))),
            "real_time": dict(status=result.stop_reason, peak_tilt_deg=result.max_tilt_deg,
