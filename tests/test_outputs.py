@@ -3,8 +3,6 @@
 import errno
 import json
 import os
-import subprocess
-import uuid
 
 import numpy as np
 import pytest
@@ -67,16 +65,9 @@ def test_json_never_holds_nan_or_infinity():
 
 
 @pytest.fixture
-def tiny_filesystem(tmp_path):
-    """A 200 kB tmpfs: a real disk that fills up mid-write (needs root, as CI and these machines have)."""
-    mount = tmp_path / f"tiny-{uuid.uuid4().hex[:8]}"
-    mount.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(mount)], capture_output=True)
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({done.stderr.decode().strip()}); "
-                    "the injected-ENOSPC test covers the same path")
-    yield mount
-    subprocess.run(["umount", str(mount)], capture_output=True)
+def tiny_filesystem(small_tmpfs):
+    """A 200 kB tmpfs that fills up mid-write (conftest.small_tmpfs)."""
+    return small_tmpfs("200k")
 
 
 def test_a_disk_that_fills_up_keeps_the_previous_run(capsys, tiny_filesystem):

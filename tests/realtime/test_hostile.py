@@ -18,7 +18,6 @@ import subprocess
 import sys
 import threading
 import time
-import uuid
 from pathlib import Path
 
 import numpy as np
@@ -363,16 +362,9 @@ def test_cli_run_of_a_scenario_the_rig_cannot_integrate_exits_1(tmp_path):
 
 # ------------------------------------------------------------ 12: a disk that fills up, for real
 @pytest.fixture
-def tiny_filesystem(tmp_path):
-    """A 100 kB tmpfs (needs root, as CI and these machines have)."""
-    mount = tmp_path / f"tiny-{uuid.uuid4().hex[:8]}"
-    mount.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=100k", "tmpfs", str(mount)], capture_output=True)
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a small tmpfs here ({done.stderr.decode().strip()}); "
-                    "test_loop_logic's injected ENOSPC covers the same path")
-    yield mount
-    subprocess.run(["umount", str(mount)], capture_output=True)
+def tiny_filesystem(small_tmpfs):
+    """A 100 kB tmpfs that fills up mid-write (conftest.small_tmpfs)."""
+    return small_tmpfs("100k")
 
 
 def test_cli_run_on_a_disk_that_fills_up_stops_safely_and_reports(tiny_filesystem):
