@@ -357,7 +357,11 @@ def test_cli_run_of_a_scenario_the_rig_cannot_integrate_exits_1(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1, proc.stderr
     summary = json.loads(proc.stdout)
-    assert summary["stop_reason"].startswith("plant failed: the simulated rig stopped: its model failed: ")
+    # A plant failure either way, depending on which the loop meets first: the rig's model failing, or a
+    # reading of exploded (finite) angles that no encoder can give (a CI run met the second).
+    reason = summary["stop_reason"]
+    assert reason.startswith("plant failed: the simulated rig stopped: its model failed: ") or \
+        reason.startswith("plant failed: a reading no encoder can give"), reason
 
 
 # ------------------------------------------------------------ 12: a disk that fills up, for real

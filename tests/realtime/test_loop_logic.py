@@ -700,3 +700,14 @@ def test_cli_run_prints_the_timing_warning_of_a_slow_controller(tmp_path, monkey
     assert main(["run", "--duration", "0.1", "--log", str(tmp_path / "j.csv"), "--rt-priority", "0", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["timing_warning"] == lines[-1].removeprefix("warning           ")
+
+
+def test_a_reading_no_encoder_can_give_is_a_plant_failure_before_the_controller():
+    from sipfbm.realtime.runner import MAX_READING_RAD
+
+    calls = []
+    plant = FakePlant(FakeClock(), angles=[0.0, 2 * MAX_READING_RAD, 0.0, math.pi / 2])
+    result = run(plant, duration_s=0.05, controller=lambda t, y: calls.append(t) or [0.0, 0.0])
+    assert result.stop_reason.startswith("plant failed: a reading no encoder can give")
+    assert calls == [0.0]  # only the warm-up call before the drives were enabled; no cycle reached the controller
+    assert ends_safely(plant)

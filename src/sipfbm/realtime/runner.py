@@ -50,6 +50,10 @@ __all__ = ["RunResult", "run_loop", "check_timing", "check_spin", "rt_throttling
 #: A run that missed more than this share of its deadlines gets a :meth:`RunResult.timing_warning`.
 MAX_MISSED_SHARE = 0.01
 
+#: Largest angle a plant may report, rad (about 16,000 turns: past any encoder counter's range on a rig
+#: whose joints turn less than a turn); beyond it the reading is the plant's failure, not a state.
+MAX_READING_RAD = 1e5
+
 
 @dataclass
 class RunResult:
@@ -381,6 +385,10 @@ class _Loop:
         if not np.isfinite(reading.angles).all():  # the plant's fault, named before any estimate or control
             self.trip(f"plant failed: a reading that is not finite: angles {reading.angles.tolist()} "
                       f"(request {reading.seq})")
+            return None
+        if np.abs(reading.angles).max() > MAX_READING_RAD:  # no encoder counts that far: a broken plant
+            self.trip(f"plant failed: a reading no encoder can give: angles {reading.angles.tolist()} rad, more "
+                      f"than {MAX_READING_RAD:g} rad (request {reading.seq})")
             return None
         t = self._estimate(reading)
         c0 = self.clock.now_ns()
