@@ -202,12 +202,15 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
     singularity) still writes everything it computed up to the event.
     """
     from . import scenario as sc
+    from .painter import Painter
 
     sc_obj = sc.load(scenario)
     prepare_directory(out_dir)  # before the run: a bad --out is found at once
-    traj = sc.run(sc_obj, gains=gains, t_final=t_final)
-    summary, files = traj.save(out_dir, figures=not no_figures, title=Path(sc_obj.name).stem,
-                               extra={"scenario": sc_obj.name, "gains": gains or sc_obj.gains, "dt": sc_obj.dt})
+    with Painter(enabled=not no_figures) as painter:  # imports matplotlib in a child while the run computes
+        traj = sc.run(sc_obj, gains=gains, t_final=t_final)
+        summary, files = traj.save(out_dir, figures=not no_figures, title=Path(sc_obj.name).stem, painter=painter,
+                                   extra={"scenario": sc_obj.name, "gains": gains or sc_obj.gains,
+                                          "dt": sc_obj.dt})
     if as_json:
         click.echo(dumps(summary, indent=2))
     else:
@@ -295,6 +298,8 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
 @click.option("--cutoff-hz", type=float, default=20.0, show_default=True, help="Velocity-estimate filter, Hz.")
 @click.option("--tau-limit", type=float, default=1.0, show_default=True, help="Supervisor torque limit, N m.")
 @click.option("--tilt-limit-deg", type=float, default=20.0, show_default=True, help="Supervisor tilt limit, deg.")
+@click.option("--tracking-limit-mm", type=float, default=10.0, show_default=True,
+              help="A tracking scenario's supervisor: stop when the base is this far from the reference, mm.")
 @click.option("--watchdog-ms", type=float, default=20.0, show_default=True,
               help="Watchdog: stop when no reading arrives, or a cycle runs late, for this long, ms.")
 @click.option("--latency-us", type=click.FloatRange(min=0.0), default=0.0, show_default=True, help="sim: answer latency, us.")
@@ -307,11 +312,18 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
               help="The loop sleeps until this long before each deadline, then spins, us; at least the period: "
                    "never sleeps (best on a VM; needs --rt-priority 0).")
 @click.option("--lock-memory", is_flag=True, help="Lock the process's memory (mlockall) for the run when permitted.")
+@click.option("--live", "live_port", type=click.IntRange(0, 65535), is_flag=False, flag_value=0, default=None,
+              metavar="[PORT]", help="Serve a live 3-D view of the run (the URL, with a per-run token, is printed "
+                                     "on stderr); PORT 0 or none: a free port.")
+@click.option("--live-host", default="127.0.0.1", show_default=True,
+              help="--live: the address to listen on; any but loopback lets anyone on the network who has the "
+                   "URL watch (no TLS, no authentication beyond the URL's token).")
 @_params_option
 @_json_option
 def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff_hz, tau_limit, tilt_limit_deg,
             watchdog_ms, latency_us, loss, seed, calibration, rt_priority, as_json, overwrite=False,
-            spin_us=300.0, lock_memory=False, params_file=None) -> None:
+            spin_us=300.0, lock_memory=False, params_file=None, tracking_limit_mm=10.0, live_port=None,
+            live_host="127.0.0.1") -> None:
     """Balance the pendulum in real time at 1 kHz (the paper's experiment, Sec. 4.3.2).
 
     Exit status: 0 when the run completed, 1 when the supervisor, the watchdog,
@@ -319,30 +331,42 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
     drives disabled, the summary printed), or when the log's last rows or
     summary could not be written; 2 on bad input.
     """
+    import contextlib
     import math
 
     from . import scenario as sc
     from .realtime.config import RunConfig
     from .realtime.runner import run_loop
     from .realtime.scheduling import stop_on_signals
+    from .viz.live import live_view, run_end
 
     # From here a Ctrl-C or SIGTERM stops the run (one during the start opens nothing) and never interrupts the
     # command: the report is printed whatever follows, and after a signal the command exits ignoring the next ones.
-    with stop_on_signals(ignore_after_a_signal=True) as stop:
+    with stop_on_signals(ignore_after_a_signal=True) as stop, contextlib.ExitStack() as live_stack:
         with _options_named(_RUN_OPTIONS):
             config = RunConfig(
                 scenario=sc.load(scenario_name), plant=plant_kind, duration_s=duration, period_s=period, gains=gains,
                 params=None if params_file is None else Parameters.from_toml(params_file), cutoff_hz=cutoff_hz,
                 tau_limit=tau_limit, tilt_limit=math.radians(tilt_limit_deg), watchdog_s=watchdog_ms * 1e-3,
                 latency_s=latency_us * 1e-6, loss=loss, seed=seed, calibration=calibration, rt_priority=rt_priority,
-                spin_s=spin_us * 1e-6, lock_memory=lock_memory, log_path=log_path, overwrite=overwrite)
+                spin_s=spin_us * 1e-6, lock_memory=lock_memory, log_path=log_path, overwrite=overwrite,
+                tracking_limit=tracking_limit_mm * 1e-3)
             plant, controller, supervisor = config.make_plant(), config.controller(), config.supervisor()
+            view = live_stack.enter_context(live_view(live_port, config.rig_params, period_s=config.period_s,
+                                                      host=live_host, branch=supervisor.branch,
+                                                      knocks=config.description()["knocks"],
+                                                      title=f"sipfbm run {scenario_name}"))
             log = _open_log(config)
         click.echo(f"running {duration:g} s at {1 / period:g} Hz on the {plant_kind} plant "
                    f"(gains: {gains}, log: {log.path}); Ctrl-C stops cleanly", err=True)
+        if view is not None:
+            click.echo(f"live view: {view.url}", err=True)
         result = run_loop(plant, controller, supervisor, duration_s=config.duration_s, period_s=config.period_s,
                           cutoff_hz=config.cutoff_hz, log=log, rt_priority=config.rt_priority or None,
-                          spin_s=config.spin_s, lock_memory=config.lock_memory, stop=stop)
+                          spin_s=config.spin_s, lock_memory=config.lock_memory, stop=stop,
+                          tap=None if view is None else view.ring)
+        if view is not None:
+            view.finish(*run_end(result))
         summary = result.summary()
         if plant_kind == "sim":
             summary["plant"] = "sim"
@@ -357,10 +381,11 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
 #: The library's names of the run's settings, and the options of `sipfbm run` that set them.
 _RUN_OPTIONS = {"duration_s": "--duration", "period_s": "--period", "gains": "--gains", "plant": "--plant",
                 "cutoff_hz": "--cutoff-hz", "tau_limit": "--tau-limit", "tilt_limit": "--tilt-limit-deg",
+                "tracking_limit": "--tracking-limit-mm",
                 "watchdog_s": "--watchdog-ms", "read_timeout": "--watchdog-ms", "max_late_periods": "--watchdog-ms",
                 "latency_s": "--latency-us", "loss": "--loss", "seed": "--seed", "calibration": "--calibration",
                 "rt_priority": "--rt-priority", "spin_s": "--spin-us", "log_path": "--log", "scenario": "--scenario",
-                "knocks": "--scenario", "params": "--params"}
+                "knocks": "--scenario", "params": "--params", "live": "--live"}
 
 
 class _options_named:
@@ -603,6 +628,7 @@ def track(kind, center_mm, radius_mm, amplitude_mm, period, cycles, ramp, from_m
     the run, and nothing is written.
     """
     from . import scenario as sc
+    from .painter import Painter
 
     given = {"center_mm": center_mm, "radius_mm": radius_mm, "amplitude_mm": amplitude_mm, "period": period,
              "cycles": cycles, "ramp": ramp, "from_mm": from_mm, "duration": duration, "path": path,
@@ -611,9 +637,10 @@ def track(kind, center_mm, radius_mm, amplitude_mm, period, cycles, ramp, from_m
                              params_file)
     controller = sc.controller_for(sc_obj)  # refuses an infeasible reference before anything is written
     prepare_directory(out_dir)
-    traj = sc.run(sc_obj, controller=controller)
-    summary, files = traj.save(out_dir, figures=not no_figures, title=f"track {kind}",
-                               extra={"scenario": sc_obj.name, "reference": traj.meta.get("reference")})
+    with Painter(enabled=not no_figures) as painter:
+        traj = sc.run(sc_obj, controller=controller)
+        summary, files = traj.save(out_dir, figures=not no_figures, title=f"track {kind}", painter=painter,
+                                   extra={"scenario": sc_obj.name, "reference": traj.meta.get("reference")})
     if as_json:
         click.echo(dumps(summary, indent=2))
         return

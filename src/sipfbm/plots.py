@@ -25,18 +25,20 @@ the ``Axes`` it drew on; without one, it makes a new
 :class:`matplotlib.figure.Figure` (no pyplot, no GUI backend, no global state).
 Nothing here calls ``plt.show()`` or prints.
 
-This module imports matplotlib; importing :mod:`sipfbm` does not import it.
+This module imports matplotlib where it draws; importing :mod:`sipfbm` does not import it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Final, Protocol
+from typing import TYPE_CHECKING, Any, Final, Protocol
 
 import numpy as np
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:  # matplotlib is imported where a figure is made, so that the keys and sizes cost nothing
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 from . import kinematics
 from . import state as S
@@ -127,6 +129,8 @@ def _axes(ax: Axes | None, figsize: tuple[float, float]) -> Axes:
     """``ax``, or the axes of a new constrained-layout figure of ``figsize`` (in)."""
     if ax is not None:
         return ax
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=figsize, layout="constrained")
     return fig.add_subplot()
 
@@ -342,7 +346,7 @@ def plot_base_path(traj: PlottableRun, ax: Axes | None = None, *,
 # --------------------------------------------------------------------------- figures
 
 def figures(traj: PlottableRun, title: str | None = None, *,
-            params: Parameters | None = None) -> dict[str, Figure]:
+            params: Parameters | None = None, keys: tuple[str, ...] | None = None) -> dict[str, Figure]:
     """The four figures of a run, each on its own constrained-layout Figure.
 
     Parameters
@@ -354,11 +358,13 @@ def figures(traj: PlottableRun, title: str | None = None, *,
         title: ``"paper-simulation: position errors of q1, q2 (cf. Fig. 6/8)"``.
     params : Parameters, optional
         Geometry for the set point of the base path; default ``Parameters()``.
+    keys : tuple of str, optional
+        Only these of :func:`figure_keys` (e.g. to draw them in two processes); default all.
 
     Returns
     -------
     dict of str to matplotlib.figure.Figure
-        Keys :data:`FIGURE_KEYS`, in that order.
+        Keys :func:`figure_keys`, in that order.
     """
     contents = {
         "joint_errors": (plot_joint_errors, "position errors of q1, q2 (cf. Fig. 6/8)"),
@@ -372,8 +378,12 @@ def figures(traj: PlottableRun, title: str | None = None, *,
         "tracking_path": (plot_tracking_path, "base path against the reference"),
         "tracking_error": (plot_tracking_error, "tracking error of the base and tilt"),
     })
+    from matplotlib.figure import Figure
+
     figs: dict[str, Figure] = {}
     for key in figure_keys(traj):
+        if keys is not None and key not in keys:
+            continue
         plot, content = contents[key]
         size = PATH_FIGSIZE if key in ("base_path", "tracking_path") else TIME_FIGSIZE
         fig = Figure(figsize=size, layout="constrained")
@@ -514,6 +524,8 @@ def plot_workspace(wmap: Any, fig: Figure | None = None) -> Figure:
         references' margin (green, dashed), and the paper's square (+).
     """
     from matplotlib.colors import TwoSlopeNorm
+
+    from matplotlib.figure import Figure
 
     fig = Figure(figsize=WORKSPACE_FIGSIZE, layout="constrained") if fig is None else fig
     axes = fig.subplots(1, 2, sharey=True)

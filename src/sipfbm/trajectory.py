@@ -359,13 +359,13 @@ class Trajectory:
     def _write_csv(self, fh) -> None:
         parts = [self.t, self.z, self.beta, self.tau, self.base]
         data = np.column_stack(parts + ([self.reference] if self.reference is not None else []))
-        writer = csv.writer(fh)
-        writer.writerow(self.csv_columns)
-        for row in data:
-            writer.writerow([repr(float(v)) for v in row])
+        # What csv.writer writes for these rows (no field needs quoting), at a third of its cost:
+        # the shortest repr that reads back to the same float, "\r\n" after each row.
+        fh.write(",".join(self.csv_columns) + "\r\n")
+        fh.write("".join(",".join(map(repr, row)) + "\r\n" for row in data.tolist()))
 
     def save(self, outdir: str | Path, *, figures: bool = True, title: str | None = None,
-             extra: dict[str, Any] | None = None) -> tuple[dict[str, Any], list[Path]]:
+             extra: dict[str, Any] | None = None, painter=None) -> tuple[dict[str, Any], list[Path]]:
         """Write ``trajectory.csv``, ``summary.json`` and (optionally) the figures into ``outdir``, all or none.
 
         Every file is staged under a temporary name and renamed into place only
@@ -383,6 +383,8 @@ class Trajectory:
             Title in front of each figure's.
         extra : dict, optional
             Added to the summary (e.g. the scenario's name).
+        painter : sipfbm.painter.Painter, optional
+            Draws the figures (in a process started before the run); default: drawn here.
 
         Returns
         -------
@@ -407,9 +409,11 @@ class Trajectory:
             staged.write_text("summary.json", dumps({k: v for k, v in summary.items() if k != "files"},
                                                     indent=2) + "\n")
             if figures:
-                for key, fig in plots.figures(self, title=title).items():
-                    staged.write(f"{key}.png", lambda fh, fig=fig: fig.savefig(fh, format="png", dpi=plots.DPI),
-                                 binary=True)
+                from .painter import png_figures
+
+                pngs = png_figures(self, title) if painter is None else painter.draw(self, title)
+                for key, png in pngs.items():
+                    staged.write(f"{key}.png", lambda fh, png=png: fh.write(png), binary=True)
             stale = [k for k in plots.ALL_FIGURE_KEYS if not (figures and k in keys)]
             files = staged.commit(remove=tuple(f"{k}.png" for k in stale))
         return summary, files

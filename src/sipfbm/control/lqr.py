@@ -16,7 +16,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from .. import state as S
 from .._checks import is_real
@@ -129,6 +128,8 @@ def lqr(A, B, Q=None, G=None, *, z_eq=None) -> LQRDesign:
     """
     A, B = _model(A, B)
     Q, G = _weights(Q, G)
+    import scipy.linalg  # here, not at import: `import sipfbm` stays light
+
     P = _riccati(scipy.linalg.solve_continuous_are, A, B, Q, G, "continuous")
     K = np.linalg.solve(G, B.T @ P)
     poles = np.linalg.eigvals(A - B @ K)
@@ -170,6 +171,8 @@ def zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     aug[:n, n:] = B
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
+        import scipy.linalg
+
         E = scipy.linalg.expm(aug * dt)
     if not np.all(np.isfinite(E)):
         raise SettingsError(f"e^(A dt) overflows at dt = {dt!r} s: the sampling period is far too long "
@@ -209,6 +212,8 @@ def dlqr(A, B, dt: float = 1e-3, Q=None, G=None, *, z_eq=None) -> LQRDesign:
     """
     Ad, Bd = zoh(A, B, dt)
     Q, G = _weights(Q, G)
+    import scipy.linalg
+
     P = _riccati(scipy.linalg.solve_discrete_are, Ad, Bd, Q, G, f"discrete (dt = {dt!r} s)")
     K = np.linalg.solve(G + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
     poles = np.linalg.eigvals(Ad - Bd @ K)
