@@ -39,6 +39,7 @@ from ..sensors import filter_gain
 from .clock import SYSTEM_CLOCK, Clock
 from .log import LogWriter
 from .plant import Plant, PlantError, PlantTimeout
+from .ring import SampleRing
 from .scheduling import (StopFlag, check_spin, collector_paused, fifo_scheduling, locked_memory,  # noqa: F401
                          rt_throttling, stop_on_signals, wait_until)
 from .supervisor import Supervisor
@@ -318,8 +319,10 @@ class _Loop:
     """
 
     def __init__(self, plant: Plant, controller: Callable, supervisor: Supervisor, log: LogWriter | None,
-                 clock: Clock, *, period_s: float, n_max: int, cutoff_hz: float, spin_s: float) -> None:
+                 clock: Clock, *, period_s: float, n_max: int, cutoff_hz: float, spin_s: float,
+                 tap: SampleRing | None = None) -> None:
         limits = supervisor.limits
+        self.tap = tap
         self.plant, self.controller, self.supervisor, self.log, self.clock = plant, controller, supervisor, log, clock
         self.period_s, self.n_max, self.cutoff_hz = period_s, n_max, cutoff_hz
         self.period_ns = int(round(period_s * 1e9))
@@ -401,6 +404,8 @@ class _Loop:
         verdict = self.supervisor.check(t, self.y, tau_cmd)  # before the write, always
         sent = self.tau_zero if verdict.tripped else verdict.tau
         self.plant.write(sent)
+        if self.tap is not None:  # the live view's ring: no lock, no wait (see .ring)
+            self.tap.write(t, self.y, sent)
         self.tilts.append(max(abs(self.y[S.PHI]), abs(self.y[S.THETA])))
         logged = self.log is None or self._log_row(t, sent, tau_cmd, start, late, verdict.tripped)
         if verdict.tripped:
@@ -474,7 +479,8 @@ class _Loop:
 def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: float, period_s: float = 1e-3,
              cutoff_hz: float = 20.0, log: LogWriter | None = None, spin_s: float = 3e-4,
              balanced_tilt_deg: float = 5.0, rt_priority: int | None = None,
-             lock_memory: bool = False, clock: Clock | None = None, stop: StopFlag | None = None) -> RunResult:
+             lock_memory: bool = False, clock: Clock | None = None, stop: StopFlag | None = None,
+             tap: SampleRing | None = None) -> RunResult:
     """Run the control loop on ``plant`` for ``duration_s`` seconds (or until a stop).
 
     Each cycle: wait for its deadline; stop if a signal asked; read the plant
@@ -535,6 +541,10 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
         (further signals during the shutdown change nothing), and given back
         after. A stop asked before the plant is opened opens nothing; one
         asked before the drives are enabled does not enable them.
+    tap : SampleRing, optional
+        Gets every cycle's time (s), measured state and sent torque (the
+        tripping cycle's zero too), for a reader in another thread such as the
+        live view (:mod:`sipfbm.viz.live`); the loop never waits for it.
 
     Returns
     -------
@@ -555,7 +565,7 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
     check_spin(spin_s, period_s, rt_priority)
     clock = SYSTEM_CLOCK if clock is None else clock
     loop = _Loop(plant, controller, supervisor, log, clock, period_s=period_s,
-                 n_max=int(round(duration_s / period_s)), cutoff_hz=cutoff_hz, spin_s=spin_s)
+                 n_max=int(round(duration_s / period_s)), cutoff_hz=cutoff_hz, spin_s=spin_s, tap=tap)
     _warm_up(controller, supervisor)
     if hasattr(controller, "reset"):
         controller.reset()

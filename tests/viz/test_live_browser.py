@@ -1,0 +1,109 @@
+"""The live view in a real browser: headless Chromium opens the page of ``sipfbm run --plant sim --live``.
+
+During the run the page must take the stream's batches at 20 Hz or more (counted by the page itself,
+on its own clock), draw the rig (the canvas is not blank, the red pendulum is there), and report no
+console error; at the end the page says the stream closed. With ``SIPFBM_DOCS_SCREENSHOTS=1`` the
+screenshot goes to docs/viz-live.png.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("websockets", reason="the test extra's websockets (the DevTools client) is not installed")
+pytest.importorskip("PIL", reason="the [viz] extra (Pillow, to read screenshots) is not installed")
+
+from .cdp import Browser, find_browser  # noqa: E402
+
+if find_browser() is None:
+    pytest.skip("no headless Chromium on the PATH (apt-get install chromium-headless-shell; .ci/run does)",
+                allow_module_level=True)
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+READY = "window.sipfbmViewer && window.sipfbmViewer.state().n > 0"
+DURATION_S = 30
+#: How long the page's intake is counted, s (while the run goes on).
+WINDOW_S = 4.0
+
+
+def _lines(stream, out: queue.Queue) -> None:
+    for line in stream:
+        out.put(line)
+    out.put(None)
+
+
+def _start_run(tmp_path: Path) -> tuple[subprocess.Popen, str, queue.Queue]:
+    """``sipfbm run --live`` in a child; its page's URL (read from its stderr) and the rest of its stderr."""
+    proc = subprocess.Popen([sys.executable, "-m", "sipfbm.cli", "run", "--plant", "sim", "--duration",
+                             str(DURATION_S), "--rt-priority", "0", "--watchdog-ms", "200", "--log",
+                             str(tmp_path / "run.csv"), "--live"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=_lines, args=(proc.stderr, lines), daemon=True).start()
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        try:
+            line = lines.get(timeout=1)
+        except queue.Empty:
+            continue
+        if line is None:
+            break
+        found = re.search(r"live view: (http://127\.0\.0\.1:\d+/\S+/)", line)
+        if found:
+            return proc, found.group(1), lines
+    proc.kill()
+    raise AssertionError("sipfbm run --live printed no URL")
+
+
+def test_the_live_page_follows_a_run_at_20_hz_or_more(tmp_path):
+    proc, url, _ = _start_run(tmp_path)
+    try:
+        with Browser(800, 600) as browser:
+            t_start = time.monotonic()
+            browser.open(url, ready=READY)
+            opened_after = time.monotonic() - t_start
+            browser.frames(3)
+            page_t0, n0 = browser.evaluate("[performance.now(), window.sipfbmViewer.state().n]")
+            time.sleep(WINDOW_S)  # the run goes on: count what the page takes meanwhile
+            page_t1, state = browser.evaluate("[performance.now(), window.sipfbmViewer.state()]")
+            running = proc.poll() is None
+            shot = browser.screenshot()
+            left, top, right, bottom = (round(v) for v in browser.evaluate(
+                "(() => { const r = document.getElementById('view').getBoundingClientRect();"
+                " return [r.left, r.top, r.right, r.bottom]; })()"))
+            proc.wait(timeout=DURATION_S + 120)
+            deadline = time.monotonic() + 30
+            while "closed" not in browser.evaluate("document.getElementById('live').textContent"):
+                assert time.monotonic() < deadline, "the page never saw the stream close"
+                time.sleep(0.2)
+            errors = browser.errors()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert running, f"the run ended before the window closed (the page opened after {opened_after:.1f} s)"
+    arrivals = np.array(state["arrivals"])  # ms, the page's clock
+    inside = arrivals[(arrivals > page_t0) & (arrivals <= page_t1)]
+    rate = len(inside) / ((page_t1 - page_t0) / 1e3)
+    print(f"live page: opened after {opened_after:.1f} s, {len(inside)} batches in {(page_t1 - page_t0) / 1e3:.2f} s"
+          f" = {rate:.1f}/s, poses {n0} -> {state['n']}")
+    assert rate >= 20, f"the page took {rate:.1f} batches/s"
+    assert state["n"] - n0 > 50 * WINDOW_S and state["k"] == state["n"] - 1  # 100 poses/s; the view follows
+    px = np.asarray(shot.crop((left, top, right, bottom))).reshape(-1, 3).astype(int)
+    assert len(np.unique(px // 8, axis=0)) > 30, "the canvas is (nearly) one colour"
+    red = (px[:, 0] > 100) & (px[:, 0] > 2 * px[:, 1]) & (px[:, 0] > 2 * px[:, 2])
+    assert red.sum() > 100, "no red pendulum on the canvas"
+    assert errors == []
+    assert proc.returncode in (0, 1)  # 1: a loaded machine may trip the run's watchdog; the view is what is tested
+    if os.environ.get("SIPFBM_DOCS_SCREENSHOTS"):
+        shot.quantize(colors=128).save(DOCS / "viz-live.png", optimize=True)
