@@ -7,7 +7,9 @@ lasts (no array grows, no object the collector tracks). A reader (e.g. the live
 view's server thread, :mod:`sipfbm.viz.live`) remembers the count it has read up to,
 copies the rows written since, and reads ``seq`` again: a row whose slot the writer
 may have reached meanwhile is dropped as torn. A reader that falls more than
-``capacity`` samples behind loses the oldest ones and is told how many.
+``capacity - 1`` samples behind loses the oldest ones and is told how many (the
+oldest slot is the one the writer fills next, so a read hands out at most
+``capacity - 1`` rows).
 
 Ordering: the writer's stores to the arrays come before its store to ``seq``, and
 the reader's loads of ``seq`` bracket its copy. CPython's global interpreter lock
