@@ -117,3 +117,19 @@ def test_bad_arguments():
         R.Line((0.1, 0.1), (0.2, 0.1), 1.0, ramp=0.8)
     with pytest.raises(SettingsError, match="finite"):
         REFS["circle"].evaluate(np.nan)
+
+
+@pytest.mark.parametrize("name", sorted(REFS))
+def test_the_loops_table_is_the_reference_to_its_interpolation_bound(name):
+    """Linear interpolation every h: error <= max|a| h^2 / 8, before, during and after the move."""
+    ref = REFS[name]
+    table = R.Tabulated(ref, step=1e-3)
+    t = np.concatenate([np.random.default_rng(5).uniform(ref.start - 1, ref.end + 1, 2000), [ref.start, ref.end]])
+    got = np.array([table.at(x) for x in t])
+    a_max = np.abs(ref.evaluate(R.sample_times(ref, 1e-4)).acceleration).max()
+    assert np.abs(got - ref.position(t)).max() <= a_max * 1e-6 / 8 + 1e-15
+    short = R.Tabulated(ref, step=1e-3, until=ref.start + 0.3 * (ref.end - ref.start))  # exact past the table
+    np.testing.assert_allclose([short.at(x) for x in t], ref.position(t), atol=a_max * 1e-6 / 8 + 1e-15)
+    assert all(math.isnan(v) for v in table.at(math.nan))
+    with pytest.raises(SettingsError, match="Reference"):
+        R.Tabulated([0.1, 0.1])

@@ -154,3 +154,68 @@ def test_gains_schedule_and_workspace_commands(capsys, tmp_path):
     summary = json.loads(text)
     assert 0 < summary["paper_K_stable_fraction"] < 1 and summary["schedule_stable_fraction_of_covered"] == 1.0
     assert (tmp_path / "w" / "workspace.png").stat().st_size > 20_000
+
+
+# ------------------------------------------------------------ one serialised form of a reference
+def _specs(tmp_path):
+    from sipfbm import references as R
+    from sipfbm.tracking import spec_from_table
+
+    path = tmp_path / "path.csv"
+    t = np.linspace(0, 3, 13)
+    path.write_text("t,xb,yb\n" + "".join(f"{a},{0.1 + 0.01 * a},{0.12 + 0.005 * np.sin(a)}\n" for a in t))
+    tables = [{"kind": "hold", "at_mm": [120, 110]},
+              {"kind": "step", "from_mm": [60, 70], "to_mm": [200, 110], "duration": 2.5, "start": 0.25},
+              {"kind": "line", "from_mm": [60, 70], "to_mm": [200, 110], "duration": 3.0},
+              {"kind": "circle", "center_mm": [127, 127], "radius_mm": 25, "period": 3.5, "phase_deg": 40,
+               "cycles": 1.25, "margin": 0.25, "grid": 9, "lean_limit_deg": 8, "feedforward": False},
+              {"kind": "figure-eight", "center_mm": [127, 100], "amplitude_mm": [80, 40], "period": 6.0,
+               "schedule": False},
+              {"kind": "file", "path": "path.csv"}]
+    return [spec_from_table(tb, "test", start_base=(0.1, 0.11), base_dir=tmp_path) for tb in tables], R
+
+
+def test_a_reference_is_written_in_its_scenario_table_form_and_rebuilt_from_it(tmp_path):
+    """describe() is the [reference] table (every default resolved) plus start_s, end_s; rebuilding it
+    gives the same path, the same options, and a TOML scenario made of it loads to the same run."""
+    from sipfbm.tracking import DERIVED_KEYS, spec_from_description, spec_from_table, to_table
+
+    specs, R = _specs(tmp_path)
+    for spec in specs:
+        described = json.loads(json.dumps(spec.describe()))
+        assert described["start_s"] == spec.reference.start and described["end_s"] == spec.reference.end
+        back = spec_from_description(described, "log")
+        again = spec_from_table(to_table(spec), "table", start_base=(0.0, 0.0))  # no default left to the start
+        t = np.linspace(spec.reference.start - 1, spec.reference.end + 1, 1501)
+        for other in (back, again):
+            np.testing.assert_allclose(other.reference.position(t), spec.reference.position(t), atol=1e-15, rtol=0)
+            assert (other.feedforward, other.schedule, other.grid, other.margin) == \
+                (spec.feedforward, spec.schedule, spec.grid, spec.margin)
+            assert other.lean_limit == pytest.approx(spec.lean_limit, rel=1e-15)
+        toml = tmp_path / f"{spec.reference.kind}.toml"
+        table = {k: v for k, v in described.items() if k not in DERIVED_KEYS}
+        toml.write_text("dt = 0.001\n[reference]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in table.items()))
+        loaded = sc.load(toml).reference
+        np.testing.assert_allclose(loaded.reference.position(t), spec.reference.position(t), atol=1e-15, rtol=0)
+
+
+def test_the_run_description_and_the_summary_record_the_same_form():
+    from sipfbm.realtime.config import RunConfig
+
+    scen = sc.load("track-circle")
+    run_form = RunConfig(scenario=scen, duration_s=1.0).description()["reference"]
+    short = dataclasses.replace(scen, t_final=0.05)
+    assert sc.run(short).meta["reference"] == run_form == scen.reference.describe()
+    assert run_form["center_mm"] == [127.0, 127.0] and run_form["radius_mm"] == 30.0
+
+
+def test_a_description_that_disagrees_with_itself_is_refused():
+    from sipfbm.tracking import spec_from_description
+
+    described = sc.load("track-circle").reference.describe()
+    with pytest.raises(sipfbm.SettingsError, match="end_s"):
+        spec_from_description(dict(described, end_s=99.0), "log")
+    with pytest.raises(sipfbm.SettingsError, match="unknown key 'radius'"):
+        spec_from_description(dict(described, radius=0.03), "log")
+    with pytest.raises(sipfbm.SettingsError, match="must be a table"):
+        spec_from_description([1, 2], "log")

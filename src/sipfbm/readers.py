@@ -51,6 +51,16 @@ def read_log(path: str | Path, params=None, z_eq=None) -> Trajectory:
     ``t_event``. A log cut mid-line (a full disk, a killed loop) is read up to
     its last complete row; ``meta["rows_dropped"]`` says how many were not.
 
+    A tracking run's log (columns ``xb_ref, yb_ref``,
+    :data:`~sipfbm.realtime.log.TRACKING_LOG_COLUMNS`) gives a trajectory with
+    its ``reference`` (the figures then include the base path against it and
+    the tracking error); a log without those columns whose description records
+    a reference (:meth:`~sipfbm.tracking.ReferenceSpec.describe`) gets it
+    rebuilt at the logged times. The description's reference goes to
+    ``meta["reference"]``; one that cannot be rebuilt (another form, a file
+    gone) leaves ``reference`` None and says why in
+    ``meta["reference_unread"]``.
+
     Parameters
     ----------
     path : str or Path
@@ -60,7 +70,8 @@ def read_log(path: str | Path, params=None, z_eq=None) -> Trajectory:
         Default: those the run description records. One of the two is needed:
         a rig's log is never read with Table 1's parameters by default.
     z_eq : array_like, shape (8,), optional
-        The equilibrium the errors are taken from (default the paper's).
+        The equilibrium the errors are taken from (default the paper's; for a
+        tracking run, upright at rest where the reference is at the log's end).
 
     Raises
     ------
@@ -93,13 +104,58 @@ def read_log(path: str | Path, params=None, z_eq=None) -> Trajectory:
     meta["rows_dropped"] = dropped
     if dropped:
         message = (message + "; " if message else "") + f"the log's last line was cut short and is not read ({dropped})"
-    model = SIPFBM(_params_of(params, recorded, path))
-    obs = model.observables(z, strict=False)
+    rig = _params_of(params, recorded, path)
+    obs = SIPFBM(rig).observables(z, strict=False)
+    reference = _reference(data, col, t, meta)
+    if z_eq is None:
+        z_eq = S.PAPER_EQUILIBRIUM.copy() if reference is None else _upright_at_end(reference, rig)
     return Trajectory(t=t, z=z, beta=obs.rho_rhod[:, [1, 5]],
                       tau=data[:, [col["tau1"], col["tau2"]]], base=obs.base, energy=obs.energy * np.nan,
-                      closure=obs.closure * np.nan,
-                      z_eq=S.PAPER_EQUILIBRIUM.copy() if z_eq is None else np.asarray(z_eq, float),
-                      status=status, message=message, t_event=t_event, meta=meta)
+                      closure=obs.closure * np.nan, z_eq=np.asarray(z_eq, float),
+                      status=status, message=message, t_event=t_event, meta=meta, reference=reference)
+
+
+def _reference(data: np.ndarray, col: dict[str, int], t: np.ndarray, meta: dict[str, Any]) -> np.ndarray | None:
+    """The reference (n, 2) of a log: its ``xb_ref, yb_ref`` columns, else rebuilt from its description."""
+    from collections.abc import Mapping
+
+    from .errors import SipfbmError
+    from .realtime.log import REFERENCE_COLUMNS
+    from .tracking import spec_from_description
+
+    run = meta.get("run")
+    described = run.get("reference") if isinstance(run, Mapping) else None
+    if isinstance(described, Mapping):
+        meta["reference"] = dict(described)
+    if all(c in col for c in REFERENCE_COLUMNS):
+        return data[:, [col[c] for c in REFERENCE_COLUMNS]]
+    if described is None:
+        return None
+    try:
+        spec = spec_from_description(dict(described) if isinstance(described, Mapping) else described,
+                                     f"{meta['log']}.json: run.reference", error=StateError)
+        return spec.reference.position(t)
+    except (SipfbmError, TypeError, ValueError) as exc:  # another form, or a reference file gone: read on without
+        meta["reference_unread"] = str(exc)
+        return None
+
+
+def _upright_at_end(reference: np.ndarray, params) -> np.ndarray:
+    """Upright at rest where the reference's last finite point is (the paper's equilibrium if there is none)."""
+    from . import kinematics as kin
+    from . import state as S
+    from .errors import KinematicsError
+
+    finite = np.flatnonzero(np.isfinite(reference).all(axis=1))
+    z = S.PAPER_EQUILIBRIUM.copy()
+    if finite.size == 0:
+        return z
+    try:
+        q1, q2 = kin.inverse(*reference[finite[-1]], params, mode="++")
+    except KinematicsError:
+        return z
+    z[S.Q1], z[S.Q2] = q1, q2
+    return z
 
 
 def _params_of(params, recorded, path: Path):

@@ -50,7 +50,7 @@ from .params import Parameters
 
 __all__ = [
     "Circle", "DEFAULT_LEAN_LIMIT", "DEFAULT_MARGIN", "FigureEight", "Hold", "InfeasibleReferenceError", "Line",
-    "Reference", "ReferenceSample", "SplinePath", "Step", "check_reference", "read_csv",
+    "Reference", "ReferenceSample", "SplinePath", "Step", "Tabulated", "check_reference", "read_csv",
 ]
 
 #: Default distance from both kinds of singularity a reference must keep (dimensionless, see
@@ -492,11 +492,13 @@ class SplinePath(Reference):
         Base positions, m.
     source : str
         Where the samples came from (for messages).
+    path : str or pathlib.Path, optional
+        The file they were read from (:func:`read_csv`), kept so that a run's description can name it.
     """
 
     kind = "file"
 
-    def __init__(self, t, xy, source: str = "samples") -> None:
+    def __init__(self, t, xy, source: str = "samples", path: str | Path | None = None) -> None:
         from scipy.interpolate import make_interp_spline
 
         t = np.asarray(t, dtype=float)
@@ -515,6 +517,7 @@ class SplinePath(Reference):
         self._spline = make_interp_spline(t, xy, k=5, bc_type=(rest, rest))
         self._derivs = [self._spline.derivative(k) for k in (1, 2, 3)]
         self.t_samples, self.xy_samples, self.source = t, xy, source
+        self.path = None if path is None else Path(path)
         self.start, self.end = float(t[0]), float(t[-1])
 
     def evaluate(self, t: npt.ArrayLike) -> ReferenceSample:
@@ -581,7 +584,7 @@ def read_csv(path: str | Path) -> SplinePath:
     if len(values) < MIN_CSV_ROWS:
         raise refuse(f"{len(values)} rows; a path needs at least {MIN_CSV_ROWS}")
     data = np.array(values)
-    return SplinePath(data[:, 0], data[:, 1:], source=f"reference file {str(path)!r}")
+    return SplinePath(data[:, 0], data[:, 1:], source=f"reference file {str(path)!r}", path=path)
 
 
 # ------------------------------------------------------------------------- feasibility
@@ -691,3 +694,70 @@ def _index_in(message: str, n: int) -> int:
 
     m = re.search(r"index \((\d+)", message)
     return min(int(m.group(1)), n - 1) if m else 0
+
+
+# ------------------------------------------------------------------------- for the real-time loop
+class Tabulated:
+    """A reference's base position sampled every ``step`` s and read back by linear interpolation.
+
+    What the real-time loop evaluates every cycle (the supervisor's tracking bound, the log's
+    ``xb_ref, yb_ref``): a lookup of a few microseconds that allocates nothing, where
+    :meth:`Reference.evaluate` builds arrays. The interpolation error is at most
+    ``|a|max step^2 / 8`` (1e-8 m for the 30 mm, 4 s circle at 1 ms). Before ``start`` and after
+    ``end`` the reference holds still, and so does the table; between the last tabulated time
+    (``until``) and ``end`` it is evaluated exactly.
+
+    Parameters
+    ----------
+    reference : Reference
+        The path.
+    step : float
+        Sampling period of the table, s.
+    until : float, optional
+        Last time to tabulate, s (default ``reference.end``; a run shorter than its reference
+        tabulates only what it runs through).
+
+    Attributes
+    ----------
+    reference : Reference
+        The path.
+    """
+
+    def __init__(self, reference: Reference, step: float = 1e-3, until: float | None = None) -> None:
+        if not isinstance(reference, Reference):
+            raise SettingsError(f"reference must be a sipfbm Reference, got {type(reference).__name__}",
+                                ("reference",))
+        step = real(step, "step", error=SettingsError, unit="s", positive=True, maximum=1.0)
+        last = reference.end if until is None else min(reference.end, max(reference.start,
+                                                                           _time(until, "until", positive=False)))
+        n = max(1, int(math.ceil((last - reference.start) / step)))
+        self.reference = reference
+        self._t0, self._n = float(reference.start), n
+        self._h = (last - reference.start) / n if last > reference.start else step
+        xy = reference.position(self._t0 + self._h * np.arange(n + 1))
+        self._x, self._y = xy[:, 0].copy(), xy[:, 1].copy()
+        end = reference.position(reference.end)
+        self._end = (float(end[0]), float(end[1]))
+
+    def at(self, t: float) -> tuple[float, float]:
+        """``(xb, yb)`` of the reference at ``t``, m (NaN for a time that is not finite).
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        """
+        if not math.isfinite(t):
+            return math.nan, math.nan
+        u = (t - self._t0) / self._h
+        if u <= 0.0:
+            return float(self._x[0]), float(self._y[0])
+        if u >= self._n:
+            if t < self.reference.end:  # beyond the table, before the reference ends: exactly
+                x, y = self.reference.position(t)
+                return float(x), float(y)
+            return self._end
+        i = int(u)
+        f = u - i
+        x0, y0 = self._x[i], self._y[i]
+        return float(x0 + f * (self._x[i + 1] - x0)), float(y0 + f * (self._y[i + 1] - y0))

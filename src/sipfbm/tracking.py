@@ -37,13 +37,14 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import real
+from ._checks import is_real, real
 from .errors import SettingsError
 from .params import Parameters
 from .references import (DEFAULT_LEAN_LIMIT, DEFAULT_MARGIN, Circle, FigureEight, Hold, Line, Reference, Step,
                          read_csv)
 
-__all__ = ["KINDS", "ReferenceSpec", "build_controller", "spec_from_table"]
+__all__ = ["DERIVED_KEYS", "KINDS", "ReferenceSpec", "build_controller", "spec_from_description", "spec_from_table",
+           "to_table"]
 
 #: The kinds of reference a ``[reference]`` table can name.
 KINDS = ("hold", "step", "line", "circle", "figure-eight", "file")
@@ -59,6 +60,9 @@ _KIND_KEYS = {
 _CONTROL_KEYS = {"kind", "feedforward", "schedule", "schedule_file", "grid", "margin", "lean_limit_deg"}
 #: Extra time a tracking scenario without ``t_final`` runs after its reference ends, s.
 SETTLE_TIME = 1.0
+#: Keys :meth:`ReferenceSpec.describe` adds to the ``[reference]`` table (when the reference moves, s); not
+#: settings: :func:`spec_from_description` checks them against the rebuilt reference.
+DERIVED_KEYS = ("start_s", "end_s")
 
 
 @dataclass(frozen=True)
@@ -92,10 +96,98 @@ class ReferenceSpec:
     lean_limit: float = DEFAULT_LEAN_LIMIT
 
     def describe(self) -> dict[str, Any]:
-        """The spec as a JSON-ready dict (the reference's :meth:`~sipfbm.references.Reference.describe` and the options)."""
-        return {**self.reference.describe(), "feedforward": self.feedforward, "schedule": self.schedule,
-                "schedule_file": None if self.schedule_file is None else str(self.schedule_file),
-                "margin": self.margin, "lean_limit_deg": math.degrees(self.lean_limit)}
+        """The spec as a JSON-ready dict: its ``[reference]`` table (:func:`to_table`) and :data:`DERIVED_KEYS`.
+
+        What a run's description (``LOG.json``) and a simulation's summary record;
+        :func:`spec_from_description` rebuilds the spec from it.
+        """
+        return {**to_table(self), "start_s": float(self.reference.start), "end_s": float(self.reference.end)}
+
+
+def _to_mm(point) -> list[float]:
+    return [1e3 * float(v) for v in point]
+
+
+def _reference_table(ref: Reference) -> dict[str, Any]:
+    """The kind's keys of a ``[reference]`` table that rebuild ``ref`` (every default resolved)."""
+    if isinstance(ref, Hold):
+        return {"kind": "hold", "at_mm": _to_mm(ref.point)}
+    if isinstance(ref, (Step, Line)):
+        out = {"kind": ref.kind, "from_mm": _to_mm(ref.a), "to_mm": _to_mm(ref.b), "duration": ref.duration,
+               "start": ref.start}
+        return {**out, "ramp": ref.ramp} if isinstance(ref, Line) else out
+    if isinstance(ref, (Circle, FigureEight)):
+        out = {"kind": ref.kind, "center_mm": _to_mm(ref.center), "period": ref.period, "cycles": ref.cycles,
+               "ramp": ref.ramp, "start": ref.start}
+        if isinstance(ref, Circle):
+            return {**out, "radius_mm": 1e3 * ref.radius, "phase_deg": math.degrees(ref.phase)}
+        return {**out, "amplitude_mm": _to_mm(ref.amplitude)}
+    path = getattr(ref, "path", None)
+    if ref.kind != "file" or path is None:
+        raise SettingsError(f"{ref!r} cannot be written as a [reference] table (only the shipped kinds and a "
+                            "reference file can)", ("reference",))
+    return {"kind": "file", "path": str(Path(path).absolute())}
+
+
+def to_table(spec: ReferenceSpec) -> dict[str, Any]:
+    """The ``[reference]`` table of a spec: what a scenario file would say (mm, deg, s), every default resolved.
+
+    The one serialised form of a reference: :func:`spec_from_table` rebuilds the same spec from it,
+    whatever the scenario's start (a file's path is written absolute).
+
+    Parameters
+    ----------
+    spec : ReferenceSpec
+        The spec.
+
+    Returns
+    -------
+    dict
+        JSON- and TOML-ready.
+
+    Raises
+    ------
+    SettingsError
+        A reference that is none of :data:`KINDS` (e.g. a :class:`~sipfbm.references.SplinePath` made from
+        samples in memory, with no file).
+    """
+    out = _reference_table(spec.reference)
+    out.update({"feedforward": spec.feedforward, "schedule": spec.schedule, "grid": spec.grid,
+                "margin": spec.margin, "lean_limit_deg": math.degrees(spec.lean_limit)})
+    if spec.schedule_file is not None:
+        out["schedule_file"] = str(Path(spec.schedule_file).absolute())
+    return out
+
+
+def spec_from_description(described: Any, where: str, *, error: type[Exception] = SettingsError) -> ReferenceSpec:
+    """Rebuild a spec from :meth:`ReferenceSpec.describe` (a ``[reference]`` table and :data:`DERIVED_KEYS`).
+
+    Parameters
+    ----------
+    described : dict
+        The description (e.g. ``LOG.json``'s ``run.reference``).
+    where : str
+        Where it came from, in front of every message.
+    error : exception class
+        What to raise.
+
+    Returns
+    -------
+    ReferenceSpec
+
+    Raises
+    ------
+    exception
+        ``error``: as :func:`spec_from_table`, or derived times that disagree with the rebuilt reference.
+    """
+    if not isinstance(described, dict):
+        raise error(f"{where} must be a table")
+    spec = spec_from_table({k: v for k, v in described.items() if k not in DERIVED_KEYS}, where, error=error)
+    for key, value in zip(DERIVED_KEYS, (spec.reference.start, spec.reference.end)):
+        recorded = described.get(key, value)
+        if not (is_real(recorded) and abs(recorded - value) <= 1e-9 * (1 + abs(value))):
+            raise error(f"{where}: key {key!r} = {described[key]!r} is not the rebuilt reference's {value!r} s"[:300])
+    return spec
 
 
 def _mm(table: dict, key: str, where: str, error, default=None) -> np.ndarray | None:

@@ -25,7 +25,7 @@ from ..params import Parameters
 from ..scenario import Scenario
 from .log import LogWriter, sidecar_path
 from .runner import check_spin, check_timing
-from .supervisor import Limits, Supervisor
+from .supervisor import DEFAULT_TRACKING_LIMIT, Limits, Supervisor
 
 #: Longest spin before a deadline, s: the longest period (a spin of at least the period never sleeps).
 MAX_SPIN_S = 1.0
@@ -67,6 +67,9 @@ class RunConfig:
         The supervisor's torque limit, N m.
     tilt_limit : float
         The supervisor's tilt limit, rad.
+    tracking_limit : float
+        A tracking run's largest distance of the base from its reference, m (the supervisor trips past it;
+        default :data:`~sipfbm.realtime.supervisor.DEFAULT_TRACKING_LIMIT`; unused without a reference).
     watchdog_s : float
         Stop when no reading arrives, or a cycle runs late, for this long, s;
         the simulated rig's own watchdog (no command for this long) too.
@@ -95,6 +98,7 @@ class RunConfig:
     cutoff_hz: float = 20.0
     tau_limit: float = 1.0
     tilt_limit: float = math.radians(20.0)
+    tracking_limit: float = DEFAULT_TRACKING_LIMIT
     watchdog_s: float = 20e-3
     latency_s: float = 0.0
     loss: float = 0.0
@@ -119,7 +123,7 @@ class RunConfig:
             raise SettingsError(f"params must be a sipfbm.Parameters, got {type(self.params).__name__}",
                                 ("params",))
         for name, unit in (("duration_s", "s"), ("period_s", "s"), ("cutoff_hz", "Hz"), ("tau_limit", "N m"),
-                           ("tilt_limit", "rad"), ("watchdog_s", "s")):
+                           ("tilt_limit", "rad"), ("watchdog_s", "s"), ("tracking_limit", "m")):
             _positive(getattr(self, name), name, unit)
         check_timing(self.duration_s, self.period_s)
         if not (_non_negative(self.spin_s) and self.spin_s <= MAX_SPIN_S):
@@ -128,6 +132,7 @@ class RunConfig:
         check_spin(self.spin_s, self.period_s, self.rt_priority)
         self._check_rig()
         limits = Limits(tau_limit=self.tau_limit, tilt_limit=self.tilt_limit, read_timeout=self.watchdog_s,
+                        tracking_limit=self.tracking_limit,
                         max_late_periods=max(1, int(round(self.watchdog_s / self.period_s))))
         object.__setattr__(self, "_limits", limits)
 
@@ -176,8 +181,10 @@ class RunConfig:
         return design_controller(self.gains, self.rig_params, self.period_s)
 
     def supervisor(self) -> Supervisor:
-        """A fresh supervisor with :attr:`limits` for :attr:`rig_params`."""
-        return Supervisor(limits=self.limits, params=self.rig_params)
+        """A fresh supervisor with :attr:`limits` for :attr:`rig_params` (and the scenario's reference, if any)."""
+        spec = self.scenario.reference
+        return Supervisor(limits=self.limits, params=self.rig_params,
+                          reference=None if spec is None else spec.reference)
 
     def check_start(self) -> None:
         """Refuse a simulated rig whose start cannot be assembled (the five-bar's closure).
@@ -256,4 +263,4 @@ class RunConfig:
             if not self.overwrite:
                 raise SettingsError(f"{str(existing)!r} exists (a run log is not overwritten; pass --overwrite)",
                                     ("log_path",))
-        return LogWriter(path, self.description())
+        return LogWriter(path, self.description(), tracking=self.scenario.reference is not None)

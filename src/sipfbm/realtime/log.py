@@ -38,6 +38,12 @@ LOG_COLUMNS = (("t",) + S.Q_NAMES + tuple(f"{n}_est" for n in S.STATE_NAMES[4:])
                ("tau1", "tau2", "tau1_cmd", "tau2_cmd", "t_loop", "period_us", "late_us", "compute_us",
                 "lost", "tripped"))
 
+#: Columns a tracking run's log adds after :data:`LOG_COLUMNS`: where the reference put the base at ``t``, m
+#: (what the supervisor measured the base against).
+REFERENCE_COLUMNS = ("xb_ref", "yb_ref")
+#: Columns of a tracking run's log.
+TRACKING_LOG_COLUMNS = LOG_COLUMNS + REFERENCE_COLUMNS
+
 #: Rows between flushes (100 ms at 1 kHz).
 FLUSH_EVERY = 100
 #: Bytes set aside beside the log, beyond the run's description, for the summary written at the end.
@@ -56,7 +62,8 @@ def sidecar_path(path: str | Path) -> Path:
 
 
 class LogWriter:
-    """Writes :data:`LOG_COLUMNS` rows; flushes every :data:`FLUSH_EVERY` rows and on close.
+    """Writes :data:`LOG_COLUMNS` rows (:data:`TRACKING_LOG_COLUMNS` for a tracking run); flushes every
+    :data:`FLUSH_EVERY` rows and on close.
 
     Parameters
     ----------
@@ -66,20 +73,25 @@ class LogWriter:
         What the run is (JSON-ready): written at once to :func:`sidecar_path`,
         e.g. ``{"plant": "sim", "gains": "paper", "knocks": [{"t": 6.0,
         "duration": 0.02, ...}]}`` (knock times in s on the log's clock).
+    tracking : bool
+        Keyword-only: a tracking run's log, with the :data:`REFERENCE_COLUMNS` after the others.
 
     Attributes
     ----------
+    columns : tuple of str
+        The header: :data:`LOG_COLUMNS` or :data:`TRACKING_LOG_COLUMNS`.
     error : OSError or None
         The first failure to write the CSV (None while all is well).
     """
 
-    def __init__(self, path: str | Path, info: Mapping[str, Any] | None = None) -> None:
+    def __init__(self, path: str | Path, info: Mapping[str, Any] | None = None, *, tracking: bool = False) -> None:
         self.path = Path(path)
         self.info = dict(info or {})
+        self.columns = TRACKING_LOG_COLUMNS if tracking else LOG_COLUMNS
         self.error: OSError | None = None
         self._fh: io.TextIOWrapper = self.path.open("w", newline="", encoding="utf-8")
         self._w = csv.writer(self._fh)
-        self._w.writerow(LOG_COLUMNS)
+        self._w.writerow(self.columns)
         self._fh.flush()
         self._rows = 0
         description = self._write_sidecar({"run": self.info})
@@ -149,7 +161,7 @@ class LogWriter:
         Parameters
         ----------
         values : sequence
-            One value per column of :data:`LOG_COLUMNS`, in that order.
+            One value per column of :attr:`columns`, in that order.
 
         Raises
         ------

@@ -37,7 +37,7 @@ from .._sensing import measure
 from ..errors import SettingsError
 from ..sensors import filter_gain
 from .clock import SYSTEM_CLOCK, Clock
-from .log import LogWriter
+from .log import TRACKING_LOG_COLUMNS, LogWriter
 from .plant import Plant, PlantError, PlantTimeout
 from .ring import SampleRing
 from .scheduling import (StopFlag, check_spin, collector_paused, fifo_scheduling, locked_memory,  # noqa: F401
@@ -287,7 +287,8 @@ def _warm_up(controller, supervisor: Supervisor) -> None:
     y = S.PAPER_EQUILIBRIUM.copy()
     scratch = np.zeros(4)
     measure(y, scratch, scratch, True, 0.5, 1e-3, True, np.zeros(4), np.zeros(4), np.zeros(8))
-    Supervisor(limits=supervisor.limits, params=supervisor.params, branch=supervisor.branch).check(0.0, y, [0.0, 0.0])
+    Supervisor(limits=supervisor.limits, params=supervisor.params, branch=supervisor.branch,
+               reference=supervisor.reference).check(0.0, y, [0.0, 0.0])
     try:
         controller(0.0, y.copy())
     except Exception:  # noqa: BLE001 - a failing controller is caught (and reported) in the loop itself
@@ -418,9 +419,10 @@ class _Loop:
         """Log the cycle (the cycle that trips too, with tripped = 1 and zero torque sent); a log that cannot be
         written (a full disk) stops the run: False."""
         cmd1, cmd2 = _two_floats(tau_cmd)
+        reference = self.supervisor.reference_at(t) if self.log.columns is TRACKING_LOG_COLUMNS else ()
         try:
             self.log.row([t, *self.y.tolist(), float(sent[0]), float(sent[1]), cmd1, cmd2, (start - self.t0) / 1e9,
-                          self.periods.last(), late / 1e3, self.computes.last(), self.lost, int(tripped)])
+                          self.periods.last(), late / 1e3, self.computes.last(), self.lost, int(tripped), *reference])
         except OSError as exc:
             self.trip(f"log: {_reason(exc)} ({self.log.path})")
             return False

@@ -7,7 +7,13 @@ Checks, in order, on each cycle's measurement ``y`` and the controller's torque:
 3. the five-bar can be assembled at (q1, q2) and is at least
    ``singularity_limit`` from a parallel singularity (else: trip) -- 2 and 3
    are the compiled checks the simulator uses for its events;
-4. the torque is clipped to +-``tau_limit`` (counted, not a trip).
+4. on a tracking run (a supervisor given the run's ``reference``), the base
+   (from the measured q1, q2) is within ``tracking_limit`` of where the
+   reference is at that time (else: trip);
+5. the torque is clipped to +-``tau_limit`` (counted, not a trip).
+
+Checks 2 and 3 hold on a tracking run as on any other: the reference changes
+where the base should be, never what the rig may do.
 
 The watchdog (a plant that stops answering, or a cycle overrun by more than
 ``max_late_periods``) is fed by the loop runner through :meth:`Supervisor.trip`.
@@ -21,11 +27,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from typing import Any
+
 from .._checks import is_real
 from .. import state as S
 from ..errors import SettingsError
 from ..params import Parameters
+from ..references import Reference, Tabulated
 from ..stops import StopCode
+
+
+#: Default largest distance of the base from its reference on a tracking run, m. Measured (docs/realtime.md,
+#: "Tracking on the loop"): with feedforward and the schedule, the shipped references' peak errors are
+#: 1.0 - 1.5 mm offline (the paper-experiment's encoders, filter and delay) and up to 3.3 mm on the simulated
+#: rig on a loaded 2-core VM; regulating to the moving set point with the paper's K, without feedforward, peaks
+#: at 22 - 91 mm. 10 mm is three times the worst healthy peak, a third of the 30 mm circle's radius.
+DEFAULT_TRACKING_LIMIT = 10e-3
 
 
 @dataclass(frozen=True)
@@ -53,6 +70,10 @@ class Limits:
         non-real-time machine (8 ms tripped two runs in three on the project's
         VM); they are short against the pendulum's time constant (0.14 s).
         Tighten them on PREEMPT_RT.
+    tracking_limit : float
+        On a tracking run, the largest distance of the base from the
+        reference, m (default :data:`DEFAULT_TRACKING_LIMIT`, 10 mm); ignored
+        by a supervisor without a reference.
     """
 
     tau_limit: float = 1.0
@@ -60,9 +81,10 @@ class Limits:
     singularity_limit: float = 0.05
     read_timeout: float = 20e-3
     max_late_periods: int = 20
+    tracking_limit: float = DEFAULT_TRACKING_LIMIT
 
     def __post_init__(self) -> None:
-        for name in ("tau_limit", "tilt_limit", "singularity_limit", "read_timeout"):
+        for name in ("tau_limit", "tilt_limit", "singularity_limit", "read_timeout", "tracking_limit"):
             v = getattr(self, name)
             if not (is_real(v) and v > 0):
                 raise SettingsError(f"limit {name!r} must be a positive number, got {v!r}", (name,))
@@ -107,6 +129,10 @@ class Supervisor:
         keyword-only and required: a real rig's physics never defaults to Table 1.
     branch : int
         The five-bar's assembly branch, +1 or -1.
+    reference : Reference or Tabulated, optional
+        Keyword-only: a tracking run's base path (:mod:`sipfbm.references`; tabulated every 1 ms
+        for the cycle's lookup). With it, a base farther than ``limits.tracking_limit`` from the
+        reference trips, and :meth:`reference_at` says where the base should be.
     tripped : bool
         Once True, every later command is zero.
     reason : str
@@ -121,6 +147,7 @@ class Supervisor:
     tripped: bool = False
     reason: str = ""
     clipped_count: int = 0
+    reference: Any = field(default=None, kw_only=True)
 
     def __post_init__(self) -> None:
         from .._events import check_events
@@ -134,6 +161,34 @@ class Supervisor:
         self._events = check_events  # compiled: the same checks as the simulator's events
         self._p = self.params.as_array()
         self._beta = np.empty(2)
+        if isinstance(self.reference, Reference):
+            self.reference = Tabulated(self.reference)
+        if self.reference is not None and not isinstance(self.reference, Tabulated):
+            raise SettingsError(f"reference must be a sipfbm Reference, got {type(self.reference).__name__}",
+                                ("reference",))
+
+    def reference_at(self, t: float) -> tuple[float, float]:
+        """Where the reference puts the base at ``t``, m; NaN without a reference.
+
+        Parameters
+        ----------
+        t : float
+            Time, s (the measurement's).
+        """
+        return (math.nan, math.nan) if self.reference is None else self.reference.at(t)
+
+    def _off_reference(self, t: float, y) -> str:
+        """Why the base is too far from the reference (empty if it is not); needs ``_beta`` of this ``y``."""
+        xr, yr = self.reference.at(t)
+        L, q1 = self.params.L, float(y[S.Q1])
+        psi1 = q1 + float(self._beta[0])
+        xb, yb = L * (math.cos(q1) + math.cos(psi1)), L * (math.sin(q1) + math.sin(psi1))
+        error = math.hypot(xb - xr, yb - yr)
+        if error <= self.limits.tracking_limit:  # False for NaN: a reference that cannot be read trips too
+            return ""
+        return (f"base {1e3 * error:.1f} mm from the reference, past the limit "
+                f"{1e3 * self.limits.tracking_limit:g} mm at t = {t:.3f} s (base ({1e3 * xb:.1f}, {1e3 * yb:.1f}) mm, "
+                f"reference ({1e3 * xr:.1f}, {1e3 * yr:.1f}) mm)")
 
     def _reason(self, code: int, y, t: float) -> str:
         if code == StopCode.FELL:
@@ -187,6 +242,10 @@ class Supervisor:
                             self.limits.singularity_limit, self._beta)
         if code:
             self.trip(self._reason(code, y, t))
+            return Verdict(zero, True, self.reason)
+        off = "" if self.reference is None else self._off_reference(t, y)
+        if off:
+            self.trip(off)
             return Verdict(zero, True, self.reason)
         lim = self.limits.tau_limit
         clipped = bool(np.any(np.abs(tau) > lim))
