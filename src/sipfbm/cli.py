@@ -205,9 +205,10 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
     from .painter import Painter
 
     sc_obj = sc.load(scenario)
+    controller = sc.controller_for(sc_obj, gains)  # an infeasible reference is refused before anything is written
     prepare_directory(out_dir)  # before the run: a bad --out is found at once
     with Painter(enabled=not no_figures) as painter:  # imports matplotlib in a child while the run computes
-        traj = sc.run(sc_obj, gains=gains, t_final=t_final)
+        traj = sc.run(sc_obj, gains=gains, t_final=t_final, controller=controller)
         summary, files = traj.save(out_dir, figures=not no_figures, title=Path(sc_obj.name).stem, painter=painter,
                                    extra={"scenario": sc_obj.name, "gains": gains or sc_obj.gains,
                                           "dt": sc_obj.dt})
@@ -542,6 +543,26 @@ def codegen(check: bool) -> None:
         return
     path = cg.write()
     click.echo(f"wrote {path}")
+
+
+@cli.command("compile", short_help="Compile the numba kernels now, into numba's disk cache.")
+@click.option("--jobs", type=click.IntRange(1, 64), default=2, show_default=True, help="Processes to compile in.")
+@click.option("--only", "only", multiple=True, type=click.Choice(["lockstep", "continuous", "sampled", "batch"]),
+              help="Only these groups (repeatable); default all.")
+@_json_option
+def compile_cmd(jobs: int, only: tuple[str, ...], as_json: bool) -> None:
+    """Compile every kernel a command uses before its first use (a second call only loads the cache).
+
+    Worth running once after installing, and before the first `sipfbm run` on a rig.
+    """
+    from .precompile import precompile
+
+    seconds = precompile(jobs=jobs, tasks=only or None)
+    if as_json:
+        click.echo(dumps({"seconds": seconds}, indent=2))
+        return
+    for name, s in seconds.items():
+        click.echo(f"{name:<12s} {s:7.2f} s")
 
 
 def _gains_schedule(params_file, dt, grid, discrete, output, as_json) -> None:
