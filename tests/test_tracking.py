@@ -106,7 +106,11 @@ def test_track_refuses_bad_references_writing_nothing(capsys, tmp_path, args, wo
 @pytest.mark.parametrize("text", [
     "x,y\n1,2\n", "t,xb,yb\n0,0.1,0.1\n", "t,xb,yb\n" + "".join(f"{t % 3},0.1,0.1\n" for t in range(6)),
     "t,xb,yb\n" + "".join(f"{t},0.1,inf\n" for t in range(6)),
-    "t,xb,yb\n" + "".join(f"{t},{0.1 + 0.1 * t},0.1\n" for t in range(6)),
+    "t,xb,yb\n" + "".join(f"{t},0.1,nan\n" for t in range(6)),
+    "t,xb,yb\n" + "".join(f"{t},0.1,0.1x\n" for t in range(6)),  # malformed: not numbers
+    "t,xb,yb\n" + "".join(f"{t},0.1\n" for t in range(6)),  # malformed: two values
+    "t,xb,yb\n\x00\x01,\"\n",  # malformed: not CSV of numbers at all
+    "t,xb,yb\n" + "".join(f"{t},{0.1 + 0.1 * t},0.1\n" for t in range(6)),  # out of reach
 ])
 def test_track_refuses_bad_reference_files(capsys, tmp_path, text):
     path = tmp_path / "ref.csv"
@@ -219,3 +223,18 @@ def test_a_description_that_disagrees_with_itself_is_refused():
         spec_from_description(dict(described, radius=0.03), "log")
     with pytest.raises(sipfbm.SettingsError, match="must be a table"):
         spec_from_description([1, 2], "log")
+
+
+@pytest.mark.parametrize("reference", [
+    'kind = "circle"\ncenter_mm = [127, 127]\nradius_mm = 30\nperiod = 0.6\n',  # too much lean mid-path
+    'kind = "line"\nfrom_mm = [127, 100]\nto_mm = [127, 219]\nduration = 3\n',  # a singularity on the way
+    'kind = "file"\npath = "ref.csv"\n',  # a file that is not monotonic in t
+])
+def test_simulate_refuses_an_infeasible_reference_writing_nothing(capsys, tmp_path, reference):
+    (tmp_path / "ref.csv").write_text("t,xb,yb\n" + "".join(f"{t % 3},0.127,0.127\n" for t in range(6)))
+    scen = tmp_path / "s.toml"
+    scen.write_text("dt = 0.001\n[reference]\n" + reference)
+    out = tmp_path / "never"
+    code, _, err = run(capsys, "simulate", str(scen), "--out", str(out))
+    assert code == 2 and err.startswith("sipfbm: ") and err.count("\n") == 1, err
+    assert not out.exists()

@@ -39,9 +39,10 @@ from ..stops import StopCode
 
 #: Default largest distance of the base from its reference on a tracking run, m. Measured (docs/realtime.md,
 #: "Tracking on the loop"): with feedforward and the schedule, the shipped references' peak errors are
-#: 1.0 - 1.5 mm offline (the paper-experiment's encoders, filter and delay) and up to 3.3 mm on the simulated
-#: rig on a loaded 2-core VM; regulating to the moving set point with the paper's K, without feedforward, peaks
-#: at 22 - 91 mm. 10 mm is three times the worst healthy peak, a third of the 30 mm circle's radius.
+#: 1.0 - 1.5 mm offline (the paper-experiment's encoders, filter and delay) and up to 4.5 mm on the simulated
+#: rig on a loaded 2-core VM (2 % packet loss, two thirds of the deadlines missed); regulating to the moving
+#: set point with the paper's K, without feedforward, peaks at 22 - 91 mm. 10 mm is twice the worst healthy
+#: peak and a third of the 30 mm circle's radius.
 DEFAULT_TRACKING_LIMIT = 10e-3
 
 
