@@ -1,0 +1,58 @@
+"""A robustness benchmark of balancing controllers, region-of-attraction estimates, and the engine that runs them.
+
+* :mod:`.criteria` -- what each criterion varies, over which grid;
+* :mod:`.controllers` -- the registry of built-in controllers and ``module:factory``;
+* :mod:`.plan`, :mod:`.runs`, :mod:`.engine`, :mod:`.store` -- the plan, one chunk's runs,
+  the executors (threads, Dask), the resume files;
+* :mod:`.score` -- success fractions and the leaderboard; :mod:`.roa` -- region of attraction;
+* :mod:`.plots` -- figures.
+
+Nothing heavy is imported here (numba kernels, Dask and matplotlib load on use).
+"""
+
+from __future__ import annotations
+
+import time
+
+from .controllers import CONTROLLERS, ControllerError
+from .criteria import CRITERIA, Criterion, Setting
+from .plan import Plan
+from .score import BenchmarkResult
+
+__all__ = ["CONTROLLERS", "CRITERIA", "BenchmarkResult", "ControllerError", "Criterion", "Plan", "Setting",
+           "run_benchmark"]
+
+
+def run_benchmark(plan: Plan, executor=None, store=None, progress=None) -> BenchmarkResult:
+    """Run (or, with a ``store``, finish) a benchmark and score it.
+
+    Parameters
+    ----------
+    plan : Plan
+    executor : LocalExecutor or DaskExecutor, optional
+        Default: :class:`~sipfbm.benchmark.engine.LocalExecutor` on every CPU. Entered here.
+    store : ChunkStore, optional
+        Chunk files (read back and written).
+    progress : callable, optional
+        Called with the number of runs finished.
+
+    Returns
+    -------
+    BenchmarkResult
+
+    Raises
+    ------
+    ControllerError
+        A controller that cannot be built (checked before any run).
+    """
+    from .controllers import build
+    from .engine import LocalExecutor, run_plan
+    from .score import assemble
+
+    for spec in plan.controllers:
+        build(spec, plan.parameters(), plan.dt)
+    executor = executor or LocalExecutor()
+    t0 = time.perf_counter()
+    with executor:
+        chunks = run_plan(plan, executor, store, progress)
+    return assemble(plan, chunks, time.perf_counter() - t0, repr(executor))

@@ -1,0 +1,214 @@
+"""One chunk of a benchmark, run: the settings of its runs, then the lockstep or the Python path.
+
+The LQR family (:func:`sipfbm.benchmark.controllers.is_linear`) runs compiled:
+runs whose loop is ideal (only the plant and the start differ) through
+:func:`sipfbm._lockstep.sweep_linear`, the others through
+:func:`sipfbm.benchmark._lanes.run_lanes`, grouped by plant. Any other
+controller runs through :func:`sipfbm.simulation.simulate` (sampled, ZOH at
+``dt``) wrapped in :class:`sipfbm.benchmark.actuator.Actuator`. Every path
+returns the same records per run (:data:`RECORDS`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import state as S
+from ..disturbances import Knock, force_schedule
+from ..sensors import Sensors, filter_gain
+from ..stops import SINGULARITY_LIMIT, StopCode
+from .actuator import Actuator
+from .controllers import build, is_linear
+from .criteria import CRITERIA, CUTOFF_HZ, KNOCK_DURATION, KNOCK_T, Setting, condition_of, run_draws
+from .plan import Chunk, Plan
+
+#: The records of every run: StopCode, samples done, peak tilt (rad), peak commanded |tau_i| (N m),
+#: last sample whose tilt is outside the plan's end band (-1: none).
+RECORDS = ("code", "done", "peak_tilt", "peak_tau", "last_out")
+_CODE_OF_WORD = {"completed": StopCode.OK, "fell": StopCode.FELL, "singular": StopCode.SINGULAR,
+                 "unreachable": StopCode.UNREACHABLE, "non-finite": StopCode.NONFINITE, "stiff": StopCode.STIFF}
+
+
+def chunk_runs(plan: Plan, chunk: Chunk) -> tuple[list[Setting], np.ndarray, np.ndarray]:
+    """The settings, initial states and noise seeds of the chunk's runs.
+
+    Parameters
+    ----------
+    plan : Plan
+    chunk : Chunk
+
+    Returns
+    -------
+    settings : list of Setting
+    z0 : numpy.ndarray, shape (runs, 8)
+        The paper's equilibrium with phi, theta uniform in ``[-tilt, tilt]``, rad.
+    seeds : numpy.ndarray of int64, shape (runs, 2)
+        Sensor-noise and torque-noise seeds.
+    """
+    crit = CRITERIA[plan.criteria[chunk.criterion]]
+    settings, z0, seeds = [], np.tile(S.PAPER_EQUILIBRIUM, (chunk.hi - chunk.lo, 1)), []
+    for i, j in enumerate(range(chunk.lo, chunk.hi)):
+        s = crit.setting(crit.conditions[condition_of(j, plan.runs_per_criterion, len(crit.conditions))])
+        up, ut, s1, s2 = run_draws(plan.seed, crit.name, j)
+        z0[i, S.PHI], z0[i, S.THETA] = up * s.tilt, ut * s.tilt
+        settings.append(s)
+        seeds.append((s1, s2))
+    return settings, z0, np.array(seeds, dtype=np.int64)
+
+
+def sensors_of(setting: Setting, seed: int) -> Sensors:
+    """The sensor model of a run (rates estimated at :data:`CUTOFF_HZ` where the setting says so).
+
+    Parameters
+    ----------
+    setting : Setting
+    seed : int
+        Seed of the angle noise.
+
+    Returns
+    -------
+    Sensors
+    """
+    counts = None if setting.counts_per_rev is None else (setting.counts_per_rev,) * 4
+    return Sensors(counts_per_rev=counts, noise_std=(setting.noise_std,) * 4, velocity=setting.velocity,
+                   cutoff_hz=CUTOFF_HZ, seed=int(seed))
+
+
+def torque_noise_of(setting: Setting, seed: int, n: int) -> np.ndarray | None:
+    """The torque noise of a run, shape (n, 2), N m (None without).
+
+    Parameters
+    ----------
+    setting : Setting
+    seed : int
+    n : int
+        Samples.
+    """
+    if not setting.torque_noise:
+        return None
+    return np.random.default_rng(int(seed)).standard_normal((n, 2)) * setting.torque_noise
+
+
+def knocks_of(setting: Setting) -> list[Knock]:
+    """The run's knocks: none, or one at the tip at :data:`KNOCK_T`."""
+    return [] if setting.knock is None else [Knock(KNOCK_T, KNOCK_DURATION, setting.knock_force())]
+
+
+def run_chunk(plan_data: dict, chunk: tuple[int, int, int, int]) -> dict[str, np.ndarray]:
+    """Run one chunk of a plan; its records (:data:`RECORDS`), arrays of the chunk's length.
+
+    A pure function of its arguments (plain data, so that a Dask worker can run it): the same
+    plan and chunk give the same numbers on any machine and in any order.
+
+    Parameters
+    ----------
+    plan_data : dict
+        :meth:`Plan.to_dict`.
+    chunk : tuple of 4 ints
+        ``(controller, criterion, lo, hi)`` of a :class:`Chunk`.
+
+    Returns
+    -------
+    dict of numpy.ndarray
+    """
+    plan = Plan.from_dict(plan_data)
+    chunk = Chunk(*chunk)
+    settings, z0, seeds = chunk_runs(plan, chunk)
+    nominal = plan.parameters()
+    controller = build(plan.controllers[chunk.controller], nominal, plan.dt)
+    rec = {name: np.zeros(len(settings), dtype=np.int64 if name in ("code", "done", "last_out") else float)
+           for name in RECORDS}
+    groups: dict[tuple, list[int]] = {}
+    for i, s in enumerate(settings):
+        groups.setdefault(s.scale, []).append(i)
+    for idx in groups.values():
+        plant = settings[idx[0]].plant(nominal)
+        if is_linear(controller):
+            out = _linear_group(plan, plant, controller, [settings[i] for i in idx], z0[idx], seeds[idx])
+        else:
+            out = _python_group(plan, plant, controller, [settings[i] for i in idx], z0[idx], seeds[idx])
+        for name in RECORDS:
+            rec[name][idx] = out[name]
+    return rec
+
+
+def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.ndarray]:
+    from .. import _lockstep
+    from ..dynamics import SIPFBM
+    from . import _lanes
+
+    model = SIPFBM(plant)
+    n, N = plan.samples, len(settings)
+    if all(s.ideal_loop for s in settings):
+        rec = {"code": np.zeros(N, np.int64), "done": np.zeros(N, np.int64), "peak_tilt": np.zeros(N),
+               "peak_tau": np.zeros(N), "last_out": np.zeros(N, np.int64)}
+        _lockstep.sweep_linear(np.ascontiguousarray(z0), model._p, model.branch, plan.dt, n, controller.K,
+                               controller.z_eq, controller.tau_limit, plan.tilt_limit, SINGULARITY_LIMIT,
+                               plan.end_band, rec["code"], rec["done"], rec["peak_tilt"], rec["peak_tau"],
+                               rec["last_out"])
+        return rec
+    sensors = [sensors_of(s, seed) for s, seed in zip(settings, seeds[:, 0])]
+    noisy = any(any(se.noise_std) for se in sensors)
+    noise = np.stack([se.noise(n) for se in sensors], axis=1) if noisy else np.zeros((1, N, 4))
+    tn = [torque_noise_of(s, seed, n) for s, seed in zip(settings, seeds[:, 1])]
+    tnoise = (np.stack([np.zeros((n, 2)) if t is None else t for t in tn], axis=1) if any(t is not None for t in tn)
+              else np.zeros((1, N, 2)))
+    force, rows = _forces(settings, plan)
+    return _lanes.run_lanes(
+        np.ascontiguousarray(z0), model._p, model.branch, plan.dt, n, controller.K, controller.z_eq,
+        controller.tau_limit, steps=np.stack([se.steps for se in sensors]), noise=noise,
+        filtered=np.array([se.velocity == "filtered" for se in sensors]),
+        alpha=np.array([filter_gain(CUTOFF_HZ, plan.dt)] * N), delay=np.array([s.delay for s in settings], np.int64),
+        lag=np.array([s.lag for s in settings]), torque_noise=tnoise, force=force, force_rows=rows,
+        arm=2.0 * plant.lcp, fall_limit=plan.tilt_limit, singularity_limit=SINGULARITY_LIMIT, band=plan.end_band)
+
+
+def _forces(settings, plan) -> tuple[np.ndarray, np.ndarray]:
+    """Knock forces of the pushed samples (F, N, 3) and the row of each sample (-1: none), as force_schedule."""
+    n, N = plan.samples, len(settings)
+    rows = np.full(n, -1, dtype=np.int64)
+    if all(s.knock is None for s in settings):
+        return np.zeros((0, N, 3)), rows
+    t = np.arange(n) * plan.dt
+    per_lane = [force_schedule(knocks_of(s), t, plan.dt) for s in settings]
+    pushed = np.flatnonzero(np.any([np.any(f != 0.0, axis=1) for f in per_lane], axis=0))
+    rows[pushed] = np.arange(pushed.size)
+    return np.ascontiguousarray(np.stack([f[pushed] for f in per_lane], axis=1)), rows
+
+
+def _python_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.ndarray]:
+    from ..dynamics import SIPFBM
+    from ..simulation import simulate
+
+    model = SIPFBM(plant)
+    rows = []
+    for s, z, (s1, s2) in zip(settings, z0, seeds):
+        act = Actuator(controller, plan.dt, delay=s.delay, lag=s.lag,
+                       torque_noise=torque_noise_of(s, s2, plan.samples))
+        traj = simulate(model, act, z, plan.t_final, plan.dt, sensors=sensors_of(s, s1), knocks=knocks_of(s),
+                        fall_limit=plan.tilt_limit)
+        tilt = np.maximum(np.abs(traj.z[:, S.PHI]), np.abs(traj.z[:, S.THETA]))
+        out = np.flatnonzero(tilt > plan.end_band)
+        rows.append((int(_CODE_OF_WORD[traj.status]), len(traj.t) - 1, float(tilt.max()), act.peak_command,
+                     int(out[-1]) if out.size else -1))
+    cols = list(zip(*rows))
+    return {name: np.array(col) for name, col in zip(RECORDS, cols)}
+
+
+def success(plan: Plan, rec: dict[str, np.ndarray]) -> np.ndarray:
+    """Which runs succeeded: ran to the end (no fall past the tilt limit, no workspace or singularity stop),
+    ended within the end band, and never commanded more than ``tau_max``.
+
+    Parameters
+    ----------
+    plan : Plan
+    rec : dict of numpy.ndarray
+        Records (:data:`RECORDS`).
+
+    Returns
+    -------
+    numpy.ndarray of bool
+    """
+    return (rec["code"] == StopCode.OK) & (rec["last_out"] < rec["done"]) & (rec["peak_tau"] <= plan.tau_max)
+
+
