@@ -99,3 +99,23 @@ def test_outside_the_nodes_is_refused(schedule):
         schedule.gain(0.127, 0.0)
     with pytest.raises(ScheduleError, match="grid"):
         design_schedule(P, grid=2)
+
+
+def test_a_scheduled_regulator_is_the_state_feedback_a_sweep_runs(schedule):
+    """Regulating to one set point the schedule gives one gain: as_lqr() is the same controller, and the
+    sweep's compiled loop runs it (the sweep takes an LQRController)."""
+    from sipfbm import sweep as sw
+
+    q1, q2 = kin.inverse(0.15, 0.11, P)
+    z_eq = S.upright_state(q1, q2)
+    ctrl = ScheduledLQRController(schedule, z_eq=z_eq, tau_limit=0.8)
+    lq = ctrl.as_lqr()
+    np.testing.assert_allclose(lq.K, _direct(0.15, 0.11)[0], rtol=5e-3)  # between nodes: interpolated (0.1 %)
+    for y in np.random.default_rng(1).normal(z_eq, 0.05, (20, 8)):
+        np.testing.assert_allclose(lq(0.0, y), ctrl(0.0, y), rtol=1e-12, atol=1e-15)
+    z0 = np.array([z_eq + np.r_[0, np.radians(2), np.radians(-2), 0, 0, 0, 0, 0]])
+    result = sw.sweep(sipfbm.SIPFBM(P), lq, z0, 2.0, 1e-3, workers=1)
+    alone = sipfbm.simulate(sipfbm.SIPFBM(P), ctrl, z0[0], 2.0, 1e-3)
+    assert result.summary()["balanced"] == 1 and alone.status == "completed"
+    with pytest.raises(sipfbm.SettingsError, match="plan"):
+        ScheduledLQRController(schedule, plan=sipfbm.feedforward.feedforward(R.Hold((0.127, 0.127)), P)).as_lqr()

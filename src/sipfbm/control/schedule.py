@@ -601,6 +601,31 @@ class ScheduledLQRController(TrackingController):
         """
         return self._fixed_gain if self._fixed_gain is not None else super().gain_at(t)
 
+    def as_lqr(self):
+        """The same controller as a :class:`~sipfbm.control.LQRController`, for a fixed set point.
+
+        Regulating to one set point, the schedule gives one gain: ``tau = -K(z_eq) (y - z_eq)``, the
+        state feedback that :func:`sipfbm.sweep.sweep`'s compiled loop runs.
+
+        Returns
+        -------
+        LQRController
+            With the scheduled gain at the set point, the set point and the torque limit.
+
+        Raises
+        ------
+        SettingsError
+            A controller that follows a plan (its gain changes along it).
+        """
+        from .controllers import LQRController
+
+        if self._fixed_gain is None:
+            raise SettingsError("a scheduled controller that follows a plan has no single gain; only one regulating "
+                                "to a set point is an LQRController", ("plan",))
+        z_eq = self.plan.at(0.0)[0]
+        return LQRController(self._fixed_gain, z_eq=z_eq,
+                             tau_limit=None if np.all(np.isinf(self.tau_limit)) else self.tau_limit)
+
 
 def describe(controller: Any) -> dict[str, Any]:
     """A JSON-ready description of a tracking controller (what its summary and log record).
