@@ -1,0 +1,139 @@
+"""One real-time iteration (Gauss-Newton SQP step) of the multiple-shooting NMPC, condensed to a dense QP.
+
+At the guess ``(xbar_0..N, ubar_0..N-1)``, CasADi gives for every interval the
+end ``F(xbar_k, ubar_k)`` of its RK4 steps and its Jacobians ``A_k, B_k``, and
+at every node the singularity measures and their Jacobians (one mapped call
+each). With ``dx_0 = y - xbar_0`` fixed by the measurement, the linearized
+shooting equations ``dx_{k+1} = A_k dx_k + B_k du_k + d_k`` (``d_k`` the
+defect) are eliminated (condensing): ``dx = S_0 dx_0 + S_u du + s``. The cost
+is quadratic (Q, G per interval, the discrete LQR's P at the end), so its
+Gauss-Newton Hessian is exact; the QP in ``du`` (2 N variables) has the torque
+bounds as boxes and the tilt and singularity-margin constraints of nodes
+1..N as linear rows. It is solved by qpOASES (dense).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import state as S
+from .deps import require_casadi
+from .model import casadi_model, rk4_step
+
+_NX, _NU, _NM = S.N_STATE, S.N_INPUT, 3
+
+
+class RTIStep:
+    """The CasADi functions and the QP solver of one horizon, built once.
+
+    Parameters
+    ----------
+    n : int
+        Shooting intervals.
+    h : float
+        Interval, s.
+    substeps : int
+        RK4 steps per interval.
+    branch : int
+    p : numpy.ndarray, shape (18,)
+        Parameters.
+    compile : bool
+        Compile the linearization to C (cached, :mod:`sipfbm.optimal._compile`); else CasADi's VM.
+
+    Attributes
+    ----------
+    compiled : bool
+        Whether the linearization runs compiled.
+    """
+
+    def __init__(self, n: int, h: float, substeps: int, branch: int, p: np.ndarray, compile: bool = True) -> None:
+        ca = require_casadi("NMPC")
+        from ._compile import compiled
+
+        model = casadi_model(branch)
+        F = rk4_step(model, substeps)
+        z, u = ca.SX.sym("z", _NX), ca.SX.sym("u", _NU)
+        x = F(z, u, p, h)
+        interval = ca.Function("interval", [z, u], [x, ca.jacobian(x, z), ca.jacobian(x, u)])
+        m = model.measures(z, p)
+        node = ca.Function("node", [z], [m, ca.jacobian(m, z)])
+        X, U = ca.MX.sym("X", _NX, n + 1), ca.MX.sym("U", _NU, n)
+        ends, A, B = interval.map(n)(X[:, :n], U)
+        meas, C = node.map(n)(X[:, 1:])
+        lin = ca.Function("sipfbm_rti_linearize", [X, U], [ends, A, B, meas, C])
+        self.lin, self.compiled = compiled(lin, enabled=compile)
+        self.n = n
+        nrow = n * (_NM + 2)
+        H = ca.Sparsity.dense(_NU * n, _NU * n)
+        A = ca.Sparsity.dense(nrow, _NU * n)
+        self.qp = ca.conic("rti_qp", "qpoases", {"h": H, "a": A},
+                           {"printLevel": "none", "error_on_fail": False, "sparse": False})
+
+    def linearize(self, xbar: np.ndarray, ubar: np.ndarray):
+        """Interval ends (N, 8), A (N, 8, 8), B (N, 8, 2); node measures (N, 3) and Jacobians (N, 3, 8) at 1..N.
+
+        Parameters
+        ----------
+        xbar : numpy.ndarray, shape (N + 1, 8)
+        ubar : numpy.ndarray, shape (N, 2)
+        """
+        n = self.n
+        Fk, A, B, m, C = self.lin(xbar.T, ubar.T)
+        Fk = np.array(Fk).T
+        A = np.array(A).reshape((_NX, n, _NX)).transpose(1, 0, 2)
+        B = np.array(B).reshape((_NX, n, _NU)).transpose(1, 0, 2)
+        m = np.array(m).T
+        C = np.array(C).reshape((_NM, n, _NX)).transpose(1, 0, 2)
+        return Fk, A, B, m, C
+
+
+def condense(dx0: np.ndarray, Fk, A, B, xbar) -> tuple[np.ndarray, np.ndarray]:
+    """``dx_k = c_k + S_k du`` for k = 1..N: offsets c (N, 8) and sensitivities S (N, 8, 2N).
+
+    Parameters
+    ----------
+    dx0 : numpy.ndarray, shape (8,)
+    Fk, A, B, xbar : as :meth:`RTIStep.linearize` and the guess.
+    """
+    n = A.shape[0]
+    c = np.empty((n, _NX))
+    Su = np.zeros((n, _NX, _NU * n))
+    prev_c, prev_S = dx0, np.zeros((_NX, _NU * n))
+    for k in range(n):
+        c[k] = A[k] @ prev_c + Fk[k] - xbar[k + 1]
+        Su[k] = A[k] @ prev_S
+        Su[k][:, _NU * k: _NU * (k + 1)] += B[k]
+        prev_c, prev_S = c[k], Su[k]
+    return c, Su
+
+
+def qp_matrices(c, Su, xbar, ubar, z_ref, Q, G, P, m, C, limits) -> dict:
+    """The dense QP ``min 1/2 du' H du + g' du, lba <= A du <= uba, lbx <= du <= ubx``.
+
+    Parameters
+    ----------
+    c, Su : from :func:`condense`.
+    xbar, ubar : the guess.
+    z_ref : numpy.ndarray, shape (8,)
+    Q, G, P : numpy.ndarray
+        Stage state and input weights and the terminal weight.
+    m, C : node measures and their Jacobians at 1..N.
+    limits : (tau_limit, tilt_limit, margin)
+    """
+    n = Su.shape[0]
+    tau_limit, tilt_limit, margin = limits
+    e = xbar[1:] + c - z_ref  # state errors at 1..N when du = 0
+    W = np.broadcast_to(Q, (n, _NX, _NX)).copy()
+    W[-1] = P
+    WS = W @ Su  # (n, 8, 2n)
+    H = np.einsum("kia,kib->ab", Su, WS) + np.kron(np.eye(n), G)
+    g = np.einsum("kia,ki->a", WS, e) + (ubar @ G).ravel()
+    tilt = [S.PHI, S.THETA]
+    A_rows = np.concatenate([(C @ Su).reshape(n * _NM, -1), Su[:, tilt, :].reshape(n * 2, -1)])
+    lo_m = (margin - m - np.einsum("kij,kj->ki", C, c)).ravel()
+    x_t = (xbar[1:] + c)[:, tilt].ravel()
+    lba = np.concatenate([lo_m, -tilt_limit - x_t])
+    uba = np.concatenate([np.full(n * _NM, np.inf), tilt_limit - x_t])
+    lbx = (-tau_limit - ubar).ravel()
+    ubx = (tau_limit - ubar).ravel()
+    return {"h": 0.5 * (H + H.T), "g": g, "a": A_rows, "lba": lba, "uba": uba, "lbx": lbx, "ubx": ubx}
