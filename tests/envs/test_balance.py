@@ -114,7 +114,8 @@ def test_unknown_options_and_bad_settings_are_refused():
 
 
 @pytest.mark.parametrize("ranges", [{"m1": (-1.0, 1.0)}, {"nope": (1, 2)}, {"m1": (2.0, 1.0)},
-                                    {"m1": (0.1, math.nan)}, {"m1": 0.3}, [("m1", (0.1, 0.2))]])
+                                    {"m1": (0.1, math.nan)}, {"m1": 0.3}, [("m1", (0.1, 0.2))],
+                                    {"L": (0.1, 0.2), "lc1": (0.05, 0.15)}])  # valid at both ends, lc1 > L inside
 def test_randomization_that_makes_an_invalid_rig_is_refused(ranges):
     with pytest.raises(SettingsError, match="randomize"):
         BalanceEnv(randomize=ranges)

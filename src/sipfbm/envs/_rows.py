@@ -19,7 +19,7 @@ _UNREACHABLE = int(StopCode.UNREACHABLE)
 
 
 @_jit
-def stop_rows(z, status, p, branch, fall_limit, singularity_limit, q_bound, codes):
+def stop_rows(z, status, P, branch, fall_limit, singularity_limit, q_bound, codes):
     """Why each row's episode ends (``StopCode``, OK: it goes on).
 
     The physics status of the step if it failed, else the events of the state
@@ -32,8 +32,8 @@ def stop_rows(z, status, p, branch, fall_limit, singularity_limit, q_bound, code
         States after the step.
     status : numpy.ndarray of int64, shape (N,)
         Status of the physics step of each row.
-    p : numpy.ndarray, shape (18,)
-        ``Parameters.as_array()``.
+    P : numpy.ndarray, shape (N, 18)
+        Each row's ``Parameters.as_array()`` (a broadcast view of one rig will do).
     branch : int
         Assembly branch.
     fall_limit : float
@@ -49,7 +49,7 @@ def stop_rows(z, status, p, branch, fall_limit, singularity_limit, q_bound, code
     for n in range(z.shape[0]):
         c = status[n]
         if c == _OK:
-            c = check_events(z[n], p, branch, fall_limit, singularity_limit, beta)
+            c = check_events(z[n], P[n], branch, fall_limit, singularity_limit, beta)
         if c == _OK and (abs(z[n, 0]) >= q_bound or abs(z[n, 3]) >= q_bound):
             c = _UNREACHABLE
         codes[n] = c

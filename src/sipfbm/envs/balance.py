@@ -181,7 +181,7 @@ class BalanceEnv(gymnasium.Env):
             tau, self._held = self._held, tau
         status = self._advance(tau)
         codes = np.zeros(1, dtype=np.int64)
-        stop_rows(self._z[None], np.array([status]), self._p, BRANCH, self.config.fall_limit, SINGULARITY_LIMIT,
+        stop_rows(self._z[None], np.array([status]), self._p[None], BRANCH, self.config.fall_limit, SINGULARITY_LIMIT,
                   Q_BOUND, codes)
         self._steps += 1
         self._t = self._steps * self.config.control_dt

@@ -159,7 +159,7 @@ def check_ranges(params: Parameters, ranges: Any) -> dict[str, tuple[float, floa
     ------
     SettingsError
         Not a mapping, an unknown field, a range that is not two finite numbers in order;
-        or a rig that is invalid at the low or high end (``exc.settings`` names the fields).
+        or a rig that is invalid somewhere in the box of the ranges (``exc.settings`` names ``randomize``).
     """
     if not isinstance(ranges, Mapping):
         raise SettingsError(f"randomize must be a mapping {{field: (low, high)}}, got {ranges!r}", ("randomize",))
@@ -176,12 +176,16 @@ def check_ranges(params: Parameters, ranges: Any) -> dict[str, tuple[float, floa
             raise SettingsError(f"randomize[{name!r}] must be (low, high), finite with low <= high, got {rng!r}",
                                 ("randomize",))
         out[str(name)] = (float(lo), float(hi))
-    for end in (0, 1):
+    # Parameters bounds each field alone and asks lc_i <= L: a rig valid at these four corners is
+    # valid in the whole box (all low, all high, and L at one end with the rest at the other).
+    corners = {"low": lambda k: 0, "high": lambda k: 1, "low L, the rest high": lambda k: 0 if k == "L" else 1,
+               "high L, the rest low": lambda k: 1 if k == "L" else 0}
+    for where, end in corners.items():
         try:
-            params.replace(**{k: v[end] for k, v in out.items()})
+            params.replace(**{k: v[end(k)] for k, v in out.items()})
         except ParameterError as exc:
-            raise SettingsError(f"randomize: the rig at the {('low', 'high')[end]} end of the ranges is "
-                                f"invalid: {exc}", ("randomize",)) from exc
+            raise SettingsError(f"randomize: the rig at the corner of the ranges with {where} is invalid: {exc}",
+                                ("randomize",)) from exc
     return out
 
 
