@@ -11,6 +11,8 @@ returns the same records per run (:data:`RECORDS`).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .. import state as S
@@ -212,3 +214,46 @@ def success(plan: Plan, rec: dict[str, np.ndarray]) -> np.ndarray:
     return (rec["code"] == StopCode.OK) & (rec["last_out"] < rec["done"]) & (rec["peak_tau"] <= plan.tau_max)
 
 
+
+
+def run_starts(spec: str, params_data: dict, z0: np.ndarray, dt: float, n: int, fall_limit: float,
+               band: float) -> np.ndarray:
+    """Which starts the controller balances: ideal sensors, ZOH at ``dt``, ``n`` samples (for the ROA).
+
+    Success: ran to the end (no fall past ``fall_limit``, no workspace or singularity stop) and ended
+    with its tilt within ``band``. Rows of NaN (starts that do not exist) fail without a run.
+
+    Parameters
+    ----------
+    spec : str
+        Controller (:func:`sipfbm.benchmark.controllers.build`), designed on ``params_data``.
+    params_data : dict
+        :class:`sipfbm.Parameters` fields: the rig (plant and design).
+    z0 : numpy.ndarray, shape (N, 8)
+    dt : float
+        Sample period, s.
+    n : int
+        Samples.
+    fall_limit, band : float
+        rad.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (N,)
+    """
+    from ..params import Parameters
+
+    params = Parameters.from_dict(params_data)
+    controller = build(spec, params, dt)
+    real = np.all(np.isfinite(z0), axis=1)
+    ok = np.zeros(len(z0), dtype=bool)
+    if not real.any():
+        return ok
+    plan = Plan(controllers=(spec,), t_final=n * dt, dt=dt, tilt_limit=fall_limit, end_band=band,
+                tau_max=math.inf, params=params_data)
+    settings = [Setting()] * int(real.sum())
+    seeds = np.zeros((len(settings), 2), dtype=np.int64)
+    group = _linear_group if is_linear(controller) else _python_group
+    rec = group(plan, params, controller, settings, np.ascontiguousarray(z0[real]), seeds)
+    ok[real] = success(plan, rec)
+    return ok

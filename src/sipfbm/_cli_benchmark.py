@@ -1,0 +1,157 @@
+"""``sipfbm benchmark`` and ``sipfbm roa``: the robustness benchmark and region-of-attraction estimates.
+
+Registered in :mod:`sipfbm.cli`; heavy imports happen inside the commands. Errors are
+:class:`sipfbm.errors.SipfbmError` subclasses, which ``sipfbm``'s ``main()`` prints as
+one line with exit status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from .errors import SettingsError
+
+_SCHEDULER_HELP = "Run on the Dask scheduler at this address (tcp://HOST:PORT)."
+
+
+@click.command(short_help="Score controllers on the robustness criteria (success fractions).")
+@click.argument("controllers", nargs=-1)
+@click.option("--runs-per-criterion", type=int, default=640, show_default=True,
+              help="Runs of each criterion for each controller.")
+@click.option("--criteria", default=None, help="Comma-separated subset of the criteria (default: all).")
+@click.option("--t-final", "t_final", type=float, default=5.0, show_default=True, help="Duration of a run, s.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--workers", type=int, default=None, help="Local threads (default: all CPUs).")
+@click.option("--scheduler", default=None, help=_SCHEDULER_HELP)
+@click.option("--dask-local", "dask_local", type=int, default=None,
+              help="Start a local Dask cluster of N worker processes (127.0.0.1).")
+@click.option("--resume", "resume", type=click.Path(file_okay=False), default=None,
+              help="Finish the benchmark in DIR (same options as when it started).")
+@click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False), default=None,
+              help="Write chunk files, benchmark.json, scores.csv and comparison.png here.")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML file of the nominal rig (controllers are designed on it).")
+@click.option("--no-figure", is_flag=True, help="Do not draw comparison.png.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def benchmark(controllers, runs_per_criterion, criteria, t_final, seed, workers, scheduler, dask_local, resume,
+              out_dir, params_file, no_figure, as_json) -> None:
+    """Score CONTROLLER ... (built-in names, or module:factory; default: lqr dlqr) on the robustness
+    criteria: model mismatch, encoder resolution, measurement noise, torque noise, actuator lag, delay,
+    knocks, initial tilt."""
+    from dataclasses import asdict
+
+    from .benchmark import Plan, run_benchmark
+    from .benchmark.report import write_report
+    from .params import Parameters
+
+    directory = _directory(out_dir, resume)
+    params = Parameters() if params_file is None else Parameters.from_toml(params_file)
+    names = tuple(criteria.split(",")) if criteria else None
+    plan = Plan(controllers=tuple(controllers) or ("lqr", "dlqr"),
+                **({"criteria": names} if names else {}), runs_per_criterion=runs_per_criterion, seed=seed,
+                t_final=t_final, params=asdict(params))
+    executor = _executor(workers, scheduler, dask_local)
+    from .benchmark.controllers import build
+
+    for spec in plan.controllers:  # before any directory is touched
+        build(spec, plan.parameters(), plan.dt)
+    store = None
+    if directory is not None:
+        from .benchmark.store import ChunkStore
+
+        store = ChunkStore(directory, plan, resume=resume is not None)
+    with click.progressbar(length=plan.total_runs, label="benchmark", file=sys.stderr) as bar:
+        result = run_benchmark(plan, executor, store, progress=bar.update)
+    files = write_report(result, directory, figure=not no_figure) if directory is not None else []
+    if as_json:
+        from .outputs import dumps
+
+        out = result.to_dict()
+        out["files"] = [str(f) for f in files]
+        click.echo(dumps(out, indent=2))
+        return
+    click.echo(result.table())
+    click.echo(f"{plan.total_runs} runs in {result.wall_time_s:.1f} s ({result.executor})")
+    for f in files:
+        click.echo(f"wrote {f}")
+
+
+def _directory(out_dir, resume):
+    if resume is not None and out_dir is not None and out_dir != resume:
+        raise SettingsError("--resume DIR writes into DIR; give -o only without --resume (or the same DIR)",
+                            ("resume", "output"))
+    return resume if resume is not None else out_dir
+
+
+def _executor(workers, scheduler, dask_local):
+    from .benchmark.engine import DaskExecutor, LocalExecutor
+
+    if scheduler is not None and dask_local is not None:
+        raise SettingsError("give --scheduler or --dask-local, not both", ("scheduler",))
+    if (scheduler is not None or dask_local is not None) and workers is not None:
+        raise SettingsError("--workers is for local threads; a Dask cluster has its own workers", ("workers",))
+    if dask_local is not None and dask_local < 1:
+        raise SettingsError(f"--dask-local must be a positive number of workers, got {dask_local}", ("dask_local",))
+    if workers is not None and workers < 1:
+        raise SettingsError(f"--workers must be a positive integer, got {workers}", ("workers",))
+    if scheduler is not None or dask_local is not None:
+        return DaskExecutor(scheduler, dask_local)
+    return LocalExecutor(workers)
+
+
+
+
+@click.command(short_help="Region of attraction: success maps on 2-D slices and a Lyapunov inner estimate.")
+@click.argument("controller", default="lqr")
+@click.option("--grid", type=int, default=41, show_default=True, help="Points per axis of each slice.")
+@click.option("--samples", type=int, default=4000, show_default=True, help="Random full-state starts.")
+@click.option("--t-final", "t_final", type=float, default=5.0, show_default=True, help="Duration of a run, s.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--workers", type=int, default=None, help="Local threads (default: all CPUs).")
+@click.option("--scheduler", default=None, help=_SCHEDULER_HELP)
+@click.option("--dask-local", "dask_local", type=int, default=None,
+              help="Start a local Dask cluster of N worker processes (127.0.0.1).")
+@click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False), default=None,
+              help="Write roa.json and roa.png here.")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML file of the rig.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def roa(controller, grid, samples, t_final, seed, workers, scheduler, dask_local, out_dir, params_file,
+        as_json) -> None:
+    """Success maps of CONTROLLER (default lqr) on the (phi, theta), (phi, dphi), (theta, dtheta) and base
+    (xb, yb) slices, and the largest level set of z^T P z found by sampling to balance everywhere."""
+    from .benchmark import roa as R
+    from .outputs import Staged, dumps
+    from .params import Parameters
+
+    params = Parameters() if params_file is None else Parameters.from_toml(params_file)
+    executor = _executor(workers, scheduler, dask_local)
+    if out_dir is not None:
+        from .outputs import prepare_directory
+
+        prepare_directory(out_dir)
+    result = R.estimate(controller, params, grid=grid, samples=samples, t_final=t_final, seed=seed,
+                        executor=executor)
+    summary = result.to_dict()
+    files = []
+    if out_dir is not None:
+        from .benchmark.plots import plot_roa
+
+        fig = plot_roa(result)
+        with Staged(out_dir) as staged:
+            staged.write_text("roa.json", dumps(summary, indent=2) + "\n")
+            staged.write("roa.png", lambda fh: fig.savefig(fh, format="png", dpi=110), binary=True)
+            files = staged.commit()
+    summary["files"] = [str(f) for f in files]
+    if as_json:
+        click.echo(dumps(summary, indent=2))
+        return
+    click.echo(f"controller {controller}: level set V < {result.level:.4g}; random starts in the box: "
+               f"{100 * result.box_success:.1f} % balanced, {100 * result.box_level_set:.1f} % inside the level set "
+               f"(exact ellipsoid/box {100 * result.ellipsoid_box_fraction:.1f} %)")
+    for name, a in summary["slices"].items():
+        click.echo(f"  {name:13s} balanced {100 * a['balanced']:5.1f} %   level set {100 * a['level_set']:5.1f} %")
+    for f in files:
+        click.echo(f"wrote {f}")

@@ -1,0 +1,52 @@
+"""The files of a finished benchmark: ``benchmark.json``, ``scores.csv``, ``comparison.png``.
+
+Written together through :class:`sipfbm.outputs.Staged` (nothing half-written).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..outputs import Staged, dumps
+
+
+def scores_csv(result) -> str:
+    """One line per (controller, criterion, condition): its success fraction, as CSV text.
+
+    Parameters
+    ----------
+    result : sipfbm.benchmark.score.BenchmarkResult
+    """
+    lines = ["controller,criterion,condition,success_fraction"]
+    data = result.to_dict()["controllers"]
+    for c, entry in data.items():
+        for k, crit in entry["criteria"].items():
+            for label, s in zip(crit["conditions"], crit["condition_scores"]):
+                lines.append(f"{c},{k},{label},{s:.6g}")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(result, directory: str | Path, *, figure: bool = True) -> list[Path]:
+    """Write the benchmark's JSON, CSV and (``figure``) comparison figure into ``directory``.
+
+    Parameters
+    ----------
+    result : sipfbm.benchmark.score.BenchmarkResult
+    directory : str or Path
+    figure : bool
+        Draw ``comparison.png``.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    with Staged(directory) as staged:
+        staged.write_text("benchmark.json", dumps(result.to_dict(), indent=2) + "\n")
+        staged.write_text("scores.csv", scores_csv(result))
+        if figure:
+            from .plots import plot_comparison
+
+            fig = plot_comparison(result).figure
+            staged.write("comparison.png", lambda fh: fig.savefig(fh, format="png", dpi=120), binary=True)
+        return staged.commit()
