@@ -429,6 +429,10 @@ def _print_run(summary: dict, warning: str | None) -> None:
     click.echo(f"controller        p50 {_fmt(summary['compute_p50_us'], 'us')}, "
                f"p99 {_fmt(summary['compute_p99_us'], 'us')}")
     click.echo(f"scheduler         {summary['scheduler']}")
+    if summary.get("tracking"):
+        tr = summary["tracking"]
+        click.echo(f"tracking error    RMS {_fmt(tr['rms_error_mm'], 'mm')}, peak {_fmt(tr['peak_error_mm'], 'mm')} "
+                   f"(measured base against the reference; the supervisor's limit {tr['limit_mm']:g} mm)")
     click.echo(f"log               {summary['log']} (the run's description: {summary['log']}.json)")
     if summary.get("log_error"):
         click.echo(f"log error         {summary['log_error']}")
@@ -531,18 +535,18 @@ def export_mjcf(params_file: str | None, output: str | None, timestep: float) ->
 def codegen(check: bool) -> None:
     """Regenerate src/sipfbm/_generated.py from the SymPy derivation (needs sympy)."""
     try:
-        from .symbolic import codegen as cg
+        from .symbolic import codegen as cg, codegen_casadi as cgc  # the numeric and the CasADi module
     except ImportError as exc:
         raise CLIError(f"codegen needs SymPy ({exc}); install with `pip install sipfbm[symbolic]`") from None
     if check:
-        ok, message = cg.check()
-        if not ok:
-            click.echo(message, err=True)
+        results = [cg.check(), cgc.check()]
+        for ok, message in results:
+            click.echo(message, err=not ok)
+        if not all(ok for ok, _ in results):
             sys.exit(1)
-        click.echo(message)
         return
-    path = cg.write()
-    click.echo(f"wrote {path}")
+    for module in (cg, cgc):
+        click.echo(f"wrote {module.write()}")
 
 
 @cli.command("compile", short_help="Compile the numba kernels now, into numba's disk cache.")
@@ -723,6 +727,9 @@ def _print_workspace(summary: dict, resolution: int, files) -> None:
     for f in files:
         click.echo(f"wrote             {f}")
 
+
+from ._cli_benchmark import benchmark as _benchmark_cmd, roa as _roa_cmd; cli.add_command(_benchmark_cmd); cli.add_command(_roa_cmd)  # noqa: E402,E702
+from ._cli_plan import plan as _plan_cmd; cli.add_command(_plan_cmd)  # noqa: E402,E702
 
 #: Longest error line the CLI prints, characters (a 5 MB value in a file would otherwise be one 5 MB line).
 MESSAGE_MAX = 500
