@@ -729,7 +729,6 @@ def _print_workspace(summary: dict, resolution: int, files) -> None:
 
 
 from ._cli_benchmark import benchmark as _benchmark_cmd, roa as _roa_cmd; cli.add_command(_benchmark_cmd); cli.add_command(_roa_cmd)  # noqa: E402,E702
-from ._cli_plan import plan as _plan_cmd; cli.add_command(_plan_cmd)  # noqa: E402,E702
 
 #: Longest error line the CLI prints, characters (a 5 MB value in a file would otherwise be one 5 MB line).
 MESSAGE_MAX = 500
