@@ -238,3 +238,14 @@ def test_simulate_refuses_an_infeasible_reference_writing_nothing(capsys, tmp_pa
     code, _, err = run(capsys, "simulate", str(scen), "--out", str(out))
     assert code == 2 and err.startswith("sipfbm: ") and err.count("\n") == 1, err
     assert not out.exists()
+
+
+def test_across_the_workspace_the_papers_k_fails_even_with_feedforward_and_the_schedule_holds():
+    """The figure-eight (180 x 100 mm) leaves the region where the paper's K stabilizes (sipfbm workspace): with
+    the same feedforward, the paper's fixed K loses the pendulum there (out of the workspace at about 4.5 s,
+    benchmarks/bench_tracking.py), the schedule tracks it."""
+    eight = dataclasses.replace(sc.load("track-figure-eight"), sensors=Sensors(), delay=0, t_final=8.0)
+    fixed = dataclasses.replace(eight, gains="paper", reference=dataclasses.replace(eight.reference, schedule=False))
+    lost, held = sc.run(fixed), sc.run(eight)
+    assert lost.status != "completed" and lost.t[-1] < 6.0
+    assert held.status == "completed" and held.summary()["tracking"]["peak_error_mm"] < 0.05

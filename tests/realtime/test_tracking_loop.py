@@ -82,6 +82,12 @@ def test_a_base_that_leaves_the_reference_trips_when_it_passes_the_bound(tmp_pat
     distance = np.hypot(*(step.position(data[:, 0]) - np.array(SQUARE)).T)
     assert distance[-1] > 0.01 >= distance[-2]  # it tripped at the first reading past the bound, not later
     assert t_trip == pytest.approx(0.601, abs=1e-9)
+    tracked = result.summary()["tracking"]  # the supervisor's account, against the closed form at the rows
+    assert tracked["checked_cycles"] == len(data) and tracked["limit_mm"] == 10.0
+    table_mm = 1e3 * 5.78 * 0.02 * 1e-6 / 8  # the 1 ms table's bound |a|max h^2 / 8 (peak 5.77 |b - a| / T^2)
+    assert tracked["peak_error_mm"] == pytest.approx(1e3 * distance[-1], abs=table_mm)
+    assert tracked["rms_error_mm"] == pytest.approx(1e3 * np.sqrt(np.mean(distance**2)), abs=table_mm)
+    assert "tracking" not in run(FakePlant(FakeClock()), Supervisor(params=PARAMS), duration_s=0.01).summary()
     assert ends_safely(plant) and data[-1, LOG_COLUMNS.index("tau1")] == 0.0
 
 
@@ -234,6 +240,7 @@ def test_the_simulated_rig_tracks_a_circle_and_logs_the_reference(tmp_path):
         if result.stop_reason != "completed":
             return [("stop", result.stop_reason)]
         rms = traj.tracking_summary()["rms_error_mm"]
+        assert result.tracking["rms_error_mm"] == pytest.approx(rms, rel=1e-6)  # the supervisor's and the log's
         return [] if rms < 2.0 else [("rms mm", rms)]
 
     in_one_of(attempt)

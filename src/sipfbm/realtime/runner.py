@@ -112,6 +112,9 @@ class RunResult:
         written after the run, e.g. a full disk (None: the log is complete,
         or there was none). A failure while the loop ran stops it instead,
         with the stop reason ``"log: ..."``.
+    tracking : dict or None
+        On a tracking run (a supervisor with a reference), the base's distance from the reference
+        over the cycles it checked (:meth:`Supervisor.tracking_summary`); None otherwise.
     """
 
     stop_reason: str
@@ -134,6 +137,7 @@ class RunResult:
     deadlines_missed: int = 0
     deadlines_skipped: int = 0
     log_error: str | None = None
+    tracking: dict | None = None
 
     @property
     def effective_rate_hz(self) -> float:
@@ -180,7 +184,7 @@ class RunResult:
             ``period_p50_us``, ``worst_late_us``, ``overruns``, ...) and
             ``elapsed_s``, ``deadlines_missed``, ``deadlines_skipped``,
             ``effective_rate_hz``, ``timing_warning`` (:meth:`timing_warning`)
-            and ``log_error``.
+            and ``log_error``; on a tracking run, ``tracking`` (:attr:`tracking`).
         """
 
         def pct(a, q):
@@ -212,6 +216,7 @@ class RunResult:
             "log": self.log,
             "timing_warning": self.timing_warning(),
             "log_error": self.log_error,
+            **({"tracking": self.tracking} if self.tracking is not None else {}),
         }
 
 
@@ -475,7 +480,8 @@ class _Loop:
             log=None if self.log is None else str(self.log.path), stopped_at_ns=self.stopped_at,
             scheduler=scheduler, nominal_us=self.period_s * 1e6,
             elapsed_s=0.0 if self.t0 is None else (self.stopped_at - self.t0) / 1e9,
-            deadlines_missed=self.skipped + self.lost, deadlines_skipped=self.skipped, log_error=self.log_error)
+            deadlines_missed=self.skipped + self.lost, deadlines_skipped=self.skipped, log_error=self.log_error,
+            tracking=self.supervisor.tracking_summary())
 
 
 def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: float, period_s: float = 1e-3,

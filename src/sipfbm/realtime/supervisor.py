@@ -167,6 +167,23 @@ class Supervisor:
         if self.reference is not None and not isinstance(self.reference, Tabulated):
             raise SettingsError(f"reference must be a sipfbm Reference, got {type(self.reference).__name__}",
                                 ("reference",))
+        self._tracked = [0, 0.0, 0.0]  # cycles checked against the reference, sum of squared errors (m^2), peak (m)
+
+    def tracking_summary(self) -> dict[str, Any] | None:
+        """The base's distance from the reference over the cycles checked (None without a reference).
+
+        Returns
+        -------
+        dict or None
+            ``rms_error_mm``, ``peak_error_mm`` (None before any cycle), ``checked_cycles`` and
+            ``limit_mm``: the measured base (quantized readings) against the reference at each reading's
+            time, the tripping cycle included.
+        """
+        if self.reference is None:
+            return None
+        n, sq, peak = self._tracked
+        return {"rms_error_mm": 1e3 * math.sqrt(sq / n) if n else None, "peak_error_mm": 1e3 * peak if n else None,
+                "checked_cycles": n, "limit_mm": 1e3 * self.limits.tracking_limit}
 
     def reference_at(self, t: float) -> tuple[float, float]:
         """Where the reference puts the base at ``t``, m; NaN without a reference.
@@ -185,6 +202,10 @@ class Supervisor:
         psi1 = q1 + float(self._beta[0])
         xb, yb = L * (math.cos(q1) + math.cos(psi1)), L * (math.sin(q1) + math.sin(psi1))
         error = math.hypot(xb - xr, yb - yr)
+        tracked = self._tracked
+        tracked[0] += 1
+        tracked[1] += error * error
+        tracked[2] = max(tracked[2], error)  # NaN propagates into the sum, and trips below
         if error <= self.limits.tracking_limit:  # False for NaN: a reference that cannot be read trips too
             return ""
         return (f"base {1e3 * error:.1f} mm from the reference, past the limit "
