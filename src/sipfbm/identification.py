@@ -1,0 +1,629 @@
+"""System identification of the SIP+FBM from logged runs (issue 16, item 3).
+
+The reduced dynamics (13) are linear in the standard parameters theta of
+:mod:`sipfbm.symbolic.regressor` (masses, first moments, inertias, rotor inertias,
+friction): ``[tau1, 0, 0, tau2] = Y(q, qd, qdd) theta``, one row per independent
+coordinate (the passive rows phi, theta say that no torque acts there). Not every
+column of Y is independent: the *base parameters* ``theta_b = K theta`` are the
+combinations the data can determine (:func:`base_parameters`).
+
+Pipeline (:func:`identify`): read the logs (``trajectory.csv`` of ``sipfbm
+simulate`` or run logs of ``sipfbm run``), check them (uniform sampling, finite,
+long enough, same columns), zero-phase filter the angles and torques
+(Butterworth by ``scipy.signal.filtfilt``, optional), differentiate the angles
+twice (Savitzky-Golay, symmetric: no lag), build Y on every sample, solve a
+weighted least-squares problem (each row weighted by the inverse of its
+residual's spread after an unweighted first pass), and report each base
+parameter with its standard error and the condition number. Logs recorded with a
+zero-order hold (a torque held from each sample to the next) have their torque
+taken at mid-interval, ``(tau[k-1] + tau[k]) / 2``, to match the sampled angles.
+
+Standard errors assume independent residuals; filtered data are correlated, so
+they are optimistic (by about the square root of samples per filter time).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from . import state as S
+from .errors import SipfbmError, StateError
+from .params import PARAM_NAMES, Parameters
+
+#: Default smoothing rate of the Coulomb terms tanh(rhod / eps), rad/s.
+DEFAULT_EPS = 0.05
+#: Fewest samples a log must have (after trimming the filter's edges).
+MIN_SAMPLES = 500
+#: A scaled regressor with a larger condition number is "not identifiable".
+MAX_CONDITION = 1e5
+#: Order in which standard parameters are preferred as the representative of a base parameter.
+_PRIORITY = ("zz1", "zz4", "mx2", "zz2", "mx3", "zz3", "mzp", "xxp", "zzp", "m2", "m3", "mp", "Jr1", "Jr2")
+
+#: Which physical fields each standard parameter is made of (for "identifiable alone").
+_FIELDS_OF = {"zz1": ("I1", "m1", "lc1"), "zz4": ("I4", "m4", "lc4"), "m2": ("m2",), "mx2": ("m2", "lc2"),
+              "zz2": ("I2", "m2", "lc2"), "m3": ("m3",), "mx3": ("m3", "lc3"), "zz3": ("I3", "m3", "lc3"),
+              "mp": ("mp",), "mzp": ("mp", "lcp"), "xxp": ("Ipx", "mp", "lcp"), "zzp": ("Ipz",)}
+
+
+class IdentificationError(SipfbmError, ValueError):
+    """The logs cannot determine the parameters asked for ("not identifiable: ..."), or a fit cannot be used."""
+
+
+def standard_names() -> tuple[str, ...]:
+    """The columns of the full regressor, :data:`sipfbm.symbolic.regressor.STANDARD_NAMES`, read from the
+    generated module's header (no SymPy import).
+
+    Returns
+    -------
+    tuple of str, length 26
+    """
+    return _STANDARD
+
+
+def _read_standard() -> tuple[str, ...]:
+    import ast
+
+    path = Path(__file__).with_name("_generated_regressor.py")
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.startswith("# Columns of regressor_full: "):
+            return tuple(ast.literal_eval(line.split(": ", 1)[1]))
+    raise RuntimeError("_generated_regressor.py has no column list")  # pragma: no cover
+
+
+_STANDARD = _read_standard()
+
+
+def standard_parameters(params: Parameters, **extra: float) -> np.ndarray:
+    """theta of a rig: the standard parameters from its physical ones, shape (26,), SI.
+
+    Parameters
+    ----------
+    params : Parameters
+    **extra : float
+        Rotor inertias and friction by standard name (``Jr1=...``, ``b_q1=...``); default 0.
+
+    Returns
+    -------
+    numpy.ndarray, shape (26,)
+    """
+    p = {n: getattr(params, n) for n in PARAM_NAMES}
+    th = {"zz1": p["I1"] + p["m1"] * p["lc1"] ** 2, "zz4": p["I4"] + p["m4"] * p["lc4"] ** 2,
+          "m2": p["m2"], "mx2": p["m2"] * p["lc2"], "zz2": p["I2"] + p["m2"] * p["lc2"] ** 2,
+          "m3": p["m3"], "mx3": p["m3"] * p["lc3"], "zz3": p["I3"] + p["m3"] * p["lc3"] ** 2,
+          "mp": p["mp"], "mzp": p["mp"] * p["lcp"], "xxp": p["Ipx"] + p["mp"] * p["lcp"] ** 2, "zzp": p["Ipz"]}
+    unknown = sorted(set(extra) - set(_STANDARD))
+    if unknown:
+        raise IdentificationError(f"unknown standard parameter {unknown[0]!r}")
+    th.update(extra)
+    return np.array([float(th.get(n, 0.0)) for n in _STANDARD])
+
+
+# ------------------------------------------------------------------ the regressor
+def regressor(q, qd, qdd, params: Parameters, *, eps: float = DEFAULT_EPS, branch: int = 1) -> np.ndarray:
+    """Y of the reduced model: ``Y(q, qd, qdd) theta = [tau1, 0, 0, tau2]``, shape (N, 4, 26).
+
+    Parameters
+    ----------
+    q, qd, qdd : array_like, shape (N, 4)
+        Independent coordinates ``[q1, phi, theta, q2]`` (rad), rates (rad/s), accelerations (rad/s^2).
+    params : Parameters
+        Supplies the geometry L (m) and g (m/s^2); the inertial values are not used.
+    eps : float
+        Smoothing rate of the Coulomb columns, rad/s.
+    branch : {1, -1}
+        Assembly branch of the five-bar.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 4, 26)
+        Rows in the order of q, columns in the order of :func:`standard_names`.
+    """
+    from . import _generated_regressor as gen
+    from .kinematics import passive_angles
+
+    q, qd, qdd = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (q, qd, qdd))
+    n = q.shape[0]
+    beta1, beta2 = passive_angles(q[:, S.Q1], q[:, S.Q2], params, branch)
+    rho = np.empty((n, S.N_RHO))
+    rho[:, list(S.RHO_OF_Q)] = q
+    rho[:, S.RHO_BETA1], rho[:, S.RHO_BETA2] = beta1, beta2
+    p = params.as_array()
+    R = np.zeros((n, S.N_RHO, S.N_Q))
+    gen.projection(rho, p, R)
+    rhod = np.einsum("nij,nj->ni", R, qd)
+    rdq = np.zeros((n, S.N_RHO, 1))
+    gen.projection_rate_qd(rho, rhod, p, rdq)
+    rhodd = np.einsum("nij,nj->ni", R, qdd) + rdq[:, :, 0]
+    Yr = np.zeros((n, S.N_RHO, len(_STANDARD)))
+    gen.regressor_full(rho, rhod, rhodd, float(eps), p, Yr)
+    return np.einsum("nji,njk->nik", R, Yr)
+
+
+# ------------------------------------------------------------------ base parameters
+@dataclass(frozen=True)
+class BaseParameters:
+    """The identifiable combinations of the standard parameters: ``theta_b = K theta``.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Each base parameter is named after its representative standard parameter.
+    columns : tuple of int
+        Columns of the full regressor kept (the representatives); ``Y_b = Y[..., columns]``.
+    K : numpy.ndarray, shape (r, 26)
+        ``theta_b = K theta``; ``K[:, columns]`` is the identity.
+    absent : tuple of str
+        Standard parameters that do not enter the dynamics at all (zero columns).
+    """
+
+    names: tuple[str, ...]
+    columns: tuple[int, ...]
+    K: np.ndarray
+    absent: tuple[str, ...] = ()
+
+    def describe(self) -> list[str]:
+        """Each base parameter as a sum, e.g. ``zz1 + Jr1 + 0.016129 m2 + 0.016129 mp``."""
+        out = []
+        for i, name in enumerate(self.names):
+            terms = [name] + [f"{_coef(c)}{_STANDARD[j]}" for j, c in enumerate(self.K[i])
+                              if j != self.columns[i] and abs(c) > 1e-12]
+            out.append(" + ".join(terms).replace("+ -", "- "))
+        return out
+
+    def alone(self) -> tuple[str, ...]:
+        """Standard parameters that are base parameters by themselves (nothing grouped with them)."""
+        return tuple(n for i, n in enumerate(self.names)
+                     if np.count_nonzero(np.abs(self.K[i]) > 1e-12) == 1 and not self._in_other(i))
+
+    def _in_other(self, i: int) -> bool:
+        col = self.columns[i]
+        return any(abs(self.K[k, col]) > 1e-12 for k in range(len(self.names)) if k != i)
+
+    def physical_alone(self) -> tuple[str, ...]:
+        """Fields of :class:`~sipfbm.params.Parameters` the data determine alone (L, g are known, not listed).
+
+        A field is determined when a standard parameter that is a base parameter by itself is made of
+        it and of fields already determined (e.g. ``Ipz`` from ``zzp``; ``lcp`` would need ``mp``).
+        """
+        alone = [s for s in self.alone() if s in _FIELDS_OF]
+        known: set[str] = set()
+        changed = True
+        while changed:
+            changed = False
+            for s in alone:
+                left = set(_FIELDS_OF[s]) - known
+                if len(left) == 1:
+                    known |= left
+                    changed = True
+        return tuple(f for f in PARAM_NAMES if f in known)
+
+
+def _coef(c: float) -> str:
+    return "" if abs(c - 1) < 1e-12 else ("-" if abs(c + 1) < 1e-12 else f"{c:.6g} ")
+
+
+def _random_states(params: Parameters, n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    from .kinematics import inverse
+
+    L = params.L
+    xb = L + rng.uniform(-0.5, 0.5, n) * L
+    yb = L + rng.uniform(-0.4, 0.4, n) * L
+    q1, q2 = inverse(xb, yb, params)
+    q = np.column_stack([q1, rng.uniform(-0.6, 0.6, n), rng.uniform(-0.6, 0.6, n), q2])
+    return q, rng.normal(size=(n, 4)) * 2.0, rng.normal(size=(n, 4)) * 10.0
+
+
+def base_parameters(params: Parameters, *, eps: float = DEFAULT_EPS, include: Sequence[str] | None = None,
+                    seed: int = 0, n_states: int = 300) -> BaseParameters:
+    """Find the base parameters numerically, from Y stacked over random states (SVD rank, greedy columns).
+
+    Columns are taken in a fixed order of preference (:data:`_PRIORITY`, then friction) and kept
+    when they add to the rank of those kept before; a dropped column is written as a combination of
+    the kept ones by least squares, which gives ``K``. Numerically rather than symbolically because
+    the closed chain adds dependencies no per-body grouping rule knows (a point mass at the tip of
+    link 3 is one at the tip of link 2), and a rank test finds them all.
+
+    Parameters
+    ----------
+    params : Parameters
+        Geometry (L, g): the coefficients of ``K`` depend on L.
+    eps : float
+        Coulomb smoothing rate, rad/s.
+    include : sequence of str, optional
+        Standard parameters to consider (default all 26); the others are taken as zero.
+    seed : int
+        Seed of the random states.
+    n_states : int
+        Number of random states.
+
+    Returns
+    -------
+    BaseParameters
+    """
+    rng = np.random.default_rng(seed)
+    q, qd, qdd = _random_states(params, n_states, rng)
+    Y = regressor(q, qd, qdd, params, eps=eps).reshape(-1, len(_STANDARD))
+    use = [i for i, n in enumerate(_STANDARD) if include is None or n in include]
+    norms = np.linalg.norm(Y, axis=0)
+    absent = tuple(_STANDARD[i] for i in use if norms[i] <= 1e-12 * max(norms.max(), 1.0))
+    order = [_STANDARD.index(n) for n in _PRIORITY] + [i for i in range(len(_STANDARD))
+                                                        if _STANDARD[i] not in _PRIORITY]
+    order = [i for i in order if i in use and _STANDARD[i] not in absent]
+    Ys = Y / np.where(norms > 0, norms, 1.0)
+    kept: list[int] = []
+    for i in order:
+        trial = Ys[:, kept + [i]]
+        s = np.linalg.svd(trial, compute_uv=False)
+        if s[-1] > 1e-8 * s[0]:
+            kept.append(i)
+    K = np.zeros((len(kept), len(_STANDARD)))
+    K[np.arange(len(kept)), kept] = 1.0
+    dropped = [i for i in order if i not in kept]
+    if dropped:
+        coef, *_ = np.linalg.lstsq(Y[:, kept], Y[:, dropped], rcond=None)
+        coef[np.abs(coef) < 1e-9 * np.abs(coef).max()] = 0.0
+        K[:, dropped] = coef
+    return BaseParameters(tuple(_STANDARD[i] for i in kept), tuple(kept), K, absent)
+
+
+# ------------------------------------------------------------------ logs
+@dataclass
+class Log:
+    """Samples of one run: what identification uses.
+
+    Attributes
+    ----------
+    name : str
+        Where it came from (a file name), for messages.
+    t : numpy.ndarray, shape (n,)
+        Time, s, uniformly spaced.
+    q : numpy.ndarray, shape (n, 4)
+        Measured independent coordinates, rad.
+    tau : numpy.ndarray, shape (n, 2)
+        Torques, N m; with ``zoh``, ``tau[k]`` was held from ``t[k]`` to ``t[k+1]``.
+    zoh : bool
+        Whether the torque was held (sampled control) rather than continuous.
+    """
+
+    name: str
+    t: np.ndarray
+    q: np.ndarray
+    tau: np.ndarray
+    zoh: bool = True
+
+    def __post_init__(self) -> None:
+        check_log(self)
+
+    def split(self, fraction: float) -> tuple["Log", "Log"]:
+        """The first ``fraction`` of the samples and the rest, as two logs."""
+        k = int(round(len(self.t) * fraction))
+        part = lambda sl, tag: Log(f"{self.name} ({tag})", self.t[sl], self.q[sl], self.tau[sl], self.zoh)
+        return part(slice(0, k), f"first {fraction:.0%}"), part(slice(k, None), f"last {1 - fraction:.0%}")
+
+
+def check_log(log: Log) -> None:
+    """Refuse a log identification cannot use: NaN, a gap or uneven sampling, too few samples.
+
+    Parameters
+    ----------
+    log : Log
+
+    Raises
+    ------
+    StateError
+        Naming the log, the column or row, and the value.
+    """
+    n = len(log.t)
+    if log.q.shape != (n, S.N_Q) or log.tau.shape != (n, S.N_INPUT):
+        raise StateError(f"{log.name}: expected q (n, 4) and tau (n, 2) for n = {n} times, "
+                         f"got {log.q.shape} and {log.tau.shape}")
+    if n < MIN_SAMPLES:
+        raise StateError(f"{log.name}: {n} samples, too short to identify from (at least {MIN_SAMPLES})")
+    cols = [("t", log.t[:, None])] + [(S.Q_NAMES[i], log.q[:, i:i + 1]) for i in range(4)] + \
+        [(S.INPUT_NAMES[i], log.tau[:, i:i + 1]) for i in range(2)]
+    for name, col in cols:
+        bad = np.flatnonzero(~np.isfinite(col[:, 0]))
+        if bad.size:
+            raise StateError(f"{log.name}: {name} is {col[bad[0], 0]!r} at row {bad[0] + 1} "
+                             f"(t = {log.t[bad[0]]!r} s); identification needs every sample")
+    dt = np.diff(log.t)
+    step = float(np.median(dt))
+    if not step > 0:
+        raise StateError(f"{log.name}: times do not increase (median step {step!r} s)")
+    off = np.flatnonzero(np.abs(dt - step) > 0.01 * step)
+    if off.size:
+        k = off[0]
+        raise StateError(f"{log.name}: a gap or uneven sampling at t = {log.t[k]:.6g} s: step {dt[k]:.6g} s "
+                         f"where the log samples every {step:.6g} s")
+
+
+def read_logs(paths: Sequence[str | Path], params: Parameters | None = None) -> list[Log]:
+    """Read ``trajectory.csv`` files of ``sipfbm simulate`` or run logs of ``sipfbm run``.
+
+    A ``trajectory.csv`` with a ``summary.json`` beside it saying ``"dt": null`` is a
+    continuous-control run; any other is taken as sampled with a zero-order hold.
+
+    Parameters
+    ----------
+    paths : sequence of str or Path
+    params : Parameters, optional
+        For run logs that do not record their rig (see :func:`sipfbm.readers.read_run`).
+
+    Returns
+    -------
+    list of Log
+
+    Raises
+    ------
+    StateError
+        A file cannot be read, has another header, or fails :func:`check_log`.
+    """
+    import json
+
+    from .readers import read_run
+
+    logs = []
+    for path in paths:
+        path = Path(path)
+        traj = read_run(path, params=params)
+        zoh = True
+        summary = path.with_name("summary.json")
+        if path.name == "trajectory.csv" and summary.is_file():
+            try:
+                zoh = json.loads(summary.read_text(encoding="utf-8")).get("dt", 1) is not None
+            except (OSError, ValueError):
+                pass
+        logs.append(Log(str(path), np.asarray(traj.t, float), np.asarray(traj.z[:, S.POS], float),
+                        np.asarray(traj.tau, float), zoh))
+    return logs
+
+
+def _filtered(x: np.ndarray, cutoff_hz: float | None, dt: float) -> np.ndarray:
+    if cutoff_hz is None:
+        return x
+    from scipy.signal import butter, filtfilt
+
+    if not 0 < cutoff_hz < 0.5 / dt:
+        raise IdentificationError(f"cutoff_hz must be in (0, {0.5 / dt:g}) Hz (the Nyquist rate), got {cutoff_hz!r}")
+    b, a = butter(4, cutoff_hz * 2 * dt)
+    return filtfilt(b, a, x, axis=0)
+
+
+def derivatives(log: Log, *, cutoff_hz: float | None = None, window: int = 9,
+                order: int = 6) -> tuple[np.ndarray, ...]:
+    """Zero-phase filtered angles, rates, accelerations and torques of a log, its edges trimmed.
+
+    Parameters
+    ----------
+    log : Log
+    cutoff_hz : float, optional
+        Butterworth (4th order, run forward and backward) cut-off applied to q and tau alike, Hz;
+        None: unfiltered (clean logs).
+    window, order : int
+        Savitzky-Golay window (samples, odd) and polynomial order of the derivatives.
+
+    Returns
+    -------
+    t (m,), q (m, 4), qd (m, 4), qdd (m, 4), tau (m, 2)
+        In s, rad, rad/s, rad/s^2, N m.
+    """
+    from scipy.signal import savgol_filter
+
+    dt = float(np.median(np.diff(log.t)))
+    tau = log.tau.copy()
+    if log.zoh:  # the torque held over [t_k, t_k+1): its value at mid-interval matches the angles
+        tau[1:] = 0.5 * (log.tau[1:] + log.tau[:-1])
+    q = _filtered(np.unwrap(log.q, axis=0), cutoff_hz, dt)
+    tau = _filtered(tau, cutoff_hz, dt)
+    qd = savgol_filter(q, window, order, deriv=1, delta=dt, axis=0)
+    qdd = savgol_filter(q, window, order, deriv=2, delta=dt, axis=0)
+    cut = window + (0 if cutoff_hz is None else int(3.0 / (cutoff_hz * dt)))
+    keep = slice(cut, len(log.t) - cut)
+    return log.t[keep], q[keep], qd[keep], qdd[keep], tau[keep]
+
+
+# ------------------------------------------------------------------ the fit
+FRICTION = {"none": (), "viscous": ("b_",), "coulomb": ("Fc_",), "both": ("b_", "Fc_")}
+
+
+def _include(friction: str, rotors: bool) -> tuple[str, ...]:
+    if friction not in FRICTION:
+        raise IdentificationError(f"friction must be one of {', '.join(FRICTION)}, got {friction!r}")
+    from_friction = [n for n in _STANDARD if any(n.startswith(p) for p in FRICTION[friction])]
+    inertial = [n for n in _STANDARD if n in _FIELDS_OF or (rotors and n.startswith("Jr"))]
+    return tuple(inertial + from_friction)
+
+
+@dataclass
+class Identification:
+    """An identified rig: base parameters, their standard errors and the quality of the fit.
+
+    Attributes
+    ----------
+    base : BaseParameters
+    estimate, stderr : numpy.ndarray, shape (r,)
+        Base parameters and their standard errors, SI (see :meth:`BaseParameters.describe`).
+    condition : float
+        Condition number of the weighted regressor with unit-norm columns.
+    row_rms : numpy.ndarray, shape (4,)
+        RMS residual of each equation (q1, phi, theta, q2 rows), N m.
+    n_samples : int
+        Samples used (all logs, after trimming).
+    params : Parameters
+        Geometry used (L, g) and the prior for what the data cannot split.
+    settings : dict
+        eps, cutoff_hz, friction, window, order.
+    """
+
+    base: BaseParameters
+    estimate: np.ndarray
+    stderr: np.ndarray
+    condition: float
+    row_rms: np.ndarray
+    n_samples: int
+    params: Parameters
+    settings: dict = field(default_factory=dict)
+
+    def table(self) -> list[dict]:
+        """One row per base parameter: name, what it is, value, standard error, relative error."""
+        return [{"name": n, "combination": d, "value": float(v), "stderr": float(s),
+                 "relative_stderr": float(s / abs(v)) if v != 0 else math.inf}
+                for n, d, v, s in zip(self.base.names, self.base.describe(), self.estimate, self.stderr)]
+
+    def predict(self, log: Log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Measured and predicted torques of a log: ``t (m,), tau (m, 2), tau_hat (m, 2)``, s and N m."""
+        t, q, qd, qdd, tau = derivatives(log, **_deriv_settings(self.settings))
+        Y = regressor(q, qd, qdd, self.params, eps=self.settings["eps"])[:, :, list(self.base.columns)]
+        hat = Y @ self.estimate
+        return t, tau, hat[:, [0, 3]]
+
+    def r2(self, log: Log) -> np.ndarray:
+        """Coefficient of determination of tau1, tau2 on a log, shape (2,)."""
+        _, tau, hat = self.predict(log)
+        return 1.0 - ((tau - hat) ** 2).sum(axis=0) / ((tau - tau.mean(axis=0)) ** 2).sum(axis=0)
+
+    def to_parameters(self) -> Parameters:
+        """A parameter file's worth: Table-1 fields that reproduce the identified base parameters.
+
+        Each base parameter's representative standard parameter takes what the others grouped with it
+        (from the prior, ``self.params``) leave; the physical fields are then solved from the standard
+        ones, the split between fields (e.g. I1 against m1 lc1^2, or a rotor against I1) kept from the
+        prior. Friction has no field yet (issue 16, item 1) and is not written.
+
+        Returns
+        -------
+        Parameters
+
+        Raises
+        ------
+        IdentificationError
+            If the identified values give no valid rig (a negative inertia, a centre of mass off its link).
+        """
+        th = standard_parameters(self.params)
+        for i, col in enumerate(self.base.columns):
+            others = self.base.K[i].copy()
+            others[col] = 0.0
+            th[col] = self.estimate[i] - others @ th
+        v = dict(zip(_STANDARD, th))
+        p = self.params
+        lc2, lc3, lcp = v["mx2"] / v["m2"], v["mx3"] / v["m3"], v["mzp"] / v["mp"]
+        fields = {"I1": v["zz1"] - p.m1 * p.lc1 ** 2, "I4": v["zz4"] - p.m4 * p.lc4 ** 2,
+                  "m2": v["m2"], "lc2": lc2, "I2": v["zz2"] - v["m2"] * lc2 ** 2,
+                  "m3": v["m3"], "lc3": lc3, "I3": v["zz3"] - v["m3"] * lc3 ** 2,
+                  "mp": v["mp"], "lcp": lcp, "Ipx": v["xxp"] - v["mp"] * lcp ** 2, "Ipz": v["zzp"]}
+        try:
+            return p.replace(**fields)
+        except SipfbmError as exc:
+            raise IdentificationError(f"the identified rig cannot be written as a parameter file: {exc}") from None
+
+    def friction(self) -> dict[str, tuple[float, float]]:
+        """Identified friction coefficients: ``{name: (value, stderr)}``, N m s or N m."""
+        return {n: (float(v), float(s)) for n, v, s in zip(self.base.names, self.estimate, self.stderr)
+                if n.startswith(("b_", "Fc_"))}
+
+
+def _deriv_settings(settings: dict) -> dict:
+    return {k: settings[k] for k in ("cutoff_hz", "window", "order")}
+
+
+def _stack(logs: Sequence[Log], params: Parameters, base: BaseParameters, settings: dict):
+    A, b = [], []
+    for log in logs:
+        _, q, qd, qdd, tau = derivatives(log, **_deriv_settings(settings))
+        if len(q) < MIN_SAMPLES // 2:
+            raise StateError(f"{log.name}: {len(q)} samples left after trimming the filter's edges "
+                             f"(at least {MIN_SAMPLES // 2}); use a longer log or a higher cutoff")
+        Y = regressor(q, qd, qdd, params, eps=settings["eps"])[:, :, list(base.columns)]
+        rhs = np.zeros((len(q), S.N_Q))
+        rhs[:, S.Q1], rhs[:, S.Q2] = tau[:, 0], tau[:, 1]
+        A.append(Y)
+        b.append(rhs)
+    return np.concatenate(A), np.concatenate(b)
+
+
+def _weighted_fit(A: np.ndarray, b: np.ndarray):
+    """Two-pass least squares: unweighted, then each equation weighted by 1/its residual RMS."""
+    n, rows, r = A.shape
+    w = np.ones(rows)
+    for _ in range(2):
+        Aw = (A * w[None, :, None]).reshape(-1, r)
+        bw = (b * w[None, :]).reshape(-1)
+        scale = np.linalg.norm(Aw, axis=0)
+        scale[scale == 0] = 1.0
+        sol, *_ = np.linalg.lstsq(Aw / scale, bw, rcond=None)
+        x = sol / scale
+        res = b - A @ x
+        rms = np.sqrt((res ** 2).mean(axis=0))
+        w = 1.0 / np.maximum(rms, 1e-12 * max(rms.max(), 1e-300))
+    return x, Aw / scale, scale, bw, rms
+
+
+def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction: str = "both",
+             rotors: bool = True, eps: float = DEFAULT_EPS, cutoff_hz: float | None = None,
+             window: int = 9, order: int = 6, max_condition: float = MAX_CONDITION) -> Identification:
+    """Estimate the base parameters from one or more logs by weighted least squares.
+
+    Parameters
+    ----------
+    logs : sequence of Log
+        Their equations are stacked.
+    params : Parameters, optional
+        Geometry (L, g) and the prior for what cannot be split (default Table 1).
+    friction : {"both", "viscous", "coulomb", "none"}
+        Which friction columns to fit.
+    rotors : bool
+        Fit rotor inertias (they group with link 1 and link 4: the sums are what is identified).
+    eps : float
+        Coulomb smoothing rate, rad/s.
+    cutoff_hz : float, optional
+        Zero-phase low-pass on angles and torques, Hz (None: clean logs).
+    window, order : int
+        Savitzky-Golay derivative settings (see :func:`derivatives`).
+    max_condition : float
+        Largest accepted condition number of the scaled regressor.
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    IdentificationError
+        ``not identifiable: ...`` when the logs do not excite every base parameter.
+    StateError
+        A log is unusable (see :func:`check_log`).
+    """
+    params = params or Parameters()
+    if not logs:
+        raise StateError("no log to identify from")
+    steps = {round(float(np.median(np.diff(lg.t))), 12) for lg in logs}
+    if len(steps) > 1:
+        raise StateError(f"the logs are sampled at different periods {sorted(steps)} s; resample them alike")
+    settings = {"eps": float(eps), "cutoff_hz": cutoff_hz, "window": int(window), "order": int(order),
+                "friction": friction, "rotors": bool(rotors)}
+    base = base_parameters(params, eps=eps, include=_include(friction, rotors))
+    A, b = _stack(logs, params, base, settings)
+    x, As, scale, bw, rms = _weighted_fit(A, b)
+    s = np.linalg.svd(As, compute_uv=False)
+    condition = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+    if not condition <= max_condition:
+        raise IdentificationError(_not_identifiable(As, base, condition, max_condition))
+    dof = max(As.shape[0] - As.shape[1], 1)
+    sigma2 = float(((As @ (x * scale) - bw) ** 2).sum() / dof)
+    cov = sigma2 * np.linalg.inv(As.T @ As)
+    stderr = np.sqrt(np.diag(cov)) / scale
+    return Identification(base, x, stderr, condition, rms, A.shape[0], params, settings)
+
+
+def _not_identifiable(As: np.ndarray, base: BaseParameters, condition: float, limit: float) -> str:
+    _, s, vt = np.linalg.svd(As, full_matrices=False)
+    weak = np.argsort(-np.abs(vt[-1]))[:3]
+    names = ", ".join(base.names[i] for i in weak if abs(vt[-1][i]) > 0.2) or base.names[weak[0]]
+    return (f"not identifiable: the logs do not excite every base parameter (condition number {condition:.3g} "
+            f"> {limit:.3g}; weakest direction mostly {names}); excite more (larger amplitude, a wider band, "
+            f"longer or more logs) or fit fewer parameters (--friction)")
