@@ -64,12 +64,17 @@ def test_slow_reference_gives_the_quasi_static_lean():
     ff = feedforward(slow, P)
     lean, qs = ff.z[:, [S.PHI, S.THETA]], ff.quasi_static
     assert np.abs(lean - qs).max() < 2e-3 * np.abs(qs).max()  # (omega / omega_p)^2 = 6e-4
-    # and the quasi-static lean is what the model needs to hold still: zero lean accelerations
+    # and the quasi-static lean is what the model needs to hold still: with the feedforward torques, the
+    # model's lean accelerations there are a hundredth of those of the pendulum held upright (measured 4.5e-4;
+    # the lean is only 7.5e-5 rad here, so an absolute bound would not tell it from no lean at all)
     model = sipfbm.SIPFBM(P)
-    z = ff.z.copy()
-    z[:, [S.PHI, S.THETA]], z[:, [S.DPHI, S.DTHETA]] = qs, 0.0
-    qs_tau = np.array([np.linalg.lstsq(np.eye(2), t, rcond=None)[0] for t in ff.tau])  # the same torques
-    assert np.abs(model.forward_dynamics(z, qs_tau)[:, [S.DPHI, S.DTHETA]]).max() < 1e-2
+
+    def lean_acceleration(lean):
+        z = ff.z.copy()
+        z[:, [S.PHI, S.THETA]], z[:, [S.DPHI, S.DTHETA]] = lean, 0.0
+        return np.abs(model.forward_dynamics(z, ff.tau)[:, [S.DPHI, S.DTHETA]]).max()
+
+    assert lean_acceleration(qs) < 1e-2 * lean_acceleration(0.0 * qs)
 
 
 def test_point_mass_under_constant_acceleration_leans_along_a_and_g():
