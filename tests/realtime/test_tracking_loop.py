@@ -95,8 +95,12 @@ def test_a_base_on_its_reference_runs_to_the_end():
     hold = R.Hold((SQUARE[0] + 0.009, SQUARE[1]))  # 9 mm away, under the 10 mm default
     result = run(FakePlant(FakeClock()), tracking(hold), duration_s=0.2)
     assert result.stop_reason == "completed" and Limits().tracking_limit == DEFAULT_TRACKING_LIMIT == 0.01
-    far = R.Hold((SQUARE[0] + 0.011, SQUARE[1]))
-    assert "from the reference" in run(FakePlant(FakeClock()), tracking(far), duration_s=0.2).stop_reason
+    far = R.Hold((SQUARE[0] + 0.011, SQUARE[1]))  # a rig that starts away from its reference never gets a torque
+    plant = FakePlant(FakeClock())
+    result = run_loop(plant, lambda t, y: np.array([0.3, -0.2]), tracking(far), duration_s=0.2, spin_s=0.0,
+                      clock=plant.clock)
+    assert "from the reference" in result.stop_reason and result.cycles == 0
+    assert all(not np.any(c[1]) for c in plant.calls if c[0] == "write") and ends_safely(plant)
 
 
 def test_the_tilt_limit_still_holds_while_tracking():
