@@ -48,6 +48,8 @@ class Actuator:
     ----------
     peak_command : float
         Largest ``|u_i|`` the controller commanded since the last :meth:`reset`, N m.
+    peak_before_last : float
+        The same without the last command (a run whose last step failed does not count it).
     """
 
     def __init__(self, controller, dt: float, *, delay: int = 0, lag: float = 0.0, torque_noise=None) -> None:
@@ -68,7 +70,7 @@ class Actuator:
         self._queue = np.zeros((self.delay + 1, 2))
         self._x = np.zeros(2)
         self._k = 0
-        self.peak_command = 0.0
+        self.peak_command = self.peak_before_last = 0.0
         if hasattr(self.controller, "reset"):
             self.controller.reset()
 
@@ -76,6 +78,7 @@ class Actuator:
         """The torque reaching the plant over the sample starting at ``t`` s, N m, shape (2,)."""
         u = check_torque(self.controller(t, y), t, self.controller)
         k, m = self._k, self.delay + 1
+        self.peak_before_last = self.peak_command
         self.peak_command = max(self.peak_command, float(np.max(np.abs(u))))
         self._queue[k % m] = u
         d = self._queue[(k - self.delay) % m] if k >= self.delay else np.zeros(2)

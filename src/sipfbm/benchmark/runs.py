@@ -191,8 +191,9 @@ def _python_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
                         fall_limit=plan.tilt_limit)
         tilt = np.maximum(np.abs(traj.z[:, S.PHI]), np.abs(traj.z[:, S.THETA]))
         out = np.flatnonzero(tilt > plan.end_band)
-        rows.append((int(_CODE_OF_WORD[traj.status]), len(traj.t) - 1, float(tilt.max()), act.peak_command,
-                     int(out[-1]) if out.size else -1))
+        code = _CODE_OF_WORD[traj.status]
+        peak = act.peak_before_last if code != StopCode.OK and not code.is_event else act.peak_command
+        rows.append((int(code), len(traj.t) - 1, float(tilt.max()), peak, int(out[-1]) if out.size else -1))
     cols = list(zip(*rows))
     return {name: np.array(col) for name, col in zip(RECORDS, cols)}
 
