@@ -16,3 +16,4 @@ __all__ = [
     "GainSchedule", "MovingSetPoint", "ScheduleError", "ScheduledLQRController", "TrackingController",
     "design_schedule",
 ]
+from .policy import MLPPolicy, PolicyController, save_mlp; __all__ += ["MLPPolicy", "PolicyController", "save_mlp"]  # noqa: E402,E702,I001

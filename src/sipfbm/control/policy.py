@@ -1,0 +1,360 @@
+"""A learned policy as a controller: the same policy in ``simulate``, ``run`` and the benchmark.
+
+A policy trained on :mod:`sipfbm.envs` maps an observation (the measured state,
+float32, clipped to the observation bounds) to an action in [-1, 1] (torques
+divided by the torque limit). :class:`PolicyController` undoes that scaling
+around any policy object::
+
+    controller = PolicyController(policy, torque_limit=1.0)   # or .from_env(policy, env)
+    controller.reset()
+    tau = controller(t, y)        # y (8,) measured state; tau (2,) N m
+
+The policy is either an object with ``predict(obs, deterministic=True) -> (action, state)``
+(Stable-Baselines3's models and policies) or a plain callable ``obs -> action``.
+:class:`MLPPolicy` is such an object in NumPy alone: a multilayer perceptron read
+from an ``.npz`` file (:func:`save_mlp` writes one), so that a policy trained with
+torch runs where torch is not installed.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .. import state as S
+from ..errors import SettingsError, StateError
+
+#: Activations an :class:`MLPPolicy` knows (between hidden layers; the last layer is linear).
+ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0), "identity": lambda x: x}
+#: Format version written by :func:`save_mlp`.
+MLP_FORMAT = 1
+
+
+def _bounds(value: Any, name: str, default: float) -> np.ndarray:
+    """An observation bound: None (``default`` everywhere) or 8 numbers (inf allowed)."""
+    if value is None:
+        return np.full(S.N_STATE, default)
+    arr = np.asarray(value, dtype=float) if np.ndim(value) == 1 else np.empty(0)
+    if arr.shape != (S.N_STATE,) or np.any(np.isnan(arr)):
+        raise SettingsError(f"{name} must be 8 numbers (the observation's bounds), got {value!r}", (name,))
+    return arr
+
+
+class PolicyController:
+    """A policy on scaled observations and actions as a sipfbm controller ``tau = torque_limit * a``.
+
+    Each call clips the measurement ``y`` to ``[obs_low, obs_high]``, casts it to
+    ``dtype`` (the environments observe float32), asks the policy for an action,
+    clips it to [-1, 1] (as the environments do) and returns ``torque_limit * a``.
+    With a ``period``, a new action is asked only every ``period`` s and held in
+    between (the policy's control period, whatever the loop's rate).
+
+    Parameters
+    ----------
+    policy : object
+        ``policy.predict(obs, deterministic=True) -> (action, state)`` or a callable ``obs -> action``.
+    torque_limit : float
+        N m per unit of action (the environment's ``torque_limit``).
+    obs_low, obs_high : array_like, shape (8,), optional
+        Observation bounds (default: none).
+    period : float, optional
+        Hold time of an action, s (None: a new action at every call).
+    dtype : numpy dtype
+        Of the observation given to the policy (float32 as in the environments; float64 for a
+        policy that wants the exact measurement).
+    deterministic : bool
+        Passed to ``predict``.
+
+    Raises
+    ------
+    SettingsError
+        A policy that is neither, or bad limits, bounds or period.
+    """
+
+    def __init__(self, policy: Any, *, torque_limit: float, obs_low=None, obs_high=None,
+                 period: float | None = None, dtype=np.float32, deterministic: bool = True) -> None:
+        if not (callable(getattr(policy, "predict", None)) or callable(policy)):
+            raise SettingsError(f"policy must have predict(obs, deterministic=...) or be callable, got {policy!r}",
+                                ("policy",))
+        if not (isinstance(torque_limit, (int, float)) and math.isfinite(torque_limit) and torque_limit > 0):
+            raise SettingsError(f"torque_limit must be a positive number of N m, got {torque_limit!r}",
+                                ("torque_limit",))
+        if period is not None and not (isinstance(period, (int, float)) and 0 < period < math.inf):
+            raise SettingsError(f"period must be a positive time in s or None, got {period!r}", ("period",))
+        self.policy, self.torque_limit, self.period = policy, float(torque_limit), period
+        self.obs_low, self.obs_high = _bounds(obs_low, "obs_low", -np.inf), _bounds(obs_high, "obs_high", np.inf)
+        if np.any(self.obs_low > self.obs_high):
+            raise SettingsError("obs_low must not exceed obs_high", ("obs_low", "obs_high"))
+        self.dtype, self.deterministic = np.dtype(dtype), bool(deterministic)
+        self._next: float | None = None
+        self._tau = np.zeros(S.N_INPUT)
+
+    @classmethod
+    def from_env(cls, policy: Any, env: Any, **kwargs: Any) -> "PolicyController":
+        """The controller with the scaling of a :mod:`sipfbm.envs` environment (single or vector).
+
+        Parameters
+        ----------
+        policy : object
+            As in the class.
+        env : gymnasium.Env or gymnasium.vector.VectorEnv
+            A ``sipfbm/Balance-v0`` environment (wrapped or not) or its native vector form.
+        **kwargs : dict
+            Override ``period`` (default the env's control period), ``dtype``, ``deterministic``.
+
+        Raises
+        ------
+        SettingsError
+            An environment without a sipfbm config, or one whose observation is not the 8 measured numbers.
+        """
+        config = getattr(getattr(env, "unwrapped", env), "config", None)
+        space = getattr(env, "single_observation_space", None) or getattr(env, "observation_space", None)
+        if config is None or not hasattr(config, "observation_bounds"):
+            raise SettingsError(f"env must be a sipfbm.envs environment, got {env!r}", ("env",))
+        if getattr(space, "shape", None) != (S.N_STATE,):
+            raise SettingsError(f"the policy controller takes the 8 measured numbers; this env observes "
+                                f"{getattr(space, 'shape', None)} (a tracking env needs its reference)", ("env",))
+        low, high = config.observation_bounds()
+        kwargs.setdefault("period", config.control_dt)
+        return cls(policy, torque_limit=config.torque_limit, obs_low=low, obs_high=high, **kwargs)
+
+    @classmethod
+    def from_file(cls, path: str | Path, **kwargs: Any) -> "PolicyController":
+        """The controller of an ``.npz`` policy of :func:`save_mlp` (its scaling and period included).
+
+        Parameters
+        ----------
+        path : str or Path
+        **kwargs : dict
+            Override ``period``, ``dtype``, ``deterministic``.
+        """
+        policy = MLPPolicy.load(path)
+        kwargs.setdefault("period", policy.meta.get("period"))
+        return cls(policy, torque_limit=policy.meta["torque_limit"], obs_low=policy.meta.get("obs_low"),
+                   obs_high=policy.meta.get("obs_high"), **kwargs)
+
+    def reset(self) -> None:
+        """Forget the held action (and reset the policy if it has a ``reset``)."""
+        self._next, self._tau = None, np.zeros(S.N_INPUT)
+        reset = getattr(self.policy, "reset", None)
+        if callable(reset):
+            reset()
+
+    def action(self, y: np.ndarray) -> np.ndarray:
+        """The policy's action for the measurement ``y`` (8,), clipped to [-1, 1], shape (2,).
+
+        Parameters
+        ----------
+        y : numpy.ndarray, shape (8,)
+            The measured state (:mod:`sipfbm.state`'s order), rad and rad/s.
+
+        Returns
+        -------
+        numpy.ndarray, shape (2,)
+
+        Raises
+        ------
+        StateError
+            A measurement that is not 8 finite numbers, or an action that is not 2 finite numbers.
+        """
+        y = np.asarray(y, dtype=float)
+        if y.shape != (S.N_STATE,) or not np.all(np.isfinite(y)):
+            raise StateError(f"the measured state y must be 8 finite numbers, got {y.tolist()}")
+        obs = np.clip(y, self.obs_low, self.obs_high).astype(self.dtype)
+        if callable(getattr(self.policy, "predict", None)):
+            out = self.policy.predict(obs, deterministic=self.deterministic)
+            a = out[0] if isinstance(out, tuple) else out
+        else:
+            a = self.policy(obs)
+        return np.clip(_as_action(a, self.policy), -1.0, 1.0)
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        if self.period is None or self._next is None or t >= self._next - 1e-9:
+            self._tau = self.torque_limit * self.action(y)
+            self._next = t + self.period if self.period is not None else None
+        return self._tau.copy()
+
+    def __repr__(self) -> str:
+        return f"PolicyController({self.policy!r}, torque_limit={self.torque_limit:g}, period={self.period!r})"
+
+
+def _as_action(a: Any, policy: Any) -> np.ndarray:
+    """A policy's output as 2 finite floats (shape (2,) or (1, 2)), else a StateError naming the policy."""
+    try:
+        arr = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.empty(0)
+    arr = arr.reshape(-1) if arr.shape in ((S.N_INPUT,), (1, S.N_INPUT)) else np.empty(0)
+    if arr.shape != (S.N_INPUT,) or not np.all(np.isfinite(arr)):
+        text = repr(a)
+        raise StateError(f"policy {policy!r} returned {text[:80]} for an observation; expected 2 finite numbers "
+                         "(tau1, tau2 scaled to [-1, 1])")
+    return arr
+
+
+class MLPPolicy:
+    """A multilayer perceptron in NumPy: ``a = W_n f(... f(W_1 x + b_1) ...) + b_n`` on a normalized input.
+
+    ``x = clip((obs - obs_mean) * obs_scale, -obs_clip, obs_clip)`` (Stable-Baselines3's
+    ``VecNormalize``); ``f`` the activation between layers; the last layer is linear (the
+    deterministic action of a Gaussian policy is its mean).
+
+    Parameters
+    ----------
+    weights : sequence of (W, b)
+        Layer ``i`` maps ``W.shape[1]`` inputs to ``W.shape[0]`` outputs; the first takes 8, the last gives 2.
+    activation : {"tanh", "relu", "identity"}
+    obs_mean, obs_scale : array_like, shape (8,), optional
+        Input normalization (default 0 and 1).
+    obs_clip : float, optional
+        Clip of the normalized input (default none).
+    meta : dict, optional
+        What the controller needs: ``torque_limit``, ``obs_low``, ``obs_high``, ``period``.
+    """
+
+    def __init__(self, weights: Sequence[tuple[Any, Any]], activation: str = "tanh", obs_mean=None,
+                 obs_scale=None, obs_clip: float | None = None, meta: dict | None = None) -> None:
+        if activation not in ACTIVATIONS:
+            raise SettingsError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}",
+                                ("activation",))
+        self.layers = _check_layers(weights)
+        self.activation = activation
+        self.obs_mean = _bounds(obs_mean, "obs_mean", 0.0)
+        self.obs_scale = _bounds(obs_scale, "obs_scale", 1.0)
+        if not (np.all(np.isfinite(self.obs_mean)) and np.all(np.isfinite(self.obs_scale))):
+            raise SettingsError("obs_mean and obs_scale must be finite", ("obs_mean", "obs_scale"))
+        self.obs_clip = math.inf if obs_clip is None else float(obs_clip)
+        self.meta = dict(meta or {})
+
+    def __call__(self, obs) -> np.ndarray:
+        """The action (2,) for one observation (8,), or actions (N, 2) for observations (N, 8)."""
+        x = np.clip((np.asarray(obs, dtype=float) - self.obs_mean) * self.obs_scale, -self.obs_clip, self.obs_clip)
+        f = ACTIVATIONS[self.activation]
+        for i, (W, b) in enumerate(self.layers):
+            x = x @ W.T + b
+            if i < len(self.layers) - 1:
+                x = f(x)
+        return x
+
+    def predict(self, obs, deterministic: bool = True):
+        """Stable-Baselines3's form: ``(action, None)``; the action is deterministic whatever is asked.
+
+        Parameters
+        ----------
+        obs : array_like, shape (8,) or (N, 8)
+            Observations.
+        deterministic : bool
+            Ignored (the MLP is the mean action).
+
+        Returns
+        -------
+        tuple
+            ``(action, None)``, the action of shape (2,) or (N, 2).
+        """
+        return self(obs), None
+
+    @classmethod
+    def load(cls, path: str | Path) -> "MLPPolicy":
+        """The policy of an ``.npz`` file written by :func:`save_mlp`.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        MLPPolicy
+            With ``meta`` holding the controller's ``torque_limit``, ``obs_low``, ``obs_high``, ``period``.
+
+        Raises
+        ------
+        SettingsError
+            A missing file, or one that is not such a policy (naming what is wrong).
+        """
+        try:
+            with np.load(Path(path), allow_pickle=False) as data:
+                d = {k: data[k] for k in data.files}
+        except (OSError, ValueError) as exc:
+            raise SettingsError(f"cannot read the policy file {str(path)!r}: {exc}", ("policy",)) from exc
+        if int(d.get("format", -1)) != MLP_FORMAT or "layers" not in d:
+            raise SettingsError(f"{str(path)!r} is not a sipfbm MLP policy (format {MLP_FORMAT})", ("policy",))
+        n = int(d["layers"])
+        try:
+            weights = [(d[f"W{i}"], d[f"b{i}"]) for i in range(n)]
+        except KeyError as exc:
+            raise SettingsError(f"{str(path)!r} lacks layer {exc}", ("policy",)) from exc
+        meta = {"torque_limit": float(d["torque_limit"])}
+        for key in ("obs_low", "obs_high"):
+            if key in d:
+                meta[key] = d[key]
+        if "period" in d and float(d["period"]) > 0:
+            meta["period"] = float(d["period"])
+        clip = float(d["obs_clip"]) if "obs_clip" in d else None
+        return cls(weights, str(d["activation"]), d.get("obs_mean"), d.get("obs_scale"), clip, meta)
+
+    def __repr__(self) -> str:
+        sizes = [self.layers[0][0].shape[1]] + [W.shape[0] for W, _ in self.layers]
+        return f"MLPPolicy({'-'.join(map(str, sizes))}, {self.activation})"
+
+
+def _check_layers(weights) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The layers as float arrays, chained from 8 inputs to 2 outputs, finite."""
+    layers, width = [], S.N_STATE
+    for i, (W, b) in enumerate(weights):
+        W, b = np.asarray(W, dtype=float), np.asarray(b, dtype=float)
+        if W.ndim != 2 or W.shape[1] != width or b.shape != (W.shape[0],):
+            raise SettingsError(f"layer {i}: W must be (out, {width}) and b (out,), got {W.shape} and {b.shape}",
+                                ("weights",))
+        if not (np.all(np.isfinite(W)) and np.all(np.isfinite(b))):
+            raise SettingsError(f"layer {i} has non-finite weights", ("weights",))
+        layers.append((W, b))
+        width = W.shape[0]
+    if not layers or width != S.N_INPUT:
+        raise SettingsError(f"the last layer must give {S.N_INPUT} actions, got {width}", ("weights",))
+    return layers
+
+
+def save_mlp(path: str | Path, weights: Sequence[tuple[Any, Any]], *, activation: str, torque_limit: float,
+             obs_mean=None, obs_scale=None, obs_clip: float | None = None, obs_low=None, obs_high=None,
+             period: float | None = None) -> str:
+    """Write an :class:`MLPPolicy` and its controller's scaling to ``path`` (``.npz``, atomically).
+
+    Parameters
+    ----------
+    path : str or Path
+    weights, activation, obs_mean, obs_scale, obs_clip :
+        As :class:`MLPPolicy`.
+    torque_limit : float
+        N m per unit of action.
+    obs_low, obs_high : array_like, shape (8,), optional
+        The observation bounds of the training environment.
+    period : float, optional
+        The training environment's control period, s.
+
+    Returns
+    -------
+    str
+        The path written.
+    """
+    from ..outputs import Staged
+
+    mlp = MLPPolicy(weights, activation, obs_mean, obs_scale, obs_clip)  # validates
+    data: dict[str, Any] = {"format": MLP_FORMAT, "layers": len(mlp.layers), "activation": activation,
+                            "torque_limit": float(torque_limit), "obs_mean": mlp.obs_mean, "obs_scale": mlp.obs_scale}
+    for i, (W, b) in enumerate(mlp.layers):
+        data[f"W{i}"], data[f"b{i}"] = W.astype(np.float32), b.astype(np.float32)
+    if obs_clip is not None:
+        data["obs_clip"] = float(obs_clip)
+    for key, value in (("obs_low", obs_low), ("obs_high", obs_high)):
+        if value is not None:
+            data[key] = _bounds(value, key, 0.0)
+    if period is not None:
+        data["period"] = float(period)
+    path = Path(path)
+    with Staged(path.parent) as staged:
+        staged.write(path.name, lambda fh: np.savez_compressed(fh, **data), binary=True)
+        staged.commit()
+    return str(path)
