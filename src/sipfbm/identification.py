@@ -394,6 +394,65 @@ def _filtered(x: np.ndarray, cutoff_hz: float | None, dt: float) -> np.ndarray:
     return filtfilt(b, a, x, axis=0)
 
 
+def zoh_weights(window: int, order: int) -> np.ndarray:
+    """Weights on the held torques that match a Savitzky-Golay second derivative of the angles.
+
+    With the torque held constant over each sample interval, the acceleration jumps at every
+    sample. The filter's second derivative at sample k is exactly ``sum_a W_a qdd_a`` over the
+    window's intervals ``a = -m .. m-1`` (``qdd_a`` the acceleration over ``[t_k+a, t_k+a+1)``,
+    for accelerations constant per interval), with ``W_a = sum_j c_j w(j, a)``, ``c_j`` the
+    filter's coefficients and ``w`` the hinge ``j - a - 1/2`` (j > a >= 0) or ``a + 1/2 - j``
+    (j <= a < 0) from Taylor's formula with integral remainder. The same weights on the torques
+    give the torque that this acceleration estimate belongs to.
+
+    Parameters
+    ----------
+    window, order : int
+        The Savitzky-Golay window (odd) and order.
+
+    Returns
+    -------
+    numpy.ndarray, shape (window - 1,)
+        ``W_a`` for ``a = -m .. m - 1``; they sum to 1.
+    """
+    from scipy.signal import savgol_coeffs
+
+    m = window // 2
+    c = savgol_coeffs(window, order, deriv=2, delta=1.0, use="dot")
+    W = np.zeros(2 * m)
+    for j, cj in zip(range(-m, m + 1), c):
+        for a in range(-m, m):
+            if 0 <= a < j:
+                W[a + m] += cj * (j - a - 0.5)
+            elif j <= a < 0:
+                W[a + m] += cj * (a + 0.5 - j)
+    return W
+
+
+def zoh_torque(tau: np.ndarray, window: int, order: int) -> np.ndarray:
+    """Held torques (``tau[k]`` over ``[t_k, t_k+1)``) weighted by :func:`zoh_weights`, shape (n, 2), N m.
+
+    Parameters
+    ----------
+    tau : numpy.ndarray, shape (n, 2)
+    window, order : int
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 2)
+        Edges (``window // 2`` samples) keep the mid-interval value; they are trimmed anyway.
+    """
+    W = zoh_weights(window, order)
+    m = window // 2
+    out = tau.copy()
+    out[1:] = 0.5 * (tau[1:] + tau[:-1])
+    for c in range(tau.shape[1]):
+        # out[k] = sum_a W[a + m] tau[k + a], a = -m .. m-1
+        full = np.correlate(tau[:, c], W, mode="valid")  # full[i] = sum_l W[l] tau[i + l]
+        out[m:m + len(full), c] = full
+    return out
+
+
 def derivatives(log: Log, *, cutoff_hz: float | None = None, window: int = 9,
                 order: int = 6) -> tuple[np.ndarray, ...]:
     """Zero-phase filtered angles, rates, accelerations and torques of a log, its edges trimmed.
@@ -416,8 +475,8 @@ def derivatives(log: Log, *, cutoff_hz: float | None = None, window: int = 9,
 
     dt = float(np.median(np.diff(log.t)))
     tau = log.tau.copy()
-    if log.zoh:  # the torque held over [t_k, t_k+1): its value at mid-interval matches the angles
-        tau[1:] = 0.5 * (log.tau[1:] + log.tau[:-1])
+    if log.zoh:
+        tau = zoh_torque(log.tau, window, order)
     q = _filtered(np.unwrap(log.q, axis=0), cutoff_hz, dt)
     tau = _filtered(tau, cutoff_hz, dt)
     qd = savgol_filter(q, window, order, deriv=1, delta=dt, axis=0)
@@ -532,6 +591,8 @@ def _deriv_settings(settings: dict) -> dict:
 
 
 def _stack(logs: Sequence[Log], params: Parameters, base: BaseParameters, settings: dict):
+    fixed = [_STANDARD.index(n) for n in settings["fixed"]]
+    prior = standard_parameters(params)[fixed]
     A, b = [], []
     for log in logs:
         _, q, qd, qdd, tau = derivatives(log, **_deriv_settings(settings))
@@ -541,6 +602,8 @@ def _stack(logs: Sequence[Log], params: Parameters, base: BaseParameters, settin
         Y = regressor(q, qd, qdd, params, eps=settings["eps"])[:, :, list(base.columns)]
         rhs = np.zeros((len(q), S.N_Q))
         rhs[:, S.Q1], rhs[:, S.Q2] = tau[:, 0], tau[:, 1]
+        if fixed:  # known parameters: their terms move to the right-hand side
+            rhs -= regressor(q, qd, qdd, params, eps=settings["eps"])[:, :, fixed] @ prior
         A.append(Y)
         b.append(rhs)
     return np.concatenate(A), np.concatenate(b)
@@ -559,13 +622,19 @@ def _weighted_fit(A: np.ndarray, b: np.ndarray):
         x = sol / scale
         res = b - A @ x
         rms = np.sqrt((res ** 2).mean(axis=0))
-        w = 1.0 / np.maximum(rms, 1e-12 * max(rms.max(), 1e-300))
+        # The passive rows (no torque) are homogeneous in the pendulum's parameters: weighted by
+        # their (small) residual they would pull those parameters to zero when Y is noisy. They
+        # keep the weight of the actuated rows; the two actuated rows are weighted by their residual.
+        act = np.maximum(rms[list(S.ACTUATED)], 1e-12 * max(rms.max(), 1e-300))
+        w = np.full(rows, 1.0 / act.mean())
+        w[list(S.ACTUATED)] = 1.0 / act
     return x, Aw / scale, scale, bw, rms
 
 
 def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction: str = "both",
              rotors: bool = True, eps: float = DEFAULT_EPS, cutoff_hz: float | None = None,
-             window: int = 9, order: int = 6, max_condition: float = MAX_CONDITION) -> Identification:
+             window: int = 9, order: int = 6, fixed: Sequence[str] = ("zzp",),
+             max_condition: float = MAX_CONDITION) -> Identification:
     """Estimate the base parameters from one or more logs by weighted least squares.
 
     Parameters
@@ -584,6 +653,11 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
         Zero-phase low-pass on angles and torques, Hz (None: clean logs).
     window, order : int
         Savitzky-Golay derivative settings (see :func:`derivatives`).
+    fixed : sequence of str
+        Standard parameters taken as known (from ``params``) rather than fitted. Default ``zzp``
+        (Ipz, 3e-6 kg m^2 in Table 1): at the tilts of a balancing run its column is within
+        O(tilt^2) of link 2's ``zz2`` column, and a small bias of the filtered data then moves
+        both by far more than their size.
     max_condition : float
         Largest accepted condition number of the scaled regressor.
 
@@ -605,8 +679,12 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
     if len(steps) > 1:
         raise StateError(f"the logs are sampled at different periods {sorted(steps)} s; resample them alike")
     settings = {"eps": float(eps), "cutoff_hz": cutoff_hz, "window": int(window), "order": int(order),
-                "friction": friction, "rotors": bool(rotors)}
-    base = base_parameters(params, eps=eps, include=_include(friction, rotors))
+                "friction": friction, "rotors": bool(rotors), "fixed": tuple(fixed)}
+    unknown = sorted(set(fixed) - set(_STANDARD))
+    if unknown:
+        raise IdentificationError(f"cannot fix {unknown[0]!r}: not a standard parameter ({', '.join(_STANDARD)})")
+    include = tuple(n for n in _include(friction, rotors) if n not in fixed)
+    base = base_parameters(params, eps=eps, include=include)
     A, b = _stack(logs, params, base, settings)
     x, As, scale, bw, rms = _weighted_fit(A, b)
     s = np.linalg.svd(As, compute_uv=False)
