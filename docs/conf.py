@@ -30,6 +30,7 @@ autodoc_member_order = "bysource"
 napoleon_google_docstring = False
 napoleon_numpy_docstring = True
 napoleon_use_rtype = False
+napoleon_use_ivar = True  # "Attributes" sections as fields: a NamedTuple's fields are not described twice
 
 # MyST: heading anchors for the pages' [text](#anchor) links; $...$ maths.
 myst_heading_anchors = 3

@@ -1,15 +1,15 @@
 """Figures of a run in the style of the paper (Figs. 6-11) and the path of the base.
 
-=====================  ==========================================  ==================
+======================  ==========================================  ==================
 key of :func:`figures`  content                                     paper
-=====================  ==========================================  ==================
-``joint_errors``       position errors of q1, q2 vs time, deg      Fig. 6 (sim.), 8
-``pendulum_errors``    position errors of phi, theta vs time, deg  Fig. 7 (sim.), 9
-``torques``            applied torques tau1, tau2 vs time, N m     Figs. 10, 11
-``base_path``          path of the pendulum base in the plane, mm  --
-``tracking_path``      base path against the reference, mm         -- (tracking runs)
-``tracking_error``     tracking error and tilt vs time, mm, deg    -- (tracking runs)
-=====================  ==========================================  ==================
+======================  ==========================================  ==================
+``joint_errors``        position errors of q1, q2 vs time, deg      Fig. 6 (sim.), 8
+``pendulum_errors``     position errors of phi, theta vs time, deg  Fig. 7 (sim.), 9
+``torques``             applied torques tau1, tau2 vs time, N m     Figs. 10, 11
+``base_path``           path of the pendulum base in the plane, mm  --
+``tracking_path``       base path against the reference, mm         -- (tracking runs)
+``tracking_error``      tracking error and tilt vs time, mm, deg    -- (tracking runs)
+======================  ==========================================  ==================
 
 A run with a ``reference`` attribute (n, 2) that is not None (a tracking run,
 :attr:`sipfbm.trajectory.Trajectory.reference`) gets the two tracking figures too

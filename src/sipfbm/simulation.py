@@ -154,9 +154,9 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
     knocks : sequence of Knock
         Force pulses on the pendulum.
     fall_limit : float
-        The run stops when |phi| or |theta| exceeds this, rad.
+        The run stops when ``|phi|`` or ``|theta|`` exceeds this, rad.
     singularity_limit : float
-        The run stops when |sin(psi2 - psi1)| drops below this.
+        The run stops when ``|sin(psi2 - psi1)|`` drops below this.
     method : {"fast", "reference", "solve_ivp"}
         Plant integrator. Sampled control: compiled RK4, or ``solve_ivp``
         restarted at each sample ("reference", also called "solve_ivp").

@@ -23,11 +23,11 @@ from __future__ import annotations
 import math
 from enum import IntEnum
 
-#: Default fall limit of a simulated run on |phi| and |theta|, rad (30 deg).
+#: Default fall limit of a simulated run on ``|phi|`` and ``|theta|``, rad (30 deg).
 FALL_LIMIT = math.radians(30.0)
 #: Smallest fall limit, rad (0.0057 deg, below a 4096-count encoder's step): a smaller one means nothing.
 MIN_FALL_LIMIT = 1e-4
-#: Default limit of a simulated run on the parallel-singularity measure |sin(psi2 - psi1)|.
+#: Default limit of a simulated run on the parallel-singularity measure ``|sin(psi2 - psi1)|``.
 SINGULARITY_LIMIT = 0.02
 
 

@@ -181,7 +181,7 @@ class Trajectory:
     energy : numpy.ndarray, shape (n,)
         Total mechanical energy, J.
     closure : numpy.ndarray, shape (n,)
-        Loop-closure residual |gamma(rho)|_inf, m.
+        Loop-closure residual ``|gamma(rho)|_inf``, m.
     z_eq : numpy.ndarray, shape (8,)
         The controller's set point (the errors are z_eq - z, as in the paper).
     status : str
@@ -254,7 +254,7 @@ class Trajectory:
 
     @property
     def tilt(self) -> np.ndarray:
-        """max(|phi|, |theta|) at each time, rad, shape (n,): :func:`tilt`."""
+        """``max(|phi|, |theta|)`` at each time, rad, shape (n,): :func:`tilt`."""
         return tilt(self.z)
 
     def settling_time(self, band: float = SETTLING_BAND) -> float | None:

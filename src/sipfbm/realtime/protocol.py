@@ -9,17 +9,17 @@ this table of exactly its length (``malformed``), or does not carry the token
 
 Requests (runner -> rig), one datagram each: the kind byte, the token, the payload:
 
-=======  ==========================  =========================================
-kind     payload                     meaning
-=======  ==========================  =========================================
-``R``    seq (u32)                   read the encoders; the rig answers ``M`` (or ``F``)
-``W``    seq (u32), tau1, tau2 (f64) set the motor torques, N m (finite)
-``E``    -                           enable the drives
-``D``    -                           zero the torques and disable the drives
-``S``    -                           ask for the rig's statistics (JSON answer)
-``T``    phi, theta (f64)            fault injection: set the tilt, rad (any float)
-``Q``    -                           quit
-=======  ==========================  =========================================
+=======  ===========================  =========================================
+kind     payload                      meaning
+=======  ===========================  =========================================
+``R``    seq (u32)                    read the encoders; the rig answers ``M`` (or ``F``)
+``W``    seq (u32), tau1, tau2 (f64)  set the motor torques, N m (finite)
+``E``    -                            enable the drives
+``D``    -                            zero the torques and disable the drives
+``S``    -                            ask for the rig's statistics (JSON answer)
+``T``    phi, theta (f64)             fault injection: set the tilt, rad (any float)
+``Q``    -                            quit
+=======  ===========================  =========================================
 
 Answers (rig -> runner), without the token (the runner's socket is connected to
 the rig's port, so the kernel drops datagrams from anywhere else): ``M`` seq
