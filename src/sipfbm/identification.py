@@ -211,8 +211,8 @@ def _random_states(params: Parameters, n: int, rng: np.random.Generator) -> tupl
     from .kinematics import inverse
 
     L = params.L
-    xb = L + rng.uniform(-0.5, 0.5, n) * L
-    yb = L + rng.uniform(-0.4, 0.4, n) * L
+    xb = L + rng.uniform(-0.3, 0.3, n) * L
+    yb = L + rng.uniform(-0.3, 0.3, n) * L
     q1, q2 = inverse(xb, yb, params)
     q = np.column_stack([q1, rng.uniform(-0.6, 0.6, n), rng.uniform(-0.6, 0.6, n), q2])
     return q, rng.normal(size=(n, 4)) * 2.0, rng.normal(size=(n, 4)) * 10.0

@@ -1,0 +1,112 @@
+"""``sipfbm identify LOG ... [-o rig.toml]``: the rig's base parameters from logged runs (issue 16, item 3).
+
+Heavy imports (SciPy, matplotlib) happen inside the command. Errors are SipfbmError
+subclasses, which the CLI's ``main()`` prints on one line with exit status 2.
+"""
+
+from __future__ import annotations
+
+import click
+
+
+def _friction_lines(result) -> list[str]:
+    lines = []
+    for name, (value, se) in result.friction().items():
+        lines.append(f"# {name} = {value!r}  # +- {se:.3g} (identified; no model field yet, issue 16 item 1)")
+    return lines
+
+
+def _figure(result, log, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pathlib import Path
+
+    from .outputs import Staged
+
+    t, tau, hat = result.predict(log)
+    r2 = result.r2(log)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(t, tau[:, i], lw=1.0, label="measured (filtered)")
+        ax.plot(t, hat[:, i], lw=0.8, ls="--", label="predicted by the identified model")
+        ax.set_ylabel(f"tau{i + 1} [N m]")
+        ax.set_title(f"tau{i + 1}: R^2 = {r2[i]:.5f}", fontsize=9)
+    axes[0].legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"validation on {log.name}", fontsize=10)
+    fig.tight_layout()
+    target = Path(path)
+    with Staged(target.parent if str(target.parent) else ".") as staged:
+        staged.write(target.name, lambda fh: fig.savefig(fh, format="png", dpi=110), binary=True)
+        staged.commit()
+    plt.close(fig)
+
+
+@click.command("identify", short_help="Identify the rig's parameters from logged runs.")
+@click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("-o", "--out", "out", type=click.Path(dir_okay=False), default=None,
+              help="Write the identified rig as a parameter file (TOML).")
+@click.option("--validate", "validate", type=click.Path(dir_okay=False), default=None,
+              help="A log held out for validation (default: the last LOG; with one LOG, its last 25 %).")
+@click.option("--figure", "figure", type=click.Path(dir_okay=False), default=None,
+              help="PNG of measured vs predicted torques on the validation log.")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="The rig's geometry and prior (TOML); default Table 1.")
+@click.option("--friction", type=click.Choice(["both", "viscous", "coulomb", "none"]), default="both",
+              show_default=True, help="Friction terms to fit at the six joints.")
+@click.option("--cutoff-hz", "cutoff_hz", type=float, default=None,
+              help="Zero-phase low-pass on angles and torques, Hz (default: none, for clean logs).")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, as_json) -> None:
+    """Fit the base inertial and friction parameters to LOG ... (trajectory.csv or run logs).
+
+    Prints each base parameter with its standard error, the condition number and
+    the parameters identifiable alone; with -o writes a parameter file that
+    reproduces the identified dynamics (what the data cannot split is kept from
+    --params). Nothing is written when the logs cannot identify the rig.
+    """
+    from . import identification as idn
+    from .outputs import dumps
+    from .params import Parameters
+
+    params = Parameters.from_toml(params_file) if params_file else Parameters()
+    fit_logs = idn.read_logs(list(logs), params)
+    if validate is not None:
+        val = idn.read_logs([validate], params)[0]
+    elif len(fit_logs) > 1:
+        val = fit_logs.pop()
+    else:
+        first, val = fit_logs[0].split(0.75)
+        fit_logs = [first]
+    result = idn.identify(fit_logs, params, friction=friction, cutoff_hz=cutoff_hz)
+    rig = result.to_parameters() if out else None
+    r2 = result.r2(val)
+    report = {"base_parameters": result.table(), "condition_number": result.condition,
+              "identifiable_alone": list(result.base.alone()), "fields_alone": list(result.base.physical_alone()),
+              "fixed": list(result.settings["fixed"]), "samples": result.n_samples,
+              "row_rms_Nm": result.row_rms.tolist(), "validation": {"log": val.name, "r2": r2.tolist()}}
+    if figure:
+        _figure(result, val, figure)
+        report["figure"] = figure
+    if rig is not None:
+        from .outputs import write_text
+
+        text = rig.to_toml() + "# identified by sipfbm identify from: " + ", ".join(lg.name for lg in fit_logs) \
+            + "\n" + "\n".join(_friction_lines(result)) + "\n"
+        write_text(out, text)
+        report["parameter_file"] = out
+    if as_json:
+        click.echo(dumps(report, indent=2))
+        return
+    for row in report["base_parameters"]:
+        click.echo(f"{row['combination']:48s} {row['value']: .6e} +- {row['stderr']:.2e}")
+    click.echo(f"condition number  {result.condition:.4g} (weighted regressor, unit-norm columns)")
+    click.echo(f"alone             {', '.join(report['identifiable_alone']) or 'none'}; "
+               f"Table-1 fields alone: {', '.join(report['fields_alone']) or 'none'}; fixed: "
+               f"{', '.join(report['fixed']) or 'none'}")
+    click.echo(f"validation        {val.name}: R^2 tau1 {r2[0]:.5f}, tau2 {r2[1]:.5f}")
+    if out:
+        click.echo(f"parameter file    {out}")
