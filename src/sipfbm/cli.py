@@ -192,9 +192,11 @@ def _print_summary(summary: dict, files: list[str]) -> None:
               help="Override the scenario's gains: the paper's printed K, or designed by sipfbm.")
 @click.option("--t-final", "t_final", type=float, default=None, help="Override the duration, s.")
 @click.option("--no-figures", is_flag=True, help="Write only the CSV and the summary.")
+@click.option("--excite", default=None, help="Add an excitation torque for identification, e.g. "
+              "'multisine,amplitude=0.02,band=0.2-6' or 'prbs,amplitude=0.01,band=0.1-20' (sipfbm.excitation).")
 @_json_option
 def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | None, no_figures: bool,
-             as_json: bool) -> None:
+             excite: str | None, as_json: bool) -> None:
     """Run a SCENARIO (a shipped name, see `sipfbm scenarios`, or a TOML file).
 
     Writes DIR/trajectory.csv, DIR/summary.json and PNG figures in the style of
@@ -206,12 +208,17 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
 
     sc_obj = sc.load(scenario)
     controller = sc.controller_for(sc_obj, gains)  # an infeasible reference is refused before anything is written
+    if excite is not None:
+        from .excitation import Excited, parse_spec
+
+        controller = Excited(controller, parse_spec(excite))
     prepare_directory(out_dir)  # before the run: a bad --out is found at once
     with Painter(enabled=not no_figures) as painter:  # imports matplotlib in a child while the run computes
         traj = sc.run(sc_obj, gains=gains, t_final=t_final, controller=controller)
         summary, files = traj.save(out_dir, figures=not no_figures, title=Path(sc_obj.name).stem, painter=painter,
                                    extra={"scenario": sc_obj.name, "gains": gains or sc_obj.gains,
-                                          "dt": sc_obj.dt})
+                                          "dt": sc_obj.dt,
+                                          **({"excitation": controller.spec.to_dict()} if excite else {})})
     if as_json:
         click.echo(dumps(summary, indent=2))
     else:
@@ -729,6 +736,8 @@ def _print_workspace(summary: dict, resolution: int, files) -> None:
 
 
 from ._cli_benchmark import benchmark as _benchmark_cmd, roa as _roa_cmd; cli.add_command(_benchmark_cmd); cli.add_command(_roa_cmd)  # noqa: E402,E702
+from ._cli_plan import plan as _plan_cmd; cli.add_command(_plan_cmd)  # noqa: E402,E702
+from ._cli_identify import identify as _identify_cmd; cli.add_command(_identify_cmd)  # noqa: E402,E702
 
 #: Longest error line the CLI prints, characters (a 5 MB value in a file would otherwise be one 5 MB line).
 MESSAGE_MAX = 500
