@@ -1,12 +1,17 @@
-"""The 1 kHz loop's timing with the live view off, on with no page, and on with a page in headless Chromium.
+"""The 1 kHz loop's timing with the live view off, on with no page, streaming to a bare client, and to a browser.
 
 Run: .venv/bin/python benchmarks/bench_live.py [--rounds 3] [--duration 10] [--spin-us 300]
 
-The three set-ups alternate within one invocation (round 1: off, on, page; round 2: ...), so that the
+The four set-ups alternate within one invocation (round 1: off, on, ws, page; round 2: ...), so that the
 load of a shared machine falls on all of them alike; one row per run, then the median of each set-up.
+"off": no live view; "on": the server listening, no page; "ws": streaming to a ``websockets`` client in
+another process that draws nothing (the server's own cost to the loop: its thread shares the interpreter
+lock); "page": streaming to the viewer in Chromium (the server's cost and the browser's CPU).
 The page is the viewer of ``sipfbm run --live`` (``LiveServer``'s own page, 100 poses/s in 30 batches/s),
 drawn by Chromium's software WebGL (SwiftShader) in an 800 x 600 window, connected before the run
-starts; "page/s" is the batches the page took per second while the run sent them, counted by the page.
+starts. "sent/s": batches the server sent per second of the run; "page/s": batches the page took
+during the run's cycles (the page's arrival times on the wall clock); "page lag": how long after the run's last cycle the
+page took its last batch (a page that falls behind takes the rest later).
 Needs ``chromium-headless-shell`` (or ``chromium``) and the test extra's ``websockets`` for the DevTools
 client of tests/viz/cdp.py.
 """
@@ -15,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import subprocess
 import sys
 import tempfile
 import time
@@ -32,35 +38,64 @@ from sipfbm.viz.live import live_view
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.viz.cdp import Browser  # noqa: E402 - the DevTools client of the browser tests
 
-SETUPS = ("off", "on", "page")
+SETUPS = ("off", "on", "ws", "page")
 Z0 = [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0]
 LIMITS = Limits(read_timeout=0.1, max_late_periods=100)  # a stall is measured, not turned into a stop
+
+
+WS_CLIENT = """
+import sys
+from websockets.sync.client import connect
+with connect(sys.argv[1], max_size=None) as ws:
+    for _ in ws:
+        pass
+"""
+
+
+def _wait_connected(view) -> None:
+    deadline = time.monotonic() + 60
+    while not any(th.is_alive() for th in view.streams):
+        if time.monotonic() > deadline:
+            raise RuntimeError("the page did not connect")
+        time.sleep(0.05)
 
 
 def one_run(setup: str, duration: float, spin_s: float, browser: Browser, tmp: Path, i: int) -> dict:
     """One run of the loop on the simulated rig under ``setup``; its summary and the page's intake."""
     params = sipfbm.Parameters()
     with live_view(None if setup == "off" else 0, params, period_s=1e-3) as view:
-        page_rate = None
+        page_rate = lag = None
         if setup == "page":
             browser.open(view.url, ready="!!window.sipfbmViewer")
-            deadline = time.monotonic() + 60
-            while not any(th.is_alive() for th in view.streams):
-                if time.monotonic() > deadline:
-                    raise RuntimeError("the page did not connect")
-                time.sleep(0.05)
+            _wait_connected(view)
+            browser.frames(5)  # the page's first frames (WebGL's shaders compiled) before the run
+        client = None
+        if setup == "ws":  # a client in its own process that takes every batch and draws nothing
+            client = subprocess.Popen([sys.executable, "-c", WS_CLIENT, view.ws_url])
+            _wait_connected(view)
         rig = SimPlant(RigConfig(z0=Z0, watchdog_s=LIMITS.read_timeout))
         r = run_loop(rig, sipfbm.LQRController(sipfbm.PAPER_K), Supervisor(LIMITS, params=params),
                      duration_s=duration, log=LogWriter(tmp / f"run{i}.csv"), spin_s=spin_s,
                      tap=None if view is None else view.ring)
+        sent_rate = None if view is None else view.sent / r.elapsed_s
+        if client is not None:
+            view.close()
+            client.wait(timeout=60)
         if setup == "page":
-            time.sleep(0.5)  # the last batches on their way
-            arrivals = np.array(browser.evaluate("window.sipfbmViewer.state().arrivals"))  # ms, the page's clock
-            # every batch carries new samples (none is sent without), so they span the run
-            page_rate = float((len(arrivals) - 1) / ((arrivals[-1] - arrivals[0]) / 1e3))
+            sent, deadline = view.sent, time.monotonic() + 60
+            while len(arrivals := browser.evaluate("window.sipfbmViewer.state().arrivals")) < sent:
+                if time.monotonic() > deadline:
+                    break  # the page never caught up: counted as it is
+                time.sleep(0.2)
+            # on the machine's wall clock, which the page shares (performance.timeOrigin is an epoch time), ms
+            arrivals = browser.evaluate("performance.timeOrigin") + np.array(arrivals)
+            end = 1e3 * (time.time() - (time.perf_counter_ns() - r.stopped_at_ns) / 1e9)  # the loop's last cycle
+            start = end - r.elapsed_s * 1e3
+            page_rate = float(((arrivals >= start) & (arrivals <= end)).sum() / r.elapsed_s)
+            lag = float(arrivals[-1] - end) / 1e3 if len(arrivals) else None
             browser.call("Page.navigate", url="about:blank")
     s = r.summary()
-    s.update(setup=setup, page_rate=page_rate, over_1ms=int((r.late_us > 1000).sum()),
+    s.update(setup=setup, page_rate=page_rate, sent_rate=sent_rate, lag=lag, over_1ms=int((r.late_us > 1000).sum()),
              missed_pct=100 * r.missed_share)
     return s
 
@@ -70,7 +105,8 @@ COLUMNS = (("setup", "{:>5}", "setup"), ("stop", "{:>9}", "stop_reason"), ("cycl
            ("late p99", "{:.1f}us", "late_p99_us"), ("worst late", "{:.0f}us", "worst_late_us"),
            (">1 ms late", "{:d}", "over_1ms"), ("overruns", "{:d}", "overruns"),
            ("missed", "{:.2f}%", "missed_pct"), ("rate", "{:.0f}Hz", "effective_rate_hz"),
-           ("ctrl p99", "{:.1f}us", "compute_p99_us"), ("page/s", "{:.1f}", "page_rate"))
+           ("ctrl p99", "{:.1f}us", "compute_p99_us"), ("sent/s", "{:.1f}", "sent_rate"),
+           ("page/s", "{:.1f}", "page_rate"), ("page lag", "{:.2f}s", "lag"))
 WIDTH = 10
 
 
