@@ -133,3 +133,14 @@ def test_the_loops_table_is_the_reference_to_its_interpolation_bound(name):
     assert all(math.isnan(v) for v in table.at(math.nan))
     with pytest.raises(SettingsError, match="Reference"):
         R.Tabulated([0.1, 0.1])
+
+
+def test_a_long_references_table_is_bounded_and_coarser():
+    ref = R.Circle((0.127, 0.127), 0.03, 4.0, cycles=900)  # an hour
+    table = R.Tabulated(ref, step=1e-3)
+    assert table._x.size == R.MAX_TABLE_POINTS
+    h = (ref.end - ref.start) / (R.MAX_TABLE_POINTS - 1)
+    t = np.random.default_rng(2).uniform(ref.start, ref.end, 3000)
+    bound = 0.03 * (2 * math.pi / 4.0) ** 2 * h**2 / 8
+    err = np.abs(np.array([table.at(x) for x in t]) - ref.position(t)).max()
+    assert err <= bound * 1.01 and bound < 4e-6

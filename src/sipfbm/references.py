@@ -697,6 +697,9 @@ def _index_in(message: str, n: int) -> int:
 
 
 # ------------------------------------------------------------------------- for the real-time loop
+#: Most points a :class:`Tabulated` holds.
+MAX_TABLE_POINTS = 200_001
+
 class Tabulated:
     """A reference's base position sampled every ``step`` s and read back by linear interpolation.
 
@@ -705,7 +708,9 @@ class Tabulated:
     :meth:`Reference.evaluate` builds arrays. The interpolation error is at most
     ``|a|max step^2 / 8`` (1e-8 m for the 30 mm, 4 s circle at 1 ms). Before ``start`` and after
     ``end`` the reference holds still, and so does the table; between the last tabulated time
-    (``until``) and ``end`` it is evaluated exactly.
+    (``until``) and ``end`` it is evaluated exactly. A table has at most :data:`MAX_TABLE_POINTS`
+    points (3.2 MB): a longer span is sampled more coarsely (an hour's circle every 18 ms, within
+    3e-6 m).
 
     Parameters
     ----------
@@ -730,7 +735,7 @@ class Tabulated:
         step = real(step, "step", error=SettingsError, unit="s", positive=True, maximum=1.0)
         last = reference.end if until is None else min(reference.end, max(reference.start,
                                                                            _time(until, "until", positive=False)))
-        n = max(1, int(math.ceil((last - reference.start) / step)))
+        n = min(MAX_TABLE_POINTS - 1, max(1, int(math.ceil((last - reference.start) / step))))
         self.reference = reference
         self._t0, self._n = float(reference.start), n
         self._h = (last - reference.start) / n if last > reference.start else step

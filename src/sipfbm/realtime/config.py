@@ -182,9 +182,11 @@ class RunConfig:
 
     def supervisor(self) -> Supervisor:
         """A fresh supervisor with :attr:`limits` for :attr:`rig_params` (and the scenario's reference, if any)."""
-        spec = self.scenario.reference
-        return Supervisor(limits=self.limits, params=self.rig_params,
-                          reference=None if spec is None else spec.reference)
+        from ..references import Tabulated
+
+        spec = self.scenario.reference  # tabulated over the run (the plant's clock starts at 0), at its period
+        table = None if spec is None else Tabulated(spec.reference, step=self.period_s, until=self.duration_s + 1.0)
+        return Supervisor(limits=self.limits, params=self.rig_params, reference=table)
 
     def check_start(self) -> None:
         """Refuse a simulated rig whose start cannot be assembled (the five-bar's closure).
