@@ -19,6 +19,7 @@ client of tests/viz/cdp.py.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import subprocess
 import sys
@@ -33,7 +34,7 @@ from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.runner import run_loop
 from sipfbm.realtime.simrig import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor
-from sipfbm.viz.live import live_view
+from sipfbm.viz.live import _one_sample, batch_of, live_view
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.viz.cdp import Browser  # noqa: E402 - the DevTools client of the browser tests
@@ -68,7 +69,10 @@ def one_run(setup: str, duration: float, spin_s: float, browser: Browser, tmp: P
         if setup == "page":
             browser.open(view.url, ready="!!window.sipfbmViewer")
             _wait_connected(view)
-            browser.frames(5)  # the page's first frames (WebGL's shaders compiled) before the run
+            # one pose at the operating point drawn before the run: the first pose's draw compiles the rig's
+            # shaders, which with software WebGL on a loaded machine stalls the page for seconds
+            browser.evaluate(f"window.sipfbmViewer.append({json.dumps(batch_of(_one_sample(), params, stride=1))})")
+            browser.frames(5)
         client = None
         if setup == "ws":  # a client in its own process that takes every batch and draws nothing
             client = subprocess.Popen([sys.executable, "-c", WS_CLIENT, view.ws_url])
@@ -83,7 +87,7 @@ def one_run(setup: str, duration: float, spin_s: float, browser: Browser, tmp: P
             client.wait(timeout=60)
         if setup == "page":
             sent, deadline = view.sent, time.monotonic() + 60
-            while len(arrivals := browser.evaluate("window.sipfbmViewer.state().arrivals")) < sent:
+            while len(arrivals := browser.evaluate("window.sipfbmViewer.state().arrivals")) < sent + 1:  # + the pose
                 if time.monotonic() > deadline:
                     break  # the page never caught up: counted as it is
                 time.sleep(0.2)
