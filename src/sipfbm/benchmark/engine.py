@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import threading
+import warnings
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from contextlib import contextmanager
 from typing import Callable, Iterable, Iterator
@@ -169,8 +170,10 @@ class DaskExecutor:
             if self.scheduler is not None:
                 self._client = Client(self.scheduler, timeout=self.timeout, set_as_default=False)
             else:
-                self._cluster = LocalCluster(n_workers=self.local_workers, threads_per_worker=1, processes=True,
-                                             host="127.0.0.1", dashboard_address=None, scheduler_port=0)
+                with warnings.catch_warnings():  # "port 8787 in use": its metrics server moves to a free port
+                    warnings.simplefilter("ignore", UserWarning)
+                    self._cluster = LocalCluster(n_workers=self.local_workers, threads_per_worker=1, processes=True,
+                                                 host="127.0.0.1", dashboard_address=None, scheduler_port=0)
                 self._client = Client(self._cluster, timeout=self.timeout, set_as_default=False)
         except (OSError, TimeoutError) as exc:
             self.__exit__()
@@ -209,7 +212,7 @@ class DaskExecutor:
             fut = self._client.submit(single_threaded, fn, *task, pure=False)
             futures[fut.key] = (fut, task)
         try:
-            for fut in dask_completed([f for f, _ in futures.values()]):
+            for fut in dask_completed([f for f, _ in futures.values()], loop=self._client.loop):
                 yield futures[fut.key][1], fut.result()
         finally:
             for fut, _ in futures.values():
