@@ -329,8 +329,8 @@ def check_log(log: Log) -> None:
     for name, col in cols:
         bad = np.flatnonzero(~np.isfinite(col[:, 0]))
         if bad.size:
-            raise StateError(f"{log.name}: {name} is {col[bad[0], 0]!r} at row {bad[0] + 1} "
-                             f"(t = {log.t[bad[0]]!r} s); identification needs every sample")
+            raise StateError(f"{log.name}: {name} is {float(col[bad[0], 0])!r} at row {bad[0] + 1} "
+                             f"(t = {float(log.t[bad[0]])!r} s); identification needs every sample")
     dt = np.diff(log.t)
     step = float(np.median(dt))
     if not step > 0:
