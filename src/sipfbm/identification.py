@@ -300,7 +300,17 @@ class Log:
         check_log(self)
 
     def split(self, fraction: float) -> tuple["Log", "Log"]:
-        """The first ``fraction`` of the samples and the rest, as two logs."""
+        """The first ``fraction`` of the samples and the rest, as two logs.
+
+        Parameters
+        ----------
+        fraction : float
+            Share of the samples in the first log, in (0, 1).
+
+        Returns
+        -------
+        (Log, Log)
+        """
         k = int(round(len(self.t) * fraction))
         part = lambda sl, tag: Log(f"{self.name} ({tag})", self.t[sl], self.q[sl], self.tau[sl], self.zoh)
         return part(slice(0, k), f"first {fraction:.0%}"), part(slice(k, None), f"last {1 - fraction:.0%}")
@@ -535,14 +545,25 @@ class Identification:
                 for n, d, v, s in zip(self.base.names, self.base.describe(), self.estimate, self.stderr)]
 
     def predict(self, log: Log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Measured and predicted torques of a log: ``t (m,), tau (m, 2), tau_hat (m, 2)``, s and N m."""
+        """Measured and predicted torques of a log: ``t (m,), tau (m, 2), tau_hat (m, 2)``, s and N m.
+
+        Parameters
+        ----------
+        log : Log
+            Filtered and differentiated with this fit's settings.
+        """
         t, q, qd, qdd, tau = derivatives(log, **_deriv_settings(self.settings))
         Y = regressor(q, qd, qdd, self.params, eps=self.settings["eps"])[:, :, list(self.base.columns)]
         hat = Y @ self.estimate
         return t, tau, hat[:, [0, 3]]
 
     def r2(self, log: Log) -> np.ndarray:
-        """Coefficient of determination of tau1, tau2 on a log, shape (2,)."""
+        """Coefficient of determination of tau1, tau2 on a log, shape (2,).
+
+        Parameters
+        ----------
+        log : Log
+        """
         _, tau, hat = self.predict(log)
         return 1.0 - ((tau - hat) ** 2).sum(axis=0) / ((tau - tau.mean(axis=0)) ** 2).sum(axis=0)
 

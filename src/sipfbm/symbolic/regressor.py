@@ -194,6 +194,21 @@ class _Printer(NumPyPrinter):
         return expr.name
 
 
+_ARG_DOCS = {
+    "rho": "rho : numpy.ndarray, shape (N, 6)\n        Full coordinates, rad.",
+    "rhod": "rhod : numpy.ndarray, shape (N, 6)\n        Their rates, rad/s.",
+    "rhodd": "rhodd : numpy.ndarray, shape (N, 6)\n        Their accelerations, rad/s^2.",
+    "eps": "eps : float\n        Smoothing rate of the Coulomb terms, rad/s.",
+    "p": "p : numpy.ndarray, shape (18,)\n        Parameters (Parameters.as_array()), SI.",
+    "out": "out : numpy.ndarray\n        Zero-filled; receives the result.",
+}
+
+
+def _docstring(doc: str, args: tuple[str, ...]) -> str:
+    body = "\n    ".join(_ARG_DOCS[a].replace("\n", "\n    ") for a in args + ("p", "out"))
+    return f'    """{doc}\n\n    Parameters\n    ----------\n    {body}\n    """'
+
+
 def _kernel_source(name: str, args: tuple[str, ...], build, doc: str) -> str:
     mat = sp.Matrix(build())
     printer = _Printer({"fully_qualified_modules": True})
@@ -201,7 +216,7 @@ def _kernel_source(name: str, args: tuple[str, ...], build, doc: str) -> str:
     used = mat.free_symbols
     names = {"rho": RHO_NAMES, "rhod": tuple("d" + n for n in RHO_NAMES),
              "rhodd": tuple("dd" + n for n in RHO_NAMES)}
-    lines = [f"def {name}({', '.join(args + ('p', 'out'))}):", f'    """{doc}"""']
+    lines = [f"def {name}({', '.join(args + ('p', 'out'))}):", _docstring(doc, args)]
     for arg in args:
         for i, n in enumerate(names.get(arg, ())):
             if any(s.name == n for s in used):
