@@ -195,12 +195,12 @@ class _Printer(NumPyPrinter):
 
 
 _ARG_DOCS = {
-    "rho": "rho : numpy.ndarray, shape (N, 6)\n        Full coordinates, rad.",
-    "rhod": "rhod : numpy.ndarray, shape (N, 6)\n        Their rates, rad/s.",
-    "rhodd": "rhodd : numpy.ndarray, shape (N, 6)\n        Their accelerations, rad/s^2.",
-    "eps": "eps : float\n        Smoothing rate of the Coulomb terms, rad/s.",
-    "p": "p : numpy.ndarray, shape (18,)\n        Parameters (Parameters.as_array()), SI.",
-    "out": "out : numpy.ndarray\n        Zero-filled; receives the result.",
+    "rho": "rho : numpy.ndarray, shape (N, 6)\n    Full coordinates, rad.",
+    "rhod": "rhod : numpy.ndarray, shape (N, 6)\n    Their rates, rad/s.",
+    "rhodd": "rhodd : numpy.ndarray, shape (N, 6)\n    Their accelerations, rad/s^2.",
+    "eps": "eps : float\n    Smoothing rate of the Coulomb terms, rad/s.",
+    "p": "p : numpy.ndarray, shape (18,)\n    Parameters (Parameters.as_array()), SI.",
+    "out": "out : numpy.ndarray\n    Zero-filled; receives the result.",
 }
 
 
