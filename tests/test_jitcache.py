@@ -29,14 +29,16 @@ def test_every_cached_kernel_is_stamped_with_the_sources_digest():
     import importlib
 
     digest = _jitcache.sources_digest()
-    seen = 0
+    seen = set()
     for name in KERNEL_MODULES:
         module = importlib.import_module(f"sipfbm.{name}")
         for fname, disp in _cached_dispatchers(module):
             stamp = disp._cache._cache_file._source_stamp
             assert isinstance(stamp, tuple) and stamp[1] == digest, f"{name}.{fname}"
-            seen += 1
-    assert seen >= 20
+            seen.add(f"{name}.{fname}")
+    # The walk found the entry points (not a vacuous pass).
+    assert {"_kernels.dynamics_core", "_kernels.forward_one", "_kernels.observables_batch", "_simloop.run_linear",
+            "_lockstep.step_lanes", "_lockstep.sweep_linear", "_continuous.run_lqr", "_continuous._rhs"} <= seen
 
 
 def test_no_module_caches_kernels_with_numbas_own_stamp():

@@ -26,8 +26,8 @@ last row at that time, past the limit.
 
 Right-hand-side evaluations are counted against ``max_evals``
 (``StopCode.STIFF`` beyond it), as the ``solve_ivp`` path does. The dynamics
-are the scalar generated kernels of :mod:`sipfbm._lockstep` (one lane), so
-they agree with :func:`sipfbm._kernels.dynamics_rows` to round-off.
+are :func:`sipfbm._scalar_dynamics.accelerations`, the same inlined code as
+:func:`sipfbm._kernels.dynamics_rows`.
 """
 
 from __future__ import annotations
@@ -39,8 +39,7 @@ import numpy as np
 
 from . import _jitcache
 from ._events import check_events
-from ._kernels import pendulum_axis_jacobians
-from ._lockstep import _checked, _reduced_q, _terms
+from ._scalar_dynamics import accelerations
 from .stops import StopCode
 
 _OK = int(StopCode.OK)
@@ -90,51 +89,25 @@ def _torque(y, K, z_eq, lim):
     return min(max(s0, -lim[0]), lim[0]), min(max(s1, -lim[1]), lim[1])
 
 
-@_inl
-def _column(Jb, Jz, i, arm, fx, fy, fz):
-    return (Jb[0, i] + arm * Jz[0, i]) * fx + (Jb[1, i] + arm * Jz[1, i]) * fy + (Jb[2, i] + arm * Jz[2, i]) * fz
-
-
-@_inl
-def _push(y, sb1, cb1, sb2, cb2, p, force, rho, Jb, Jz):
-    """The generalized force ``J^T F`` in rho of ``force = (fx, fy, fz, arm)``, as ``_kernels._generalized_force``."""
-    fx, fy, fz, arm = force
-    rho[0] = y[0]
-    rho[1] = math.atan2(sb1, cb1)
-    rho[2] = y[1]
-    rho[3] = y[2]
-    rho[4] = y[3]
-    rho[5] = math.atan2(sb2, cb2)
-    pendulum_axis_jacobians(rho, p, Jb, Jz)
-    return (_column(Jb, Jz, 0, arm, fx, fy, fz), _column(Jb, Jz, 1, arm, fx, fy, fz),
-            _column(Jb, Jz, 2, arm, fx, fy, fz), _column(Jb, Jz, 3, arm, fx, fy, fz),
-            _column(Jb, Jz, 4, arm, fx, fy, fz), _column(Jb, Jz, 5, arm, fx, fy, fz))
-
-
 @_jit
 def _rhs(y, kr, m):
     """kr = f(y) under the LQR torque and the piece's force; returns a StopCode (int).
 
-    ``m`` is the model's tuple ``(p, branch, K, z_eq, tau_limit, force, rho, Jb, Jz)``. Compiled as
-    a function of its own, called by the stages (inlined at each of them, Numba's type inference
-    of the loop took minutes).
+    ``m`` is the model's tuple ``(p, branch, K, z_eq, tau_limit, force)``, ``force = (fx, fy, fz, arm)``.
+    Compiled as a function of its own, called by the stages (inlined at each of them, Numba's type
+    inference of the loop took minutes). The dynamics are
+    :func:`sipfbm._scalar_dynamics.accelerations`, those of every compiled path.
     """
-    p, branch, K, z_eq, lim, force, rho, Jb, Jz = m
+    p, branch, K, z_eq, lim, force = m
     t0, t1 = _torque(y, K, z_eq, lim)
     fin = 0.0 * t0 + 0.0 * t1
     for i in range(8):
         fin += 0.0 * y[i]
     if not math.isfinite(fin):
         return _NONFINITE
-    ft, j11, j12, j21, j22, sb1, cb1, sb2, cb2, st = _terms(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7],
-                                                            p, branch)
-    if st != 0.0:
-        return int(st)
-    e0, e1, e2, e3, e4, e5 = -0.0, -0.0, -0.0, -0.0, -0.0, -0.0
-    if force[0] != 0.0 or force[1] != 0.0 or force[2] != 0.0:
-        e0, e1, e2, e3, e4, e5 = _push(y, sb1, cb1, sb2, cb2, p, force, rho, Jb, Jz)
-    x0, x1, x2, x3, ok = _reduced_q(ft, j11, j12, j21, j22, t0 + e0, e1, e2, e3, t1 + e4, e5)
-    x0, x1, x2, x3, st = _checked(x0, x1, x2, x3, ok, 0.0)
+    fx, fy, fz, arm = force
+    x0, x1, x2, x3, st = accelerations(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx, fy, fz,
+                                       arm, p, branch)
     if st != 0.0:
         return int(st)
     for i in range(4):
@@ -378,17 +351,15 @@ def run_lqr(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_
     nevals : int
         Right-hand-side evaluations used.
     """
-    rho, Jb, Jz = np.empty(6), np.empty((3, 6)), np.empty((3, 6))
     y, ys, ynew, yd, beta = z0.copy(), np.empty(8), np.empty(8), np.empty(8), np.empty(2)
     k, rc = np.zeros((7, 8)), np.zeros((5, 8))
     out = (T, Z, TAU)
     opts = (rtol, atol, max_evals, fall_limit, singularity_limit)
-    m0 = (p, branch, K, z_eq, tau_limit, (0.0, 0.0, 0.0, arm), rho, Jb, Jz)
+    m0 = (p, branch, K, z_eq, tau_limit, (0.0, 0.0, 0.0, arm))
     rows = _record(t_grid[0], y, out, 0, m0)
     t, h, gi, nevals, facold = edges[0], 0.0, 1, 0, 1e-4
     for piece in range(edges.shape[0] - 1):
-        m = (p, branch, K, z_eq, tau_limit, (forces[piece, 0], forces[piece, 1], forces[piece, 2], arm),
-             rho, Jb, Jz)
+        m = (p, branch, K, z_eq, tau_limit, (forces[piece, 0], forces[piece, 1], forces[piece, 2], arm))
         st = _rhs(y, k[0], m)
         nevals += 1
         if st != _OK:

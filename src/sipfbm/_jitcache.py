@@ -2,8 +2,8 @@
 
 Numba stamps a cached function with the modification time and size of the
 file that defines it, and trusts the cache while that stamp holds. A kernel
-compiled from several files (``_kernels.dynamics_core`` inlines the generated
-``_generated.forward_terms`` and the closure rule of ``kinematics.py``; the
+compiled from several files (``_kernels.dynamics_core`` inlines
+``_scalar_dynamics``, the generated ``_generated.forward_terms_s`` and the closure rule of ``kinematics.py``; the
 sampled loop, the events, the lockstep and the continuous loop call
 ``_kernels``) would keep its old machine code after a regeneration of
 ``_generated.py``, an edit of the closure rule, or an upgrade that changed
@@ -27,7 +27,8 @@ from typing import Callable
 import numba
 
 #: The package's files whose code or constants end up in compiled kernels.
-KERNEL_SOURCES = ("_generated.py", "kinematics.py", "stops.py", "_sincos.py", "_jitcache.py", "_kernels.py",
+KERNEL_SOURCES = ("_generated.py", "kinematics.py", "stops.py", "_sincos.py", "_scalar_dynamics.py", "_jitcache.py",
+                  "_kernels.py",
                   "_events.py", "_sensing.py", "_simloop.py", "_lockstep.py", "_continuous.py")
 
 _HERE = Path(__file__).resolve().parent

@@ -6,10 +6,10 @@ import numpy as np
 
 from . import _jitcache
 from ._events import check_events
-from ._kernels import STATUS_OK, dynamics_core, new_work
+from ._kernels import STATUS_OK, dynamics_core
 from ._sensing import measure
 
-_jit = _jitcache.njit(nogil=True)
+_jit = _jitcache.njit(nogil=True, error_model="numpy")
 
 
 @_jit
@@ -88,7 +88,6 @@ def run_linear(z0, p, branch, dt, nsub, K, z_eq, tau_limit, delay, steps, noise,
     frow = np.empty((1, 3))
     orow = np.empty((1, 8))
     st = np.zeros(1, dtype=np.int64)
-    M, R, Jb, Jz, Mbar, Lc, bw, rho, rhod, c, g, a, rhs, yw, qdd, zc, zs, kk, acc = new_work()
     beta = np.empty(2)
     for i in range(8):
         Z[0, i] = z[i]
@@ -112,8 +111,7 @@ def run_linear(z0, p, branch, dt, nsub, K, z_eq, tau_limit, delay, steps, noise,
             zrow[0, i] = z[i]
         for i in range(3):
             frow[0, i] = force[k, i]
-        dynamics_core(zrow, trow, frow, arm, p, branch, dt / nsub, nsub, orow, st,
-                      M, R, Jb, Jz, Mbar, Lc, bw, rho, rhod, c, g, a, rhs, yw, qdd, zc, zs, kk, acc)
+        dynamics_core(zrow, trow, frow, arm, p, branch, dt / nsub, nsub, orow, st)
         if st[0] != STATUS_OK:
             return k, st[0]
         for i in range(8):

@@ -295,8 +295,7 @@ class SIPFBM:
         """z, tau: C-contiguous float64 (8,) and (2,) arrays."""
         fast = self._fast
         if fast is None:
-            k = _k()
-            fast = self._fast = functools.partial(k.forward_one_entry(), self._p, self.branch, np.zeros(k.WORK_ONE))
+            fast = self._fast = functools.partial(_k().forward_one_entry(), self._p, self.branch)
         if out is None:
             out = np.empty(S.N_STATE)
         elif not (type(out) is np.ndarray and out.dtype is _F8 and out.shape == _SHAPE_Z and out.strides == _STRIDE
@@ -313,8 +312,9 @@ class SIPFBM:
             tau = np.broadcast_to(tau, (z.shape[0], S.N_INPUT))
         if tau.shape[0] != z.shape[0]:
             raise StateError(f"z has {z.shape[0]} rows but tau has {tau.shape[0]}")
-        z = np.ascontiguousarray(z)
-        tau = np.ascontiguousarray(tau)
+        # C-contiguous and writable: the kernels' one specialization (a read-only array would compile another).
+        z = np.require(z, requirements="CW")
+        tau = np.require(tau, requirements="CW")
         if out is not None and not (type(out) is np.ndarray and out.dtype is _F8 and out.shape == z.shape
                                     and out.flags.c_contiguous and out.flags.writeable):
             _bad_out(out, z.shape)
@@ -356,7 +356,7 @@ class SIPFBM:
             (``strict``) The five-bar cannot assemble, or is singular.
         """
         z, single = _as_states(z)
-        zz = np.ascontiguousarray(np.atleast_2d(z))
+        zz = np.require(np.atleast_2d(z), requirements="CW")  # one specialization, as _forward_batch
         n = zz.shape[0]
         rr = np.empty((n, 2 * S.N_RHO))
         energy = np.empty(n)

@@ -134,6 +134,10 @@ SCALAR_KERNELS: tuple[ScalarKernel, ...] = (
                  "C rhod (6,), g (6,) and Rdot qd (6,), in that order (rhod must be R qd).", _forward_terms),
     ScalarKernel("projection_s", "projection on sines and cosines: returns the 24 entries of R (6, 4), row by row.",
                  mdl.projection_matrix),
+    ScalarKernel("pendulum_axis_jacobians_s", "pendulum_axis_jacobians on sines and cosines: returns the 18 "
+                 "entries of Jb (3, 6) then the 18 of Jz (3, 6), row by row.",
+                 lambda: (mdl.kinematics().pb.jacobian(list(mdl.rho)),
+                          (mdl.kinematics().Rp * sp.Matrix([0, 0, 1])).jacobian(list(mdl.rho)))),
 )
 
 
