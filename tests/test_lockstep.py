@@ -144,3 +144,15 @@ def test_the_sweep_reports_progress_for_every_run():
     result = sw.sweep(MODEL, controller, z0s, 0.05, 1e-3, workers=1, progress=seen.append)
     assert sum(seen) == 300 and len(seen) >= 2
     assert result.workers == 1
+
+
+def test_the_scalar_push_jacobians_agree_with_the_array_kernel():
+    """pendulum_axis_jacobians_s (the push of every compiled path) against pendulum_axis_jacobians."""
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        rho = rng.uniform(-3, 3, 6)
+        Jb, Jz = np.empty((3, 6)), np.empty((3, 6))
+        gen.pendulum_axis_jacobians(rho, P, Jb, Jz)
+        ref = np.concatenate([Jb.ravel(), Jz.ravel()])
+        got = np.array(gen.pendulum_axis_jacobians_s(*_trig_args(rho)[0:8], P))
+        np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
