@@ -76,7 +76,7 @@ _par = _jitcache.njit(nogil=True, error_model="numpy", parallel=True)
 
 @_inl
 def _reduced(ft, j11, j12, j21, j22, t0, t1):
-    """qdd from ``forward_terms_s``'s tuple and R's J entries, as ``_kernels._reduced_accelerations``."""
+    """qdd from ``forward_terms_s``'s tuple and R's J entries under the torques alone (no push), branch-free."""
     # -0.0 is the additive identity (x + -0.0 == x for every x): LLVM drops these terms.
     return _reduced_q(ft, j11, j12, j21, j22, t0, -0.0, -0.0, -0.0, t1, -0.0)
 
