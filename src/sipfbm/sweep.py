@@ -2,9 +2,9 @@
 
 Each run is the sampled-data LQR loop of :func:`sipfbm._simloop.run_linear`
 (ideal sensors, one RK4 step per sample); the runs are advanced side by side in
-SIMD lanes by :func:`sipfbm._lockstep.sweep_linear`, blocks of lanes spread over
-numba's threads, with the same outcomes as running each alone
-(``tests/test_lockstep.py``).
+SIMD lanes by :func:`sipfbm._lockstep.sweep_linear`, in chunks spread over
+threads by the benchmark's engine (:class:`sipfbm.benchmark.engine.LocalExecutor`),
+with the same outcomes as running each alone (``tests/test_lockstep.py``).
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import math
 import numbers
 import os
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Callable
 
@@ -32,19 +31,6 @@ from .trajectory import SETTLING_BAND
 
 #: Runs per compiled call (between two calls of ``progress``).
 _CHUNK = 256
-
-
-@contextmanager
-def _threads(workers: int):
-    """numba's thread count set to ``workers`` (at most its pool's size) for the block, then restored."""
-    import numba
-
-    old = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(workers, numba.config.NUMBA_NUM_THREADS)))
-    try:
-        yield
-    finally:
-        numba.set_num_threads(old)
 
 
 #: Most runs in one sweep (each keeps a few numbers; the runs' states are made up front).
@@ -73,7 +59,7 @@ class SweepResult:
     wall_time_s : float
         Wall-clock time of the whole sweep, s.
     workers : int
-        Threads asked for (numba's threads run the blocks of runs; at most its pool's size).
+        Threads asked for (the engine's threads run the chunks of runs, one numba thread each).
     """
 
     z0: np.ndarray  #: (runs, 8) initial states
@@ -106,6 +92,18 @@ class SweepResult:
             "runs_per_s": len(self.code) / self.wall_time_s if self.wall_time_s else None,
             "workers": self.workers,
         }
+
+
+def _chunk(lo, z0, p, branch, dt, n, K, z_eq, tau_limit, fall_limit) -> dict:
+    """The records of the runs from ``z0`` (rows ``lo`` on of the sweep): :func:`sipfbm._lockstep.sweep_linear`."""
+    from . import _lockstep
+
+    m = len(z0)
+    rec = {"code": np.zeros(m, np.int64), "done": np.zeros(m, np.int64), "peak_tilt": np.zeros(m),
+           "peak_tau": np.zeros(m), "last_out": np.zeros(m, np.int64)}
+    _lockstep.sweep_linear(z0, p, branch, dt, n, K, z_eq, tau_limit, fall_limit, SINGULARITY_LIMIT, SETTLING_BAND,
+                           rec["code"], rec["done"], rec["peak_tilt"], rec["peak_tau"], rec["last_out"])
+    return rec
 
 
 def random_tilts(runs: int, max_tilt: float, seed: int = 0, z_eq=None) -> np.ndarray:
@@ -160,7 +158,7 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
     t_final, dt : float
         Duration and sampling period, s.
     workers : int, optional
-        Threads; default the number of CPUs.
+        Threads (each runs chunks of runs with one numba thread); default the number of CPUs.
     fall_limit : float
         A run stops when |phi| or |theta| exceeds this, rad.
     progress : callable, optional
@@ -175,7 +173,7 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
     StateError, KinematicsError
         Bad or unassemblable initial states.
     """
-    from . import _lockstep
+    from .benchmark.engine import LocalExecutor
 
     if not isinstance(model, SIPFBM):
         raise SettingsError(f"model must be a sipfbm.SIPFBM, got {type(model).__name__}", ("model",))
@@ -205,12 +203,14 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
     peak_tilt = np.zeros(runs)
     peak_tau = np.zeros(runs)
     t0 = time.perf_counter()
-    with _threads(workers):
-        for lo in range(0, runs, _CHUNK):
-            hi = min(runs, lo + _CHUNK)
-            _lockstep.sweep_linear(z0s[lo:hi], model._p, model.branch, dt, n, controller.K, controller.z_eq,
-                                   controller.tau_limit, fall_limit, SINGULARITY_LIMIT, SETTLING_BAND,
-                                   code[lo:hi], done[lo:hi], peak_tilt[lo:hi], peak_tau[lo:hi], last_out[lo:hi])
+    tasks = [(lo, z0s[lo:lo + _CHUNK], model._p, model.branch, dt, n, controller.K, controller.z_eq,
+              controller.tau_limit, fall_limit) for lo in range(0, runs, _CHUNK)]
+    with LocalExecutor(workers) as executor:  # the benchmark's engine: chunks over threads
+        for task, rec in executor.run(_chunk, tasks):
+            lo, hi = task[0], task[0] + len(task[1])
+            for name, out in (("code", code), ("done", done), ("peak_tilt", peak_tilt), ("peak_tau", peak_tau),
+                              ("last_out", last_out)):
+                out[lo:hi] = rec[name]
             if progress is not None:
                 progress(hi - lo)
     wall = time.perf_counter() - t0

@@ -14,8 +14,6 @@ pendulum. The events and records are those of
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .. import _jitcache
@@ -23,35 +21,9 @@ from .._events import check_events
 from .._kernels import STATUS_OK, dynamics_rows, new_work
 from .._lockstep import step_lanes
 from .._sensing import measure
+from .actuator import lag_coefficients
 
 _jit = _jitcache.njit(nogil=True)
-
-#: Longest actuation delay, samples.
-MAX_DELAY = 1000
-
-
-def lag_coefficients(lag: float, dt: float) -> tuple[float, float]:
-    """``(a, b)`` of the first-order lag ``T x' = u - x`` over one sample of a held command ``u``.
-
-    ``x_{k+1} = a x_k + (1 - a) u_k`` with ``a = exp(-dt / T)`` (exact for a held ``u``),
-    and the mean of ``x`` over the sample is ``u_k + b (x_k - u_k)`` with ``b = (T / dt)(1 - a)``.
-
-    Parameters
-    ----------
-    lag : float
-        Time constant T, s; 0 for no lag (``a = b = 0``: the command passes unchanged).
-    dt : float
-        Sample period, s.
-
-    Returns
-    -------
-    a, b : float
-    """
-    if lag <= 0.0:
-        return 0.0, 0.0
-    a = math.exp(-dt / lag)
-    return a, (lag / dt) * (1.0 - a)
-
 
 @_jit
 def _command(k, z, K, z_eq, tau_limit, steps, noise, filtered, alpha, dt, delay, la, lb, torque_noise,

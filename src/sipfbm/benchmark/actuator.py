@@ -21,11 +21,39 @@ applies the same rule; ``tests/benchmark`` pins the two together.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..control.controllers import check_torque
 from ..errors import SettingsError
-from ._lanes import MAX_DELAY, lag_coefficients
+
+
+#: Longest actuation delay, samples.
+MAX_DELAY = 1000
+
+
+def lag_coefficients(lag: float, dt: float) -> tuple[float, float]:
+    """``(a, b)`` of the first-order lag ``T x' = u - x`` over one sample of a held command ``u``.
+
+    ``x_{k+1} = a x_k + (1 - a) u_k`` with ``a = exp(-dt / T)`` (exact for a held ``u``),
+    and the mean of ``x`` over the sample is ``u_k + b (x_k - u_k)`` with ``b = (T / dt)(1 - a)``.
+
+    Parameters
+    ----------
+    lag : float
+        Time constant T, s; 0 for no lag (``a = b = 0``: the command passes unchanged).
+    dt : float
+        Sample period, s.
+
+    Returns
+    -------
+    a, b : float
+    """
+    if lag <= 0.0:
+        return 0.0, 0.0
+    a = math.exp(-dt / lag)
+    return a, (lag / dt) * (1.0 - a)
 
 
 class Actuator:

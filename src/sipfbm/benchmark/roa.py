@@ -9,8 +9,10 @@ or singularity stop and ends with its tilt within the end band.
 
 The inner estimate is the largest sublevel set ``{z : V(z) < rho}`` of
 ``V(z) = (z - z_eq)^T P (z - z_eq)`` that sampling found to converge
-everywhere: ``rho`` is the smallest ``V`` of a failed start among random
-starts in a box of the full state and the slices' grid points. ``P`` solves
+everywhere and that stays within the tilt bound: ``rho`` is the smallest
+``V`` of a failed start among random starts in a box of the full state and
+the slices' grid points, or the smallest ``V`` on ``|phi| = fall limit`` or
+``|theta| = fall limit`` if that is smaller. ``P`` solves
 ``Acl^T P + P Acl = -(Q + K^T G K)`` for the closed loop ``Acl = A - B K``
 of the linear model and the paper's Q, G: for the continuous LQR it is the
 Riccati solution, whose ``V`` is the LQR's cost-to-go. It is an estimate,
@@ -100,7 +102,38 @@ def lyapunov_P(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def slice_starts(name: str, n: int, params) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def slice_states(name: str, a: np.ndarray, b: np.ndarray, params) -> np.ndarray:
+    """The starts at the points ``(a, b)`` (display units) of a slice, shape (len(a), 8); NaN rows where the
+    base offset cannot be reached.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`SLICES`.
+    a, b : numpy.ndarray
+        The two coordinates of each point (deg, rad/s or mm, as the slice's units).
+    params : Parameters
+    """
+    from .. import kinematics
+    from ..errors import KinematicsError
+
+    _, units, idx, _ = SLICES[name]
+    a, b = np.asarray(a, float).ravel(), np.asarray(b, float).ravel()
+    z0 = np.tile(S.PAPER_EQUILIBRIUM, (a.size, 1))
+    if idx is not None:
+        for i, v, u in zip(idx, (a, b), units):
+            z0[:, i] += np.radians(v) if u == "deg" else v
+        return z0
+    xb0, yb0 = kinematics.direct(S.PAPER_EQUILIBRIUM[S.Q1], S.PAPER_EQUILIBRIUM[S.Q2], params)
+    for r, (dx, dy) in enumerate(zip(a, b)):
+        try:
+            z0[r, S.Q1], z0[r, S.Q2] = kinematics.inverse(xb0 + dx / 1e3, yb0 + dy / 1e3, params, "++")
+        except KinematicsError:
+            z0[r] = np.nan
+    return z0
+
+
+def slice_starts(name: str, n: int, params) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The grid of a slice and its starts.
 
     Parameters
@@ -117,30 +150,12 @@ def slice_starts(name: str, n: int, params) -> tuple[np.ndarray, np.ndarray, np.
         Axes, display units.
     z0 : numpy.ndarray, shape (n * n, 8)
         Starts (x major); rows of NaN where the base offset cannot be reached.
-    ok : numpy.ndarray of bool, shape (n * n,)
-        Starts that exist.
     """
-    from .. import kinematics
-    from ..errors import KinematicsError
-
-    names, units, idx, half = SLICES[name]
+    half = SLICES[name][3]
     x = np.linspace(-half[0], half[0], n)
     y = np.linspace(-half[1], half[1], n)
     X, Y = np.meshgrid(x, y, indexing="ij")
-    z0 = np.tile(S.PAPER_EQUILIBRIUM, (n * n, 1))
-    if idx is not None:
-        for k, (i, grid, u) in enumerate(zip(idx, (X, Y), units)):
-            z0[:, i] += np.radians(grid.ravel()) if u == "deg" else grid.ravel()
-        return x, y, z0, np.ones(n * n, bool)
-    xb0, yb0 = kinematics.direct(S.PAPER_EQUILIBRIUM[S.Q1], S.PAPER_EQUILIBRIUM[S.Q2], params)
-    ok = np.ones(n * n, bool)
-    for r, (dx, dy) in enumerate(zip(X.ravel(), Y.ravel())):
-        try:
-            z0[r, S.Q1], z0[r, S.Q2] = kinematics.inverse(xb0 + dx / 1e3, yb0 + dy / 1e3, params, "++")
-        except KinematicsError:
-            ok[r] = False
-            z0[r] = np.nan
-    return x, y, z0, ok
+    return x, y, slice_states(name, X, Y, params)
 
 
 def box_starts(samples: int, seed: int) -> np.ndarray:
@@ -156,8 +171,12 @@ def quadratic(P: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(V), V, np.inf)
 
 
-def level_of(V: np.ndarray, ok: np.ndarray) -> float:
-    """The largest ``rho`` with every sampled ``V < rho`` balanced: the smallest V of a failure (inf if none).
+def level_of(V: np.ndarray, ok: np.ndarray, P: np.ndarray | None = None, fall_limit: float = math.inf) -> float:
+    """The largest ``rho`` with every sampled ``V < rho`` balanced and (given ``P``) the level set inside the
+    tilt bound: ``min(smallest V of a failure, fall_limit^2 / (P^-1)_ii for i = phi, theta)``.
+
+    The second term is the largest level set within ``|phi|, |theta| < fall_limit`` (the smallest V on
+    those planes); without it a coarse sampling lets the level set reach past the fall limit.
 
     Parameters
     ----------
@@ -165,9 +184,16 @@ def level_of(V: np.ndarray, ok: np.ndarray) -> float:
         The Lyapunov function at each sampled start.
     ok : numpy.ndarray of bool
         Which of them balanced.
+    P : numpy.ndarray, shape (8, 8), optional
+    fall_limit : float
+        rad.
     """
     failed = V[~ok]
-    return float(failed.min()) if failed.size else math.inf
+    rho = float(failed.min()) if failed.size else math.inf
+    if P is not None and math.isfinite(fall_limit):
+        Pinv = np.linalg.inv(P)
+        rho = min(rho, *(fall_limit ** 2 / Pinv[i, i] for i in (S.PHI, S.THETA)))
+    return rho
 
 
 def ellipsoid_volume(P: np.ndarray, rho: float) -> float:
@@ -271,9 +297,9 @@ def estimate(spec: str = "lqr", params=None, *, grid: int = 41, samples: int = 4
     ok = _run_all(run_starts, spec, asdict(params), allz, dt, int(round(t_final / dt)), band,
                   executor or LocalExecutor())
     V = quadratic(P, allz) if P is not None else np.full(len(allz), np.nan)
-    rho = level_of(V, ok) if P is not None else math.nan
+    rho = level_of(V, ok, P, fall_limit_default()) if P is not None else math.nan
     slices, at = {}, 0
-    for name, (x, y, z0, _) in starts.items():
+    for name, (x, y, z0) in starts.items():
         m = len(z0)
         names, units, _, _ = SLICES[name]
         slices[name] = SliceResult(name, names, units, x, y, ok[at:at + m].reshape(grid, grid),

@@ -19,7 +19,6 @@ from .. import state as S
 from ..disturbances import Knock, force_schedule
 from ..sensors import Sensors, filter_gain
 from ..stops import SINGULARITY_LIMIT, StopCode
-from .actuator import Actuator
 from .controllers import build, is_linear
 from .criteria import CRITERIA, CUTOFF_HZ, KNOCK_DURATION, KNOCK_T, Setting, condition_of, run_draws
 from .plan import Chunk, Plan
@@ -137,7 +136,7 @@ def run_chunk(plan_data: dict, chunk: tuple[int, int, int, int]) -> dict[str, np
 def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.ndarray]:
     from .. import _lockstep
     from ..dynamics import SIPFBM
-    from . import _lanes
+    from ._lanes import run_lanes
 
     model = SIPFBM(plant)
     n, N = plan.samples, len(settings)
@@ -156,7 +155,7 @@ def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
     tnoise = (np.stack([np.zeros((n, 2)) if t is None else t for t in tn], axis=1) if any(t is not None for t in tn)
               else np.zeros((1, N, 2)))
     force, rows = _forces(settings, plan)
-    return _lanes.run_lanes(
+    return run_lanes(
         np.ascontiguousarray(z0), model._p, model.branch, plan.dt, n, controller.K, controller.z_eq,
         controller.tau_limit, steps=np.stack([se.steps for se in sensors]), noise=noise,
         filtered=np.array([se.velocity == "filtered" for se in sensors]),
@@ -181,6 +180,7 @@ def _forces(settings, plan) -> tuple[np.ndarray, np.ndarray]:
 def _python_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.ndarray]:
     from ..dynamics import SIPFBM
     from ..simulation import simulate
+    from .actuator import Actuator
 
     model = SIPFBM(plant)
     rows = []
