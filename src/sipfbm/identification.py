@@ -625,9 +625,29 @@ def _stack(logs: Sequence[Log], params: Parameters, base: BaseParameters, settin
         rhs[:, S.Q1], rhs[:, S.Q2] = tau[:, 0], tau[:, 1]
         if fixed:  # known parameters: their terms move to the right-hand side
             rhs -= regressor(q, qd, qdd, params, eps=settings["eps"])[:, :, fixed] @ prior
+        Y, rhs = _equation_filter(Y, rhs, settings["equation_cutoff_hz"], float(np.median(np.diff(log.t))))
         A.append(Y)
         b.append(rhs)
     return np.concatenate(A), np.concatenate(b)
+
+
+def _equation_filter(Y: np.ndarray, rhs: np.ndarray, cutoff_hz: float | None, dt: float):
+    """The same zero-phase low-pass on every column of Y and on the torques, then decimation.
+
+    ``Y theta = tau`` holds sample by sample, so it holds exactly after any linear filter applied
+    to both sides: this filters the noise of the accelerations out of Y without the bias of
+    filtering the angles that much before the (nonlinear) regressor. Decimated to about 8 samples
+    per period of the cut-off, where neighbouring rows are nearly independent.
+    """
+    if cutoff_hz is None:
+        return Y, rhs
+    Yf, rf = _filtered(Y, cutoff_hz, dt), _filtered(rhs, cutoff_hz, dt)
+    cut = int(3.0 / (cutoff_hz * dt))
+    step = max(1, int(1.0 / (8.0 * cutoff_hz * dt)))
+    if len(Yf) <= 2 * cut + 10 * step:
+        raise StateError(f"a log of {len(Y)} samples is too short for equation_cutoff_hz = {cutoff_hz:g} Hz "
+                         f"(it trims {cut} samples at each end)")
+    return Yf[cut:-cut:step], rf[cut:-cut:step]
 
 
 def _weighted_fit(A: np.ndarray, b: np.ndarray):
@@ -654,8 +674,8 @@ def _weighted_fit(A: np.ndarray, b: np.ndarray):
 
 def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction: str = "both",
              rotors: bool = True, eps: float = DEFAULT_EPS, cutoff_hz: float | None = None,
-             window: int = 9, order: int = 6, fixed: Sequence[str] = ("zzp",),
-             max_condition: float = MAX_CONDITION) -> Identification:
+             equation_cutoff_hz: float | None = None, window: int = 9, order: int = 6,
+             fixed: Sequence[str] = ("zzp",), max_condition: float = MAX_CONDITION) -> Identification:
     """Estimate the base parameters from one or more logs by weighted least squares.
 
     Parameters
@@ -671,7 +691,11 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
     eps : float
         Coulomb smoothing rate, rad/s.
     cutoff_hz : float, optional
-        Zero-phase low-pass on angles and torques, Hz (None: clean logs).
+        Zero-phase low-pass on angles and torques before differentiating, Hz (None: clean logs).
+        Keep it well above the motion's band (it filters before the nonlinear regressor).
+    equation_cutoff_hz : float, optional
+        Zero-phase low-pass on the equations (every column of Y and the torques), then decimation,
+        Hz (None: none). Exact for any value; for quantized encoders at 1 kHz, 20 and 3 Hz did well.
     window, order : int
         Savitzky-Golay derivative settings (see :func:`derivatives`).
     fixed : sequence of str
@@ -699,7 +723,7 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
     steps = {round(float(np.median(np.diff(lg.t))), 12) for lg in logs}
     if len(steps) > 1:
         raise StateError(f"the logs are sampled at different periods {sorted(steps)} s; resample them alike")
-    settings = {"eps": float(eps), "cutoff_hz": cutoff_hz, "window": int(window), "order": int(order),
+    settings = {"eps": float(eps), "cutoff_hz": cutoff_hz, "equation_cutoff_hz": equation_cutoff_hz, "window": int(window), "order": int(order),
                 "friction": friction, "rotors": bool(rotors), "fixed": tuple(fixed)}
     unknown = sorted(set(fixed) - set(_STANDARD))
     if unknown:

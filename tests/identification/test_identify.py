@@ -92,3 +92,37 @@ def test_cli_identify_bad_input_is_one_line_rc2_nothing_written(tmp_path, traj):
     other.write_text("t,a,b\n0,1,2\n")
     r = subprocess.run(cmd[:2] + [str(other)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+@pytest.fixture(scope="module")
+def measured_logs():
+    """Two 40 s excited runs of RIG with the paper-experiment encoders (4096 counts/rev), 1 ms ZOH,
+    one-sample delay; the logs hold what the encoders read, not the true angles."""
+    from sipfbm import scenario
+
+    sensors = scenario.load("paper-experiment").sensors
+    model = sipfbm.SIPFBM(RIG)
+    K = sipfbm.lqr(*model.linearize()).K
+    logs = []
+    for seed in (0, 1):
+        ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=0.15, band=(0.2, 6.0), period=10.0,
+                                                               seed=seed, phases="random" if seed else "schroeder"))
+        traj = sipfbm.simulate(model, ctrl, sipfbm.state.PAPER_EQUILIBRIUM.copy(), 40.0, 1e-3, sensors=sensors,
+                               delay=1)
+        assert traj.status == "completed"
+        assert np.abs(traj.y[:, :4] - traj.z[:, :4]).max() > 1e-4    # really quantized
+        logs.append(idn.Log(f"seed {seed}", traj.t, traj.y[:, :4], traj.tau))
+    return logs
+
+
+def test_encoder_logs_identify_within_2_percent(measured_logs):
+    result = idn.identify(measured_logs, P0, friction="both", cutoff_hz=20.0, equation_cutoff_hz=3.0)
+    truth = result.base.K @ idn.standard_parameters(RIG)
+    inertial = {n: i for i, n in enumerate(result.base.names) if not n.startswith(("b_", "Fc_"))}
+    rel = {n: result.estimate[i] / truth[i] - 1 for n, i in inertial.items()}
+    # mx3 - zz3 / L is a small difference (1.9e-3 kg m against terms of 4e-3): with these 80 s of
+    # encoder data it is off by about 5 %, about twice its reported standard error (see the report).
+    hard = "mx3"
+    assert all(abs(v) < 0.02 for n, v in rel.items() if n != hard), rel
+    i = inertial[hard]
+    assert abs(result.estimate[i] - truth[i]) < 3 * result.stderr[i] and abs(rel[hard]) < 0.1, rel
