@@ -3,7 +3,8 @@ the outside baseline, in one process; prints a table.
 
 Rows: one environment (``gymnasium.make``, with its wrappers); ``gymnasium.make_vec(...,
 vectorization_mode="sync")`` with 1024 copies; the native vector env (:class:`sipfbm.envs.BalanceVectorEnv`)
-with 1024 copies on one numba thread and on all; ``mujoco.mj_step`` on ``sipfbm.export.mjcf.mjcf()`` (1 ms).
+with 1024 copies on one numba thread and on all, and on one thread with domain randomization (a rig per
+copy, :func:`sipfbm.envs._lanes.step_lanes_p`); ``mujoco.mj_step`` on ``sipfbm.export.mjcf.mjcf()`` (1 ms).
 Control period = physics step = 1 ms (one RK4 step per environment step), ideal sensors, random actions
 in [-0.1, 0.1] (episodes that end are reset, and those steps count). Best of a few repeats.
 
@@ -48,11 +49,11 @@ def single(steps: int) -> float:
     return steps / _best(go)
 
 
-def vector(mode: str, steps: int) -> float:
+def vector(mode: str, steps: int, **kwargs) -> float:
     """Environment steps/s of a vector env of N_VEC copies (``mode``: "sync" or "vector_entry_point")."""
     import gymnasium as gym
 
-    vec = gym.make_vec("sipfbm/Balance-v0", num_envs=N_VEC, vectorization_mode=mode, **KW)
+    vec = gym.make_vec("sipfbm/Balance-v0", num_envs=N_VEC, vectorization_mode=mode, **KW, **kwargs)
     actions = np.random.default_rng(0).uniform(-0.1, 0.1, (steps, N_VEC, 2)).astype(np.float32)
     vec.reset(seed=0)
     vec.step(actions[0])
@@ -85,6 +86,7 @@ def main() -> None:
     """Print the table."""
     import numba
 
+    import sipfbm
     import sipfbm.envs  # noqa: F401  (registers the ids)
 
     rows = [("one env (gymnasium.make)", single(20_000)),
@@ -92,6 +94,9 @@ def main() -> None:
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
     rows.append((f"native vector env, {N_VEC} copies, 1 thread", vector("vector_entry_point", 2000)))
+    p = sipfbm.Parameters()
+    ranges = {"mp": (0.8 * p.mp, 1.2 * p.mp), "lcp": (0.9 * p.lcp, 1.1 * p.lcp), "I2": (0.8 * p.I2, 1.2 * p.I2)}
+    rows.append(("  the same, a randomized rig per copy", vector("vector_entry_point", 2000, randomize=ranges)))
     numba.set_num_threads(threads)
     rows.append((f"native vector env, {N_VEC} copies, {threads} threads", vector("vector_entry_point", 2000)))
     rows.append(("MuJoCo mj_step on the exported MJCF (1 ms)", mujoco_steps(20_000)))

@@ -16,7 +16,10 @@ def load(name: str) -> dict:
 
 def test_every_example_is_tested_here():
     tested = {"model_mismatch", "lqr_weights", "custom_controller"}
-    assert {p.stem for p in EXAMPLES.glob("*.py")} == tested
+    # Not run here: trains PPO for minutes and needs torch and stable-baselines3, in no extra of sipfbm
+    # (its controller wrapper is tested with a torch-free policy in tests/test_policy.py).
+    not_run = {"ppo_balance"}
+    assert {p.stem for p in EXAMPLES.glob("*.py")} == tested | not_run
 
 
 def test_model_mismatch_scales_the_links_and_the_pendulum_and_the_nominal_plant_balances(capsys):

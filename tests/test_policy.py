@@ -189,3 +189,25 @@ def test_the_wrapped_policy_balances_the_simulated_rig_on_the_real_time_loop():
     rig = SimPlant(RigConfig(z0=tilted(2.0).tolist(), watchdog_s=limits.read_timeout))
     result = run_loop(rig, ctrl, Supervisor(limits, params=sipfbm.Parameters()), duration_s=1.0)
     assert result.stop_reason == "completed" and result.final_tilt_deg < 5.0
+
+
+def test_the_shipped_ppo_policy_loads_without_torch_and_balances_a_small_tilt():
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['torch'] = None\n"
+            "from sipfbm.control.policy import shipped_policy; print(shipped_policy())")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+    ctrl = sipfbm.control.policy.ppo_balance(sipfbm.Parameters(), 1e-3)
+    pytest.importorskip("gymnasium")
+    from sipfbm.envs.config import EnvConfig
+
+    low, high = EnvConfig().observation_bounds()
+    assert ctrl.torque_limit == 1.0 and ctrl.period == 0.01
+    np.testing.assert_array_equal(ctrl.obs_low, low)
+    np.testing.assert_array_equal(ctrl.obs_high, high)
+    traj = sipfbm.simulate(sipfbm.SIPFBM(), ctrl, tilted(3.0), 5.0, 0.01, substeps=10)
+    assert traj.status == "completed" and traj.tilt[-1] < math.radians(1.0)
+    assert np.max(np.abs(traj.tau)) <= 1.0
+    with pytest.raises(SettingsError, match="shipped"):
+        sipfbm.control.policy.shipped_policy("nope")

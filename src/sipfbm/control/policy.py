@@ -358,3 +358,53 @@ def save_mlp(path: str | Path, weights: Sequence[tuple[Any, Any]], *, activation
         staged.write(path.name, lambda fh: np.savez_compressed(fh, **data), binary=True)
         staged.commit()
     return str(path)
+
+
+#: Policies shipped with the package (``sipfbm/policies/``, provenance in the ``.json`` beside each).
+SHIPPED = {"ppo_balance": "ppo_balance.npz"}
+
+
+def shipped_policy(name: str = "ppo_balance", **kwargs: Any) -> PolicyController:
+    """A shipped policy as a controller (NumPy only, no torch).
+
+    ``ppo_balance``: PPO trained by ``examples/ppo_balance.py`` on ``sipfbm/Balance-v0`` (starts
+    tilted up to 10 deg, 10 ms control period, 1 N m per unit of action, the nominal rig); it
+    holds each action 10 ms. Its training and measured success rates are in
+    ``sipfbm/policies/ppo_balance.json``.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`SHIPPED`.
+    **kwargs : dict
+        As :meth:`PolicyController.from_file`.
+
+    Returns
+    -------
+    PolicyController
+
+    Raises
+    ------
+    SettingsError
+        An unknown name.
+    """
+    if name not in SHIPPED:
+        raise SettingsError(f"no shipped policy {name!r}; known: {', '.join(SHIPPED)}", ("policy",))
+    return PolicyController.from_file(Path(__file__).resolve().parents[1] / "policies" / SHIPPED[name], **kwargs)
+
+
+def ppo_balance(params: Any = None, dt: float | None = None) -> PolicyController:
+    """The shipped PPO policy as a benchmark factory ``factory(params, dt)`` (``sipfbm.control.policy:ppo_balance``).
+
+    Parameters
+    ----------
+    params : Parameters, optional
+        Unused: the policy was trained on the nominal rig (Table 1).
+    dt : float, optional
+        Unused: the policy holds its action for its own 10 ms period at any sampling period.
+
+    Returns
+    -------
+    PolicyController
+    """
+    return shipped_policy("ppo_balance")
