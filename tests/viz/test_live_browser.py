@@ -2,7 +2,8 @@
 
 During the run the page must take the stream's batches at 20 Hz or more (counted by the page itself,
 on its own clock), draw the rig (the canvas is not blank, the red pendulum is there), and report no
-console error; at the end the page says the stream closed. With ``SIPFBM_DOCS_SCREENSHOTS=1`` the
+console error; at the end the page says the stream closed, and it holds every 10th cycle of the run's
+log from its first pose to the last, none lost. With ``SIPFBM_DOCS_SCREENSHOTS=1`` the
 screenshot goes to docs/viz-live.png.
 """
 
@@ -22,6 +23,8 @@ import pytest
 
 pytest.importorskip("websockets", reason="the test extra's websockets (the DevTools client) is not installed")
 pytest.importorskip("PIL", reason="the [viz] extra (Pillow, to read screenshots) is not installed")
+
+from sipfbm.readers import read_log  # noqa: E402
 
 from .cdp import Browser, find_browser  # noqa: E402
 
@@ -66,13 +69,15 @@ def _start_run(tmp_path: Path) -> tuple[subprocess.Popen, str, queue.Queue]:
 
 
 def test_the_live_page_follows_a_run_at_20_hz_or_more(tmp_path):
-    proc, url, _ = _start_run(tmp_path)
-    try:
-        with Browser(800, 600) as browser:
+    with Browser(800, 600) as browser:  # started first: on a loaded machine it can take seconds
+        proc, url, _ = _start_run(tmp_path)
+        try:
             t_start = time.monotonic()
-            browser.open(url, ready=READY)
+            # the first pose comes when the loop starts: after the rig's start-up (which compiles its kernels
+            # when numba's cache is stale: minutes on a loaded machine)
+            browser.open(url, ready=READY, timeout=600)
             opened_after = time.monotonic() - t_start
-            browser.frames(3)
+            browser.frames(3)  # past the first pose's draw (software WebGL compiles the shaders then)
             page_t0, n0 = browser.evaluate("[performance.now(), window.sipfbmViewer.state().n]")
             time.sleep(WINDOW_S)  # the run goes on: count what the page takes meanwhile
             page_t1, state = browser.evaluate("[performance.now(), window.sipfbmViewer.state()]")
@@ -82,23 +87,31 @@ def test_the_live_page_follows_a_run_at_20_hz_or_more(tmp_path):
                 "(() => { const r = document.getElementById('view').getBoundingClientRect();"
                 " return [r.left, r.top, r.right, r.bottom]; })()"))
             proc.wait(timeout=DURATION_S + 120)
-            deadline = time.monotonic() + 30
+            deadline = time.monotonic() + 60
             while "closed" not in browser.evaluate("document.getElementById('live').textContent"):
                 assert time.monotonic() < deadline, "the page never saw the stream close"
                 time.sleep(0.2)
+            n_end = browser.evaluate("window.sipfbmViewer.state().n")
+            t_first = browser.evaluate("(window.sipfbmViewer.setFrame(0), window.sipfbmViewer.state().t)")
+            t_last = browser.evaluate("(window.sipfbmViewer.setFrame(1e9), window.sipfbmViewer.state().t)")
             errors = browser.errors()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     assert running, f"the run ended before the window closed (the page opened after {opened_after:.1f} s)"
     arrivals = np.array(state["arrivals"])  # ms, the page's clock
     inside = arrivals[(arrivals > page_t0) & (arrivals <= page_t1)]
     rate = len(inside) / ((page_t1 - page_t0) / 1e3)
     print(f"live page: opened after {opened_after:.1f} s, {len(inside)} batches in {(page_t1 - page_t0) / 1e3:.2f} s"
-          f" = {rate:.1f}/s, poses {n0} -> {state['n']}")
+          f" = {rate:.1f}/s, poses {n0} -> {state['n']} -> {n_end}")
     assert rate >= 20, f"the page took {rate:.1f} batches/s"
-    assert state["n"] - n0 > 50 * WINDOW_S and state["k"] == state["n"] - 1  # 100 poses/s; the view follows
+    assert state["n"] > n0 and state["k"] == state["n"] - 1  # poses kept coming, and the view followed
+    # every 10th cycle of the log (one pose per 10 ms), from the page's first pose to the run's end: none lost
+    log_t = np.round(read_log(tmp_path / "run.csv").t, 6)
+    first = int(np.flatnonzero(log_t == round(t_first, 6))[0])
+    expected = log_t[first::10]
+    assert first % 10 == 0 and n_end == len(expected) and t_last == expected[-1]
     px = np.asarray(shot.crop((left, top, right, bottom))).reshape(-1, 3).astype(int)
     assert len(np.unique(px // 8, axis=0)) > 30, "the canvas is (nearly) one colour"
     red = (px[:, 0] > 100) & (px[:, 0] > 2 * px[:, 1]) & (px[:, 0] > 2 * px[:, 2])
