@@ -3,12 +3,12 @@
 docs/gains.md finds the paper's printed K consistent with five-bar inertia sums h1 = 0.00634,
 h2 = 0.00702 kg m^2 (Table 1: 0.00510, 0.00562), most likely the motors' rotors. This script:
 
-1. builds that rig as Table 1 plus rotor inertias Jr2 = 0.00634 - h1, Jr1 = 0.00702 - h2 (a rotor
-   at q1 enters the equations exactly as I1 does, tests/identification, so the simulated rig is
-   Table 1 with I1 + Jr1, I4 + Jr2);
+1. fits a rig to the printed gains: rotor inertias at q1, q2 (a rotor at q1 enters the equations
+   exactly as I1 does, tests/identification, so they are folded into I1, I4) and the pendulum's mp,
+   lcp, Ipx (Table 1 plus rotors alone does not reproduce K: its gains are 24 % off);
 2. logs excited balancing runs of it at 1 kHz (zero-order hold, one-sample delay) with the
    paper-experiment encoders (4096 counts/rev) and, for comparison, with exact angles;
-3. identifies it (Table 1 as the prior) and writes the parameter file;
+3. identifies it (prior: Table 1 with the pendulum's mass weighed) and writes the parameter file;
 4. runs ``sipfbm gains --params rig.toml --json`` and compares K with the printed one.
 
 Prints a table. Run: ``.venv/bin/python benchmarks/identify_gains.py [--seconds 40]``.
@@ -28,9 +28,10 @@ import numpy as np
 import sipfbm
 from sipfbm import identification as idn
 from sipfbm.excitation import ExcitationSpec, Excited
-from sipfbm.linearization import paper_closed_form  # noqa: F401  (h1, h2 are defined there)
+from sipfbm.linearization import paper_closed_form
 
 H1_FIT, H2_FIT = 0.00634, 0.00702  # docs/gains.md
+MODEL_GAINS = [(0, 2), (0, 4), (0, 6), (1, 1), (1, 5), (1, 7)]
 
 
 def h_sums(p: sipfbm.Parameters) -> tuple[float, float]:
@@ -42,10 +43,33 @@ def h_sums(p: sipfbm.Parameters) -> tuple[float, float]:
 
 
 def hypothesis_rig() -> sipfbm.Parameters:
-    """Table 1 with the rotor inertias that give docs/gains.md's h1, h2 (folded into I1, I4)."""
-    p = sipfbm.Parameters()
-    h1, h2 = h_sums(p)
-    return p.replace(I1=p.I1 + (H2_FIT - h2), I4=p.I4 + (H1_FIT - h1))
+    """A rig whose LQR (the paper's Q, G) reproduces the printed K: fitted here.
+
+    Unknowns: extra inertia at q1 and q2 (rotors, folded into I1, I4, which is exact), mp, lcp, Ipx;
+    fitted by least squares to the six model-dependent printed gains (k11, k24 hold for any model).
+    docs/gains.md finds a one-parameter family of such rigs; this is the one the solver lands on
+    from Table 1 plus 25 % five-bar inertia.
+    """
+    from scipy.optimize import least_squares
+
+    p0 = sipfbm.Parameters()
+    paper = np.asarray(sipfbm.PAPER_K)
+
+    def rig(x):
+        return p0.replace(I1=p0.I1 + x[0], I4=p0.I4 + x[1], mp=x[2], lcp=x[3], Ipx=x[4])
+
+    def res(x):
+        K = sipfbm.lqr(*paper_closed_form(rig(x))).K
+        return np.array([K[i, j] / paper[i, j] - 1 for i, j in MODEL_GAINS])
+
+    h1, h2 = h_sums(p0)
+    sol = least_squares(res, [H2_FIT - h2, H1_FIT - h1, p0.mp, p0.lcp, p0.Ipx],
+                        x_scale=[1e-3, 1e-3, 0.1, 0.1, 1e-3],
+                        bounds=([0, 0, 0.01, 0.01, 1e-6], [0.01, 0.01, 1.0, 0.3, 0.01]))
+    print(f"fitted rig: rotor-like extra inertia at q1 {sol.x[0]:.6f}, at q2 {sol.x[1]:.6f} kg m^2; "
+          f"mp {sol.x[2]:.5f} kg, lcp {sol.x[3]:.5f} m, Ipx {sol.x[4]:.6f} kg m^2; "
+          f"largest gain mismatch {100 * np.abs(sol.fun).max():.4f} %")
+    return rig(sol.x)
 
 
 def log_of(rig: sipfbm.Parameters, seconds: float, seed: int, measured: bool) -> idn.Log:
@@ -84,7 +108,9 @@ def main(seconds: float = 40.0) -> dict:
         for measured in (False, True):
             logs = [log_of(rig, seconds, seed, measured) for seed in (0, 1)]
             kw = {"cutoff_hz": 20.0, "equation_cutoff_hz": 3.0} if measured else {}
-            result = idn.identify(logs, sipfbm.Parameters(), friction="none", **kw)
+            # The prior: Table 1 with the pendulum weighed (mp is grouped with link 2's inertia and
+            # cannot be told apart from it by the data; with Table 1's mp the split gives I2 < 0).
+            result = idn.identify(logs, sipfbm.Parameters(mp=rig.mp), friction="none", **kw)
             path = Path(tmp) / "rig.toml"
             path.write_text(result.to_parameters().to_toml())
             name = "identified, encoders" if measured else "identified, exact angles"

@@ -21,6 +21,7 @@ def _figure(result, log, path: str) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
 
     from pathlib import Path
 
@@ -33,7 +34,8 @@ def _figure(result, log, path: str) -> None:
         ax.plot(t, tau[:, i], lw=1.0, label="measured (filtered)")
         ax.plot(t, hat[:, i], lw=0.8, ls="--", label="predicted by the identified model")
         ax.set_ylabel(f"tau{i + 1} [N m]")
-        ax.set_title(f"tau{i + 1}: R^2 = {r2[i]:.5f}", fontsize=9)
+        rms = float(np.sqrt(np.mean((tau[:, i] - hat[:, i]) ** 2)))
+        ax.set_title(f"tau{i + 1}: R^2 = {r2[i]:.5f}, residual RMS {rms:.3g} N m", fontsize=9)
     axes[0].legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(f"validation on {log.name}", fontsize=10)
@@ -59,8 +61,12 @@ def _figure(result, log, path: str) -> None:
               show_default=True, help="Friction terms to fit at the six joints.")
 @click.option("--cutoff-hz", "cutoff_hz", type=float, default=None,
               help="Zero-phase low-pass on angles and torques, Hz (default: none, for clean logs).")
+@click.option("--equation-cutoff-hz", "equation_cutoff_hz", type=float, default=None,
+              help="Zero-phase low-pass on the equations (Y and torques) then decimation, Hz; with "
+                   "--cutoff-hz 20, 3 did well on 4096-count encoders at 1 kHz.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
-def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, as_json) -> None:
+def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equation_cutoff_hz,
+             as_json) -> None:
     """Fit the base inertial and friction parameters to LOG ... (trajectory.csv or run logs).
 
     Prints each base parameter with its standard error, the condition number and
@@ -81,7 +87,8 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, as_j
     else:
         first, val = fit_logs[0].split(0.75)
         fit_logs = [first]
-    result = idn.identify(fit_logs, params, friction=friction, cutoff_hz=cutoff_hz)
+    result = idn.identify(fit_logs, params, friction=friction, cutoff_hz=cutoff_hz,
+                          equation_cutoff_hz=equation_cutoff_hz)
     rig = result.to_parameters() if out else None
     r2 = result.r2(val)
     report = {"base_parameters": result.table(), "condition_number": result.condition,

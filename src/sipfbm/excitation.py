@@ -105,6 +105,9 @@ def parse_spec(text: str) -> ExcitationSpec:
     values: dict = {"kind": parts[0]}
     for part in parts[1:]:
         key, sep, value = part.partition("=")
+        if sep and key not in ("band", "amplitude", "period", "seed", "phases"):
+            raise SettingsError(f"excitation: unknown key {key!r} (known: amplitude, band, period, seed, "
+                                "phases)", ("excite",))
         try:
             if not sep:
                 raise ValueError
@@ -115,11 +118,8 @@ def parse_spec(text: str) -> ExcitationSpec:
                 values[key] = float(value)
             elif key == "seed":
                 values[key] = int(value)
-            elif key == "phases":
-                values[key] = value
             else:
-                raise SettingsError(f"excitation: unknown key {key!r} (known: amplitude, band, period, seed, "
-                                    "phases)", ("excite",))
+                values[key] = value
         except ValueError:
             raise SettingsError(f"excitation: cannot read {part!r} (e.g. band=0.2-6, amplitude=0.02)",
                                 ("excite",)) from None
@@ -155,7 +155,7 @@ class Excitation:
             else:
                 ph = rng.uniform(-math.pi, math.pi, n)
             f = kc / s.period
-            grid = np.linspace(0.0, s.period, 20 * int(s.band[1] * s.period) + 200, endpoint=False)
+            grid = np.linspace(0.0, s.period, 400 * int(s.band[1] * s.period) + 1000, endpoint=False)
             peak = np.max(np.abs(np.cos(2 * math.pi * np.outer(grid, f) + ph).sum(axis=1)))
             self._freq.append(f)
             self._phase.append(ph)
