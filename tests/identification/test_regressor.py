@@ -51,7 +51,17 @@ def test_energies_in_theta_equal_the_models():
 def test_generated_module_is_current():
     from sipfbm.symbolic import regressor as rg
 
-    assert rg.check(), "run sipfbm.symbolic.regressor.write() and commit _generated_regressor.py"
+    ok, message = rg.check()
+    assert ok, message
+
+
+def test_a_hand_edit_of_the_generated_module_is_found(tmp_path):
+    from sipfbm.symbolic import regressor as rg
+
+    copy = tmp_path / "_generated_regressor.py"
+    copy.write_text(rg.GENERATED_PATH.read_text().replace("out[:, 0, 0] =", "out[:, 0, 0] = 1.0 +", 1))
+    ok, message = rg.check(copy)
+    assert not ok and "edited by hand" in message
 
 
 def test_base_parameters_group_rotors_and_point_masses():

@@ -298,8 +298,11 @@ def write(path: Path = GENERATED_PATH) -> Path:
     return write_text(path, generate())
 
 
-def check(path: Path = GENERATED_PATH) -> bool:
+def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
     """Whether the committed ``_generated_regressor.py`` is what the derivation produces now.
+
+    Compares hashes only (regenerating takes a few seconds more and gives the same answer):
+    the header's source hash with :func:`source_hash`, its body hash with its body.
 
     Parameters
     ----------
@@ -307,12 +310,17 @@ def check(path: Path = GENERATED_PATH) -> bool:
 
     Returns
     -------
-    bool
-        True if its source hash matches :func:`source_hash` and its body hash its body.
+    (bool, str)
+        Whether it is current, and a one-line message saying so (as ``codegen.check``).
     """
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        return False, f"{path}: cannot be read ({exc}); run sipfbm.symbolic.regressor.write()"
     head = dict(line[2:].split(": ", 1) for line in text.splitlines()[:8] if ": " in line and line.startswith("# "))
     if head.get("source-sha256") != source_hash():
-        return False
-    body = text.split("import numpy\n\n", 1)[1]
-    return head.get("body-sha256") == hashlib.sha256(body.encode()).hexdigest()
+        return False, f"{path} is stale: the derivation changed since it was generated; regenerate it"
+    body = text.split("import numpy\n\n", 1)[-1]
+    if head.get("body-sha256") != hashlib.sha256(body.encode()).hexdigest():
+        return False, f"{path} was edited by hand (its body hash does not match); regenerate it"
+    return True, f"{path} is up to date"
