@@ -49,7 +49,7 @@ def load(cls, path: Path):
     SettingsError
         Not a readable plan file.
     """
-    from .plan import PlanOptions
+    from .plan_options import PlanOptions
 
     try:
         with np.load(path, allow_pickle=False) as data:

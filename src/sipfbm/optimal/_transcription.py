@@ -24,7 +24,7 @@ _NM = 3  # singularity measures
 @lru_cache(maxsize=8)
 def _solver(objective: str, n: int, substeps: int, branch: int, ipopt_items: tuple):
     ca = require_casadi("trajectory optimization")
-    from .plan import TIME_EFFORT_WEIGHT
+    from .plan_options import TIME_EFFORT_WEIGHT
 
     model = casadi_model(branch)
     F = rk4_step(model, substeps).map(n)

@@ -45,7 +45,6 @@ from .._checks import real
 from ..control.lqr import PAPER_G, PAPER_Q
 from ..errors import SettingsError, StateError
 from ..params import Parameters
-from .deps import require_casadi
 from .model import casadi_model, linearize, rk4_step
 
 #: NMPC variants.

@@ -22,28 +22,19 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .. import kinematics as kin
 from .. import state as S
-from .._checks import real
 from ..errors import SettingsError, SingularityError, SipfbmError
 from ..params import Parameters
+from .plan_options import MARGIN, OBJECTIVES, SOLVED, TAU_LIMIT, TILT_LIMIT, TIME_EFFORT_WEIGHT, PlanOptions
 
-#: IPOPT statuses that count as a solution.
-SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-#: Objectives of :func:`plan_move`.
-OBJECTIVES = ("effort", "time")
-#: Default limits: torque, N m; tilt, rad; singularity margin (the references' default).
-TAU_LIMIT = 1.0
-TILT_LIMIT = math.radians(10.0)
-MARGIN = 0.2
-#: Weight of the effort term in the minimum-time objective, 1/(N^2 m^2).
-TIME_EFFORT_WEIGHT = 1e-3
-
+__all__ = ["MARGIN", "OBJECTIVES", "SOLVED", "TAU_LIMIT", "TILT_LIMIT", "TIME_EFFORT_WEIGHT", "Plan", "PlanError",
+           "PlanOptions", "plan_move"]
 
 class PlanError(SipfbmError):
     """IPOPT found no plan (infeasible limits, too short a time); ``status`` is IPOPT's return status.
@@ -59,57 +50,6 @@ class PlanError(SipfbmError):
     def __init__(self, message: str, status: str) -> None:
         super().__init__(message)
         self.status = status
-
-
-@dataclass(frozen=True)
-class PlanOptions:
-    """What a plan must respect and how it is discretized.
-
-    Attributes
-    ----------
-    objective : {"effort", "time"}
-    duration : float
-        ``T`` of an ``"effort"`` plan, s; the initial guess of a ``"time"`` plan.
-    intervals : int
-        Shooting intervals ``N``.
-    substeps : int
-        RK4 steps per interval.
-    tau_limit : float
-        Largest ``|tau_i|``, N m.
-    tilt_limit : float
-        Largest ``|phi|``, ``|theta|``, rad.
-    margin : float
-        Smallest singularity measure (both kinds), in [0, 0.99].
-    t_min, t_max : float
-        Bounds of ``T`` in a ``"time"`` plan, s.
-    """
-
-    objective: str = "effort"
-    duration: float = 2.0
-    intervals: int = 40
-    substeps: int = 4
-    tau_limit: float = TAU_LIMIT
-    tilt_limit: float = TILT_LIMIT
-    margin: float = MARGIN
-    t_min: float = 0.2
-    t_max: float = 10.0
-
-    def __post_init__(self) -> None:
-        def err(name, detail):
-            return SettingsError(f"{name} {detail}", (name,))
-
-        if self.objective not in OBJECTIVES:
-            raise SettingsError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}", ("objective",))
-        real(self.duration, "duration", error=err, unit="s", positive=True, maximum=600.0)
-        real(self.intervals, "intervals", error=err, integer=True, minimum=2, maximum=2000)
-        real(self.substeps, "substeps", error=err, integer=True, minimum=1, maximum=100)
-        real(self.tau_limit, "tau_limit", error=err, unit="N m", positive=True, maximum=1e3)
-        real(self.tilt_limit, "tilt_limit", error=err, unit="rad", positive=True, maximum=math.pi / 2)
-        real(self.margin, "margin", error=err, minimum=0.0, maximum=0.99)
-        real(self.t_min, "t_min", error=err, unit="s", positive=True, maximum=600.0)
-        real(self.t_max, "t_max", error=err, unit="s", positive=True, maximum=600.0)
-        if self.t_min >= self.t_max:
-            raise SettingsError(f"t_min ({self.t_min} s) must be below t_max ({self.t_max} s)", ("t_min", "t_max"))
 
 
 @dataclass(frozen=True)
@@ -156,7 +96,6 @@ class Plan:
     params: np.ndarray
     iterations: int = 0
     wall_time_s: float = float("nan")
-    extra: dict = field(default_factory=dict)
 
     @property
     def duration(self) -> float:

@@ -120,6 +120,16 @@ def source_hash(sources: tuple[Path, ...] = _SOURCES) -> str:
     return h.hexdigest()
 
 
+#: Type and meaning of each argument of the generated functions (written into their docstrings).
+_ARG_DOCS = {
+    "rho": ("casadi.SX or casadi.MX, shape (6,)", f"Full coordinates {list(RHO_NAMES)}, rad."),
+    "rhod": ("casadi.SX or casadi.MX, shape (6,)", "Their rates, rad/s (``R qd`` on the constraint manifold)."),
+    "q": ("casadi.SX or casadi.MX, shape (2,)", "Actuated angles [q1, q2], rad."),
+    "branch": ("int", "Assembly branch, +1 or -1 (the sign of sin(psi2 - psi1))."),
+    "p": ("casadi.SX, casadi.MX or array, shape (18,)", f"Parameters {list(PARAM_NAMES)}, SI units."),
+}
+
+
 class _CasadiPrinter(PythonCodePrinter):
     """Python source on CasADi symbols: ``ca.sin`` for ``math.sin``, small powers as products."""
 
@@ -151,7 +161,11 @@ def _function_source(name: str, doc: str, args: tuple[str, ...], build) -> str:
     printer = _CasadiPrinter({"fully_qualified_modules": True, "standard": "python3"})
     subexprs, (reduced,) = sp.cse(sp.Matrix(flat), symbols=sp.numbered_symbols("x"), optimizations="basic")
     used = set().union(*(e.free_symbols for e in flat))
-    lines = [f"def {name}({', '.join(args + ('p',))}):", f'    """{doc}"""']
+    lines = [f"def {name}({', '.join(args + ('p',))}):", f'    """{doc}', "", "    Parameters", "    ----------"]
+    for arg in args + ("p",):
+        lines += [f"    {arg} : {_ARG_DOCS[arg][0]}", f"        {_ARG_DOCS[arg][1]}"]
+    lines += ["", "    Returns", "    -------", "    tuple of list", "        CasADi expressions, row-major.",
+              '    """']
     names = {"rho": RHO_NAMES, "rhod": tuple("d" + n for n in RHO_NAMES), "q": ("q1", "q2")}
     for arg in args:
         for i, n in enumerate(names.get(arg, ())):
