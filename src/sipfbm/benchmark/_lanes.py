@@ -115,7 +115,9 @@ def run_lanes(z0, p, branch, dt, n, K, z_eq, tau_limit, *, steps, noise, filtere
     torque_noise : numpy.ndarray, shape (n, N, 2) or (1, N, 2)
         Added to the torque reaching the plant, N m.
     force : numpy.ndarray, shape (F, N, 3)
-        Knock forces of the pushed samples, N; ``force_rows`` (n,) int maps a sample to its row (-1: none).
+        Knock forces of the pushed samples, N.
+    force_rows : numpy.ndarray of int64, shape (n,)
+        The row of ``force`` of each sample (-1: no knock in it).
     arm : float
         Where the knocks act along the pendulum, m.
     fall_limit, singularity_limit, band : float

@@ -49,7 +49,15 @@ CONTROLLERS: dict[str, Factory] = {"paper": _paper, "lqr": _lqr, "dlqr": _dlqr, 
 
 
 class ControllerError(SettingsError):
-    """A controller name that is not built in, a ``module:factory`` that fails, or a result that is no controller."""
+    """A controller name that is not built in, a ``module:factory`` that fails, or a result that is no controller.
+
+    Parameters
+    ----------
+    message : str
+        One line naming what is wrong.
+    settings : tuple of str
+        The settings at fault (as :class:`sipfbm.errors.SettingsError`).
+    """
 
 
 def factory_of(spec: str) -> Factory:

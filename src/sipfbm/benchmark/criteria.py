@@ -132,7 +132,13 @@ class Criterion:
     setting: Callable[[object], Setting]
 
     def condition_label(self, i: int) -> str:
-        """A short text of condition ``i``."""
+        """A short text of condition ``i``.
+
+        Parameters
+        ----------
+        i : int
+            Index into :attr:`conditions`.
+        """
         c = self.conditions[i]
         return "/".join(f"{v:g}" if isinstance(v, (int, float)) else str(v) for v in c) \
             if isinstance(c, tuple) else f"{c:g}"

@@ -72,7 +72,7 @@ def single_threaded(fn: Callable, *args):
     Parameters
     ----------
     fn : callable
-    *args
+    args : tuple
         Its arguments.
     """
     with threads(1), parallel_guard():

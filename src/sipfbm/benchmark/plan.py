@@ -25,7 +25,15 @@ MAX_RUNS_PER_CRITERION = 1_000_000
 
 @dataclass(frozen=True)
 class Chunk:
-    """Runs ``[lo, hi)`` of criterion ``criterion`` for controller ``controller`` (indices into the plan)."""
+    """Runs ``[lo, hi)`` of criterion ``criterion`` for controller ``controller`` (indices into the plan).
+
+    Attributes
+    ----------
+    controller, criterion : int
+        Indices into the plan's controllers and criteria.
+    lo, hi : int
+        The runs ``[lo, hi)`` of that criterion.
+    """
 
     controller: int
     criterion: int

@@ -159,13 +159,25 @@ def slice_starts(name: str, n: int, params) -> tuple[np.ndarray, np.ndarray, np.
 
 
 def box_starts(samples: int, seed: int) -> np.ndarray:
-    """``samples`` starts uniform in the box :data:`BOX` about the equilibrium, shape (samples, 8)."""
+    """``samples`` starts uniform in the box :data:`BOX` about the equilibrium, shape (samples, 8).
+
+    Parameters
+    ----------
+    samples : int
+    seed : int
+    """
     rng = np.random.default_rng([seed, 0x524F41])
     return S.PAPER_EQUILIBRIUM + rng.uniform(-1.0, 1.0, (samples, 8)) * BOX
 
 
 def quadratic(P: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """``(z - z_eq)^T P (z - z_eq)`` of each row of ``z`` (inf for rows of NaN)."""
+    """``(z - z_eq)^T P (z - z_eq)`` of each row of ``z`` (inf for rows of NaN).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (8, 8)
+    z : numpy.ndarray, shape (N, 8)
+    """
     d = z - S.PAPER_EQUILIBRIUM
     V = np.einsum("ni,ij,nj->n", d, P, d)
     return np.where(np.isfinite(V), V, np.inf)
@@ -197,7 +209,15 @@ def level_of(V: np.ndarray, ok: np.ndarray, P: np.ndarray | None = None, fall_li
 
 
 def ellipsoid_volume(P: np.ndarray, rho: float) -> float:
-    """Volume of ``{d : d^T P d < rho}`` in R^8: ``pi^4 / 24 rho^4 / sqrt(det P)`` (units of the state^8)."""
+    """Volume of ``{d : d^T P d < rho}`` in R^8: ``pi^4 / 24 rho^4 / sqrt(det P)`` (units of the state^8).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (8, 8)
+        Positive definite.
+    rho : float
+        The level.
+    """
     return math.pi ** 4 / 24.0 * rho ** 4 / math.sqrt(np.linalg.det(P))
 
 

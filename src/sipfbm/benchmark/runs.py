@@ -91,7 +91,12 @@ def torque_noise_of(setting: Setting, seed: int, n: int) -> np.ndarray | None:
 
 
 def knocks_of(setting: Setting) -> list[Knock]:
-    """The run's knocks: none, or one at the tip at :data:`KNOCK_T`."""
+    """The run's knocks: none, or one at the tip at :data:`KNOCK_T`.
+
+    Parameters
+    ----------
+    setting : Setting
+    """
     return [] if setting.knock is None else [Knock(KNOCK_T, KNOCK_DURATION, setting.knock_force())]
 
 

@@ -60,7 +60,12 @@ class BenchmarkResult:
         return float(self.success(controller, criterion).mean())
 
     def condition_scores(self, controller: str, criterion: str) -> list[float]:
-        """Success fraction of each condition of the criterion, in the criterion's order."""
+        """Success fraction of each condition of the criterion, in the criterion's order (NaN: no runs).
+
+        Parameters
+        ----------
+        controller, criterion : str
+        """
         ok = self.success(controller, criterion)
         n = len(ok)
         cond = np.array([condition_of(j, n, len(CRITERIA[criterion].conditions)) for j in range(n)])

@@ -22,7 +22,15 @@ from .runs import RECORDS
 
 
 class ResumeError(SettingsError):
-    """A benchmark directory that holds another benchmark, or none where a resume was asked for."""
+    """A benchmark directory that holds another benchmark, or none where a resume was asked for.
+
+    Parameters
+    ----------
+    message : str
+        One line naming what is wrong.
+    settings : tuple of str
+        The settings at fault (as :class:`sipfbm.errors.SettingsError`).
+    """
 
 
 class ChunkStore:
