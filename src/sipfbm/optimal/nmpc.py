@@ -315,3 +315,22 @@ class NMPCController:
         o = self.options
         return (f"NMPCController({o.variant}, N={o.horizon}, period={o.period:g} s, tau_limit={o.tau_limit:g}, "
                 f"margin={o.margin:g})")
+
+
+def benchmark_factory(params: Parameters, dt: float) -> NMPCController:
+    """An RTI NMPC for ``sipfbm benchmark`` (``--controller sipfbm.optimal.nmpc:benchmark_factory``).
+
+    Parameters
+    ----------
+    params : Parameters
+        The rig the controller is designed for.
+    dt : float
+        The loop's sample period, s; the NMPC's period is the multiple of it nearest 10 ms.
+
+    Returns
+    -------
+    NMPCController
+        RTI, N = 30, 1 N m, margin 0.2, wall-clock lateness (fallbacks counted in :meth:`~NMPCController.summary`).
+    """
+    period = dt * max(1, round(0.01 / dt))
+    return NMPCController(params, NMPCOptions(period=period))
