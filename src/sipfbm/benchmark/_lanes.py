@@ -145,17 +145,27 @@ def run_lanes(z0, p, branch, dt, n, K, z_eq, tau_limit, *, steps, noise, filtere
     y_prev, v, x, y = np.zeros((N, 4)), np.zeros((N, 4)), np.zeros((N, 2)), np.empty(8)
     peak_before = np.zeros(N)
     beta = np.empty(2)
-    work = new_work()
+    _loop(n, z, out, status, tau, K, z_eq, tau_limit, steps, noise, filtered, alpha, dt, delay, la, lb,
+          torque_noise, alive, y_prev, v, queue, x, y, force, force_rows, arm, p, branch, fall_limit,
+          singularity_limit, band, rec["code"], rec["done"], rec["peak_tilt"], rec["last_out"], rec["peak_tau"],
+          peak_before, beta, new_work())
+    return rec
+
+
+@_jit
+def _loop(n, z, out, status, tau, K, z_eq, tau_limit, steps, noise, filtered, alpha, dt, delay, la, lb,
+          torque_noise, alive, y_prev, v, queue, x, y, force, force_rows, arm, p, branch, fall_limit,
+          singularity_limit, band, code, done, peak_tilt, last_out, peak_tau, peak_before, beta, work):
+    """The samples of :func:`run_lanes`, compiled whole (the GIL is released for the whole chunk)."""
     for k in range(n):
-        peak_before[:] = rec["peak_tau"]
+        peak_before[:] = peak_tau
         _command(k, z, K, z_eq, tau_limit, steps, noise, filtered, alpha, dt, delay, la, lb, torque_noise,
-                 alive, y_prev, v, queue, x, y, tau, rec["peak_tau"])
+                 alive, y_prev, v, queue, x, y, tau, peak_tau)
         if force_rows[k] >= 0:
             _step_pushed(z, tau, force[force_rows[k]], arm, p, branch, dt, out, status, work)
         else:
             step_lanes(z, tau, p, branch, dt, 1, out, status)
-        _record(k, z, out, status, p, branch, fall_limit, singularity_limit, band, alive, rec["code"],
-                rec["done"], rec["peak_tilt"], rec["last_out"], rec["peak_tau"], peak_before, beta)
+        _record(k, z, out, status, p, branch, fall_limit, singularity_limit, band, alive, code, done,
+                peak_tilt, last_out, peak_tau, peak_before, beta)
         if not alive.any():
             break
-    return rec
