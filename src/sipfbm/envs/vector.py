@@ -65,6 +65,9 @@ class BalanceVectorEnv(VectorEnv):
     that step's info in ``info["final_info"]`` (Gymnasium's conventions; the form
     Stable-Baselines3's VecEnv expects).
 
+    ``info["t"]`` is each copy's time, s, and ``info["stop"]`` its :class:`sipfbm.StopCode` as an
+    int (``StopCode(code).word`` is the word a single environment's info holds).
+
     Parameters
     ----------
     num_envs : int
