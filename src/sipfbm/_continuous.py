@@ -26,7 +26,7 @@ last row at that time, past the limit.
 
 Right-hand-side evaluations are counted against ``max_evals``
 (``StopCode.STIFF`` beyond it), as the ``solve_ivp`` path does. The dynamics
-are :func:`sipfbm._scalar_dynamics.accelerations`, the same inlined code as
+are :func:`sipfbm._scalar_dynamics.accelerations`, the same compiled code as
 :func:`sipfbm._kernels.dynamics_rows`.
 """
 
@@ -39,7 +39,7 @@ import numpy as np
 
 from . import _jitcache
 from ._events import check_events
-from ._scalar_dynamics import accelerations
+from ._scalar_dynamics import accelerations_call, params_tuple
 from .stops import StopCode
 
 _OK = int(StopCode.OK)
@@ -106,8 +106,8 @@ def _rhs(y, kr, m):
     if not math.isfinite(fin):
         return _NONFINITE
     fx, fy, fz, arm = force
-    x0, x1, x2, x3, st = accelerations(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx, fy, fz,
-                                       arm, p, branch)
+    x0, x1, x2, x3, st = accelerations_call(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx, fy,
+                                            fz, arm, params_tuple(p), branch)
     if st != 0.0:
         return int(st)
     for i in range(4):

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import _generated as gen
 from . import _jitcache
-from ._scalar_dynamics import accelerations
+from ._scalar_dynamics import accelerations_call, params_tuple
 from .kinematics import W_COINCIDE, W_MERGED, W_UNREACHABLE, elbow_distance_sq
 from .stops import StopCode
 
@@ -226,8 +226,8 @@ def _f(y, t0, t1, fx, fy, fz, arm, p, branch):
     """``(zdot, status)`` at the 8-tuple ``y`` (any values), the status a float; NONFINITE for a non-finite y."""
     fin = math.isfinite(0.0 * y[0] + 0.0 * y[1] + 0.0 * y[2] + 0.0 * y[3] + 0.0 * y[4] + 0.0 * y[5]
                         + 0.0 * y[6] + 0.0 * y[7])
-    a0, a1, a2, a3, st = accelerations(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx, fy, fz,
-                                       arm, p, branch)
+    a0, a1, a2, a3, st = accelerations_call(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx, fy,
+                                            fz, arm, p, branch)
     return (y[4], y[5], y[6], y[7], a0, a1, a2, a3), (st if fin else _NONFINITEF)
 
 
@@ -262,10 +262,11 @@ def dynamics_core(z, tau, force, arm, p, branch, h, nsub, out, status):
     Notes
     -----
     Per row: the inputs are checked; each stage of each of the ``nsub`` RK4
-    steps (or the one evaluation) is :func:`sipfbm._scalar_dynamics.accelerations`,
-    inlined: on scalars, no scratch arrays, no allocation (compiled without
-    NRT). A non-finite stage, derivative or step is STATUS_NONFINITE.
+    steps (or the one evaluation) is :func:`sipfbm._scalar_dynamics.accelerations`
+    (one compiled call): on scalars, no scratch arrays, no allocation (compiled
+    without NRT). A non-finite stage, derivative or step is STATUS_NONFINITE.
     """
+    p = params_tuple(p)
     for n in range(z.shape[0]):
         t0 = tau[n, 0]
         t1 = tau[n, 1]
@@ -308,6 +309,7 @@ def forward_dynamics_batch(z, tau, p, branch, out, status):
     status : numpy.ndarray of int64, shape (N,)
         Receives a status per row, as :func:`dynamics_rows`.
     """
+    p = params_tuple(p)
     for n in range(z.shape[0]):
         y = (z[n, 0], z[n, 1], z[n, 2], z[n, 3], z[n, 4], z[n, 5], z[n, 6], z[n, 7])
         t0 = tau[n, 0]
@@ -353,7 +355,7 @@ def forward_one(p, branch, z, tau, out):
     y = (z[0], z[1], z[2], z[3], z[4], z[5], z[6], z[7])
     t0 = tau[0]
     t1 = tau[1]
-    k, st = _f(y, t0, t1, 0.0, 0.0, 0.0, 0.0, p, branch)
+    k, st = _f(y, t0, t1, 0.0, 0.0, 0.0, 0.0, params_tuple(p), branch)
     st = st if math.isfinite(0.0 * t0 + 0.0 * t1) else _NONFINITEF
     if st == _OKF:
         for i in range(8):

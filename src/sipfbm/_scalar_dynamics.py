@@ -34,6 +34,7 @@ import math
 import numba
 
 from . import _generated as gen
+from . import _jitcache
 from ._sincos import sincos as _sincos_py
 from .kinematics import W_COINCIDE, W_MERGED, W_UNREACHABLE
 from .stops import StopCode
@@ -210,3 +211,17 @@ def accelerations(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm,
         e0, e1, e2, e3, e4, e5 = t0 + f0, f1, f2, f3, t1 + f4, f5
     x0, x1, x2, x3, ok = reduced_q(ft, j11, j12, j21, j22, e0, e1, e2, e3, e4, e5)
     return checked(x0, x1, x2, x3, ok, st)
+
+
+@_inl
+def params_tuple(p):
+    """The 18 parameters of the array ``p`` as a tuple (the type :data:`accelerations_call` is compiled for)."""
+    return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13],
+            p[14], p[15], p[16], p[17])
+
+
+#: :func:`accelerations` as one compiled function (called, not inlined), for the paths that evaluate one
+#: state at a time (``_kernels``, ``_continuous``): the generated expressions are compiled once, for
+#: ``p`` a tuple of 18 floats (:func:`params_tuple`), instead of once per inlined copy (six copies cost
+#: minutes of compilation on a loaded machine); the lockstep lanes inline :func:`accelerations` (SIMD).
+accelerations_call = _jitcache.njit(nogil=True, _nrt=False, error_model="numpy")(accelerations.py_func)
