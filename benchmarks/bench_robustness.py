@@ -3,7 +3,8 @@ through a 2-worker local Dask cluster (its overhead), and its scaling with 1 and
 
 The default benchmark is ``lqr`` and ``dlqr`` on all eight criteria, 640 runs per criterion, 5 s per run at
 1 kHz: 10,240 runs, 51.2 M plant steps. Every configuration computes the same records (checked here); the
-table gives wall times of warm runs (numba's kernels compiled and cached before; the first, compiling run is
+table gives wall times of warm runs (and, for the local ones, the CPU time of this process: on a
+machine shared with other work, wall time measures the machine's load as much as the code) (numba's kernels compiled and cached before; the first, compiling run is
 shown on its own line). The outside baseline is MuJoCo's ``mj_step`` on the exported rig at 1 ms, one thread,
 timed in this run and scaled to the same 51.2 M steps (no controller, sensor or event logic in it).
 
@@ -22,10 +23,15 @@ from sipfbm.benchmark import Plan, run_benchmark
 from sipfbm.benchmark.engine import DaskExecutor, LocalExecutor
 
 
+_CPU = {}
+
+
 def _timed(plan, executor):
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result = run_benchmark(plan, executor)
-    return time.perf_counter() - t0, result
+    wall = time.perf_counter() - t0
+    _CPU[id(result)] = time.process_time() - c0  # this process only (a Dask worker's CPU is not in it)
+    return wall, result
 
 
 def _same(a, b) -> bool:
@@ -62,8 +68,10 @@ def main() -> None:
     rows.append(("first call in this process (compiles or loads the kernels), 256 short runs", t_first, None))
     t2, ref = _timed(plan, LocalExecutor(2))
     rows.append(("local, 2 threads (the default)", t2, True))
+    cpu = {"local, 2 threads (the default)": _CPU[id(ref)]}
     t1, r1 = _timed(plan, LocalExecutor(1))
     rows.append(("local, 1 thread", t1, _same(ref, r1)))
+    cpu["local, 1 thread"] = _CPU[id(r1)]
     for n in (1, 2):
         t_start = time.perf_counter()
         with DaskExecutor(local_workers=n, timeout=60) as ex:
@@ -77,10 +85,11 @@ def main() -> None:
     print(f"default benchmark: {plan.total_runs} runs x {plan.samples} samples = "
           f"{plan.total_runs * plan.samples / 1e6:.1f} M steps; {os.cpu_count()} CPUs; load average "
           f"{os.getloadavg()[0]:.2f} at the end")
-    print(f"{'configuration':<78} {'wall s':>8} {'runs/s':>8}  same records")
+    print(f"{'configuration':<78} {'wall s':>8} {'runs/s':>8} {'CPU s':>7}  same records")
     for name, t, same in rows:
         rate = f"{plan.total_runs / t:8.0f}" if same is not None else f"{'':8}"
-        print(f"{name:<78} {t:8.2f} {rate}  {'' if same is None else ('yes' if same else 'NO')}")
+        c = f"{cpu[name]:7.2f}" if name in cpu else f"{'':7}"
+        print(f"{name:<78} {t:8.2f} {rate} {c}  {'' if same is None else ('yes' if same else 'NO')}")
     if mj is not None:
         print(f"{'MuJoCo mj_step, same number of plant steps, 1 thread (scaled from 20,000 steps)':<78} {mj:8.2f}")
     dask2 = next(t for n, t, s in rows if n.startswith("Dask LocalCluster, 2 worker(s): the benchmark"))
