@@ -123,7 +123,7 @@ def solve_times(hard: np.ndarray, t_final: float) -> None:
               f"{1e3 / r['p50']:7.0f}  {', '.join(statuses)}")
 
 
-def nmpc_sweep(runs: int, t_final: float) -> None:
+def nmpc_sweep(runs: int, t_final: float, clock: str) -> None:
     z0s = random_tilts(1000, math.radians(5.0), 0)
     model = sipfbm.SIPFBM()
     lqr = sweep(model, sipfbm.LQRController(sipfbm.PAPER_K, tau_limit=1.0), z0s, 10.0, 1e-3)
@@ -133,8 +133,8 @@ def nmpc_sweep(runs: int, t_final: float) -> None:
                                                                      replace=False)])[:runs]
     print(f"\n4. sweep: {pick.size} of the 1,000 starts (tilts up to 5 deg, seed 0): all {failing.size} where the "
           f"paper's K with 1 N m fails, {pick.size - failing.size} drawn from the rest; RTI NMPC (1 N m, margin "
-          f"0.2), {t_final:g} s each   [{_load()}]")
-    ctrl = NMPCController(options=NMPCOptions())
+          f"0.2), {t_final:g} s each, lateness (> 10 ms: LQR fallback) on the {clock} clock   [{_load()}]")
+    ctrl = NMPCController(options=NMPCOptions(), clock=time.perf_counter if clock == "wall" else time.thread_time)
     t0 = time.perf_counter()
     outcome, times, late, tilts, taus, meas = [], [], 0, [], [], []
     for i in pick:
@@ -154,7 +154,7 @@ def nmpc_sweep(runs: int, t_final: float) -> None:
           f"{'p50 ms':>7s} {'p99 ms':>7s}")
     print(f"{'paper K, 1 N m limit (same starts)':36s} {lqr_ok:4d}/{pick.size:<4d} "
           f"{math.degrees(lqr.peak_tilt[pick].max()):9.2f} {lqr.peak_torque[pick].max():6.3f} {'':>8s} {'':>9s}")
-    print(f"{'RTI NMPC':36s} {sum(outcome):4d}/{pick.size:<4d} {max(tilts):9.2f} {max(taus):6.3f} {min(meas):8.3f} "
+    print(f"{'RTI NMPC (fallbacks: late or failed)':36s} {sum(outcome):4d}/{pick.size:<4d} {max(tilts):9.2f} {max(taus):6.3f} {min(meas):8.3f} "
           f"{late:9d} {np.percentile(t, 50):7.2f} {np.percentile(t, 99):7.2f}")
     per_run = wall / pick.size
     print(f"wall {wall:.0f} s ({per_run:.1f} s a run): all 1,000 runs of 10 s would take about "
@@ -165,6 +165,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=40, help="NMPC sweep runs (the LQR failures first)")
     parser.add_argument("--t-final", type=float, default=3.0, help="Length of each NMPC run, s")
+    parser.add_argument("--clock", choices=["wall", "cpu"], default="wall",
+                        help="sweep: time solves on the wall clock or on the thread's CPU time")
     parser.add_argument("--skip", nargs="*", default=[], choices=["plans", "move", "solve", "sweep"])
     args = parser.parse_args()
     z0s = random_tilts(1000, math.radians(5.0), 0)
@@ -175,7 +177,7 @@ def main() -> None:
     if "solve" not in args.skip:
         solve_times(z0s[[234, 364, 919, 921, 996]], args.t_final)
     if "sweep" not in args.skip:
-        nmpc_sweep(args.runs, args.t_final)
+        nmpc_sweep(args.runs, args.t_final, args.clock)
 
 
 if __name__ == "__main__":
