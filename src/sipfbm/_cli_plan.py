@@ -69,7 +69,7 @@ def _simulate(plan, out_dir: str, sensors: str, hold: float) -> dict:
             "files": [str(f) for f in files]}
 
 
-@click.command("plan", short_help="Plan a base move (trajectory optimization, IPOPT); write plan.npz.")
+@click.command("plan", short_help="Plan a base move by trajectory optimization (IPOPT).")
 @click.argument("start", metavar="FROM")
 @click.argument("goal", metavar="TO")
 @click.option("-o", "--output", "output", type=click.Path(dir_okay=False), required=True, help="The plan, .npz.")
