@@ -59,12 +59,12 @@ def test_importing_sipfbm_optimal_does_not_import_casadi():
     assert proc.stdout.split() == ["False", "False"]
 
 
-def test_without_casadi_one_line_names_the_extra():
+def test_without_casadi_one_line_names_the_extra(tmp_path):
     code = ("import sys; sys.modules['casadi'] = None\n"
             "from sipfbm.cli import main\n"
             "sys.exit(main(['plan', '97,127', '157,127', '-o', sys.argv[1]]))")
-    proc = subprocess.run([sys.executable, "-c", code, "/tmp/never-written-sipfbm-plan.npz"],
-                          capture_output=True, text=True)
-    assert proc.returncode == 2
+    out = tmp_path / "plan.npz"
+    proc = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True)
+    assert proc.returncode == 2 and not out.exists()
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "pip install 'sipfbm[optimal]'" in lines[0], proc.stderr
