@@ -99,5 +99,5 @@ def test_the_lag_criterion_slows_the_torque_reaching_the_plant():
     settings, z0, seeds = R.chunk_runs(plan, Chunk(0, 0, 0, 6))
     slow = R._python_group(plan, plan.parameters(), PythonLQR(sipfbm.PAPER_K), settings[-1:], z0[-1:], seeds[-1:])
     ideal = R._python_group(plan, plan.parameters(), PythonLQR(sipfbm.PAPER_K), [Setting()], z0[-1:], seeds[-1:])
-    assert settings[-1].lag == 0.05
+    assert settings[-1].lag == 0.2
     assert slow["peak_tilt"][0] > ideal["peak_tilt"][0]  # a slow actuator lets the tilt grow further

@@ -150,19 +150,19 @@ _BASE = Setting()
 
 def _criteria() -> dict[str, Criterion]:
     mismatch = tuple((f, s) for f in MISMATCH_FIELDS for s in MISMATCH_FACTORS)
-    knocks = tuple((j, d) for j in (0.005, 0.01, 0.02, 0.04, 0.08) for d in range(0, 360, 45))
+    knocks = tuple((j, d) for j in (0.004, 0.008, 0.012, 0.016, 0.02) for d in range(0, 360, 45))
     out = [
         Criterion("mismatch", "model mismatch", "factor", mismatch,
                   lambda c: replace(_BASE, scale=((c[0], c[1]),))),
-        Criterion("encoder", "encoder resolution", "counts/rev", (256.0, 512.0, 1024.0, 2048.0, 4096.0, 8192.0),
+        Criterion("encoder", "encoder resolution", "counts/rev", (256.0, 384.0, 512.0, 768.0, 1024.0, 4096.0),
                   lambda c: replace(_BASE, counts_per_rev=c, **_EST)),
-        Criterion("noise", "measurement noise", "rad", (1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2),
+        Criterion("noise", "measurement noise", "rad", (1e-4, 5e-4, 1e-3, 1.5e-3, 2e-3, 3e-3),
                   lambda c: replace(_BASE, noise_std=c, **_EST)),
         Criterion("torque", "torque noise", "N m", (0.01, 0.03, 0.1, 0.3, 1.0),
                   lambda c: replace(_BASE, torque_noise=c)),
-        Criterion("lag", "actuator response", "s", (0.001, 0.002, 0.005, 0.01, 0.02, 0.05),
+        Criterion("lag", "actuator response", "s", (0.005, 0.01, 0.02, 0.05, 0.1, 0.2),
                   lambda c: replace(_BASE, lag=c)),
-        Criterion("delay", "time delay", "samples", (1, 2, 5, 10, 20, 40),
+        Criterion("delay", "time delay", "samples", (1, 5, 10, 20, 30, 40),
                   lambda c: replace(_BASE, delay=c)),
         Criterion("knock", "perturbations", "N s/deg", knocks, lambda c: replace(_BASE, knock=c)),
         Criterion("tilt", "initial tilt", "deg", (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0),
