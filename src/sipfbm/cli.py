@@ -540,19 +540,23 @@ def export_mjcf(params_file: str | None, output: str | None, timestep: float) ->
 @cli.command(short_help="Regenerate (or --check) the generated model code.")
 @click.option("--check", is_flag=True, help="Exit 1 if the committed generated code is stale.")
 def codegen(check: bool) -> None:
-    """Regenerate src/sipfbm/_generated.py from the SymPy derivation (needs sympy)."""
+    """Regenerate the generated modules from the SymPy derivation (needs sympy).
+
+    src/sipfbm/_generated.py (the numeric model), optimal/_generated_casadi.py (the CasADi model) and
+    _generated_regressor.py (the identification regressor).
+    """
     try:
-        from .symbolic import codegen as cg, codegen_casadi as cgc  # the numeric and the CasADi module
+        from .symbolic import codegen as cg, codegen_casadi as cgc, regressor as cgr
     except ImportError as exc:
         raise CLIError(f"codegen needs SymPy ({exc}); install with `pip install sipfbm[symbolic]`") from None
     if check:
-        results = [cg.check(), cgc.check()]
+        results = [cg.check(), cgc.check(), cgr.check()]
         for ok, message in results:
             click.echo(message, err=not ok)
         if not all(ok for ok, _ in results):
             sys.exit(1)
         return
-    for module in (cg, cgc):
+    for module in (cg, cgc, cgr):
         click.echo(f"wrote {module.write()}")
 
 
