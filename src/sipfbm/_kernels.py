@@ -259,6 +259,11 @@ def _rk4(y, h, t0, t1, fx, fy, fz, arm, p, branch):
 def dynamics_core(z, tau, force, arm, p, branch, h, nsub, out, status):
     """The body of :func:`dynamics_rows` (the same arguments but ``work``).
 
+    Parameters
+    ----------
+    z, tau, force, arm, p, branch, h, nsub, out, status :
+        As in :func:`dynamics_rows`.
+
     Notes
     -----
     Per row: the inputs are checked; each stage of each of the ``nsub`` RK4

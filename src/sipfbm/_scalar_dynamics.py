@@ -55,7 +55,20 @@ pendulum_axis_jacobians_s = _inl(gen.pendulum_axis_jacobians_s)
 
 @_inl
 def links(s1, c1, s2, c2, branch):
-    """Unit vectors u1 (link 2) and u2 (link 3) and the closure status, as ``_kernels.passive_angles``."""
+    """Unit vectors u1 (link 2) and u2 (link 3) and the closure status, as ``_kernels.passive_angles``.
+
+    Parameters
+    ----------
+    s1, c1, s2, c2 : float
+        Sines and cosines of q1 and q2.
+    branch : int
+        Assembly branch, +1 or -1.
+
+    Returns
+    -------
+    tuple
+        ``(u1x, u1y, u2x, u2y, status)``.
+    """
     ex = 2.0 + c2 - c1
     ey = s2 - s1
     w = ex * ex + ey * ey  # kinematics.elbow_distance_sq, in its order
@@ -70,7 +83,20 @@ def links(s1, c1, s2, c2, branch):
 
 @_inl
 def cholesky4(a00, a01, a02, a03, a11, a12, a13, a22, a23, a33, b0, b1, b2, b3):
-    """Solve the SPD 4x4 system (upper entries given) by an unrolled Cholesky; ``(x0..x3, ok)``."""
+    """Solve the SPD 4x4 system (upper entries given) by an unrolled Cholesky; ``(x0..x3, ok)``.
+
+    Parameters
+    ----------
+    a00, a01, a02, a03, a11, a12, a13, a22, a23, a33 : float
+        The upper triangle of the matrix, row by row.
+    b0, b1, b2, b3 : float
+        The right-hand side.
+
+    Returns
+    -------
+    tuple
+        ``(x0, x1, x2, x3, ok)``; ``ok`` is False when a pivot was not positive.
+    """
     ok = a00 > 0.0
     l00 = math.sqrt(a00)
     l10 = a01 / l00
@@ -107,6 +133,15 @@ def reduced_q(ft, j11, j12, j21, j22, e0, e1, e2, e3, e4, e5):
     structure: its columns are ``e_q1 + J11 e_b1 + J21 e_b2``, ``e_phi``, ``e_theta``,
     ``J12 e_b1 + e_q2 + J22 e_b2``. ``ft`` holds M row by row (0-35), C rhod (36-41),
     g (42-47), Rdot qd (48-53). Returns ``(x0, x1, x2, x3, ok)`` of :func:`cholesky4`.
+
+    Parameters
+    ----------
+    ft : tuple of float
+        ``forward_terms_s``'s 54 numbers.
+    j11, j12, j21, j22 : float
+        The entries of R that map (dq1, dq2) to (dbeta1, dbeta2).
+    e0, e1, e2, e3, e4, e5 : float
+        The generalized force in rho, N m.
     """
     g0 = -ft[42] - ft[36] - ft[0] * ft[48] - ft[1] * ft[49] - ft[2] * ft[50] - ft[3] * ft[51] - ft[4] * ft[52] - ft[5] * ft[53]
     g1 = -ft[43] - ft[37] - ft[6] * ft[48] - ft[7] * ft[49] - ft[8] * ft[50] - ft[9] * ft[51] - ft[10] * ft[52] - ft[11] * ft[53]
@@ -141,7 +176,17 @@ def reduced_q(ft, j11, j12, j21, j22, e0, e1, e2, e3, e4, e5):
 
 @_inl
 def checked(x0, x1, x2, x3, ok, st):
-    """The accelerations with their status: NOT_PD for a failed solve, NONFINITE for an overflow."""
+    """The accelerations with their status: NOT_PD for a failed solve, NONFINITE for an overflow.
+
+    Parameters
+    ----------
+    x0, x1, x2, x3 : float
+        The accelerations, rad/s^2.
+    ok : bool
+        Whether the solve succeeded.
+    st : float
+        The closure status so far (a ``StopCode`` value).
+    """
     st = _NOT_PD if (st == _OK and not ok) else st
     fin = math.isfinite(0.0 * x0 + 0.0 * x1 + 0.0 * x2 + 0.0 * x3)
     st = _NONFINITE if (st == _OK and not fin) else st
@@ -150,7 +195,17 @@ def checked(x0, x1, x2, x3, ok, st):
 
 @_inl
 def five_bar(q1, q2, p, branch):
-    """Sines and cosines of q1, q2 and of the passive angles, R's J11, J12, J21, J22, the closure status."""
+    """Sines and cosines of q1, q2 and of the passive angles, R's J11, J12, J21, J22, the closure status.
+
+    Parameters
+    ----------
+    q1, q2 : float
+        The actuated angles, rad.
+    p : tuple or array of float
+        The 18 parameters (``Parameters.as_array()``).
+    branch : int
+        Assembly branch, +1 or -1.
+    """
     s1, c1 = sincos(q1)
     s2, c2 = sincos(q2)
     u1x, u1y, u2x, u2y, st = links(s1, c1, s2, c2, branch)
@@ -169,6 +224,17 @@ def terms(q1, phi, th, q2, dq1, dphi, dth, dq2, p, branch):
 
     ``ft`` is ``forward_terms_s``'s tuple; ``sb1, cb1`` the sine and cosine of beta1, ``sp, cp``
     of phi, ``st_, ct`` of theta (what a push needs); ``st`` the closure status.
+
+    Parameters
+    ----------
+    q1, phi, th, q2 : float
+        The coordinates, rad.
+    dq1, dphi, dth, dq2 : float
+        Their rates, rad/s.
+    p : tuple or array of float
+        The 18 parameters.
+    branch : int
+        Assembly branch, +1 or -1.
     """
     s1, c1, s2, c2, sb1, cb1, sb2, cb2, j11, j12, j21, j22, st = five_bar(q1, q2, p, branch)
     sp_, cp_ = sincos(phi)
@@ -190,6 +256,17 @@ def push(s1, c1, sb1, cb1, sp_, cp_, st_, ct_, p, fx, fy, fz, arm):
     """``J^T F`` in rho (6 scalars) of the force ``(fx, fy, fz)`` (Sigma_0, N) at ``arm`` m along the pendulum.
 
     ``J = Jb + arm Jz`` from the generated ``pendulum_axis_jacobians_s``.
+
+    Parameters
+    ----------
+    s1, c1, sb1, cb1, sp_, cp_, st_, ct_ : float
+        Sines and cosines of q1, beta1, phi and theta.
+    p : tuple or array of float
+        The 18 parameters.
+    fx, fy, fz : float
+        The force, N, in the base frame.
+    arm : float
+        Where it acts along the pendulum's axis, m.
     """
     J = pendulum_axis_jacobians_s(s1, c1, sb1, cb1, sp_, cp_, st_, ct_, p)
     return (_column(J, 0, arm, fx, fy, fz), _column(J, 1, arm, fx, fy, fz), _column(J, 2, arm, fx, fy, fz),
@@ -202,6 +279,23 @@ def accelerations(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm,
 
     The push ``(fx, fy, fz)`` (N, Sigma_0) acts at ``arm`` m along the pendulum's axis; a zero
     force costs no Jacobian (a branch: for one state at a time, not for SIMD lanes).
+
+    Parameters
+    ----------
+    q1, phi, th, q2 : float
+        The coordinates, rad.
+    dq1, dphi, dth, dq2 : float
+        Their rates, rad/s.
+    t0, t1 : float
+        The torques at q1 and q2, N m.
+    fx, fy, fz : float
+        A push at the pendulum, N.
+    arm : float
+        Where it acts along the pendulum's axis, m.
+    p : tuple or array of float
+        The 18 parameters.
+    branch : int
+        Assembly branch, +1 or -1.
     """
     ft, j11, j12, j21, j22, s1, c1, sb1, cb1, sp_, cp_, st_, ct_, st = terms(q1, phi, th, q2, dq1, dphi, dth,
                                                                            dq2, p, branch)
@@ -215,7 +309,13 @@ def accelerations(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm,
 
 @_inl
 def params_tuple(p):
-    """The 18 parameters of the array ``p`` as a tuple (the type :data:`accelerations_call` is compiled for)."""
+    """The 18 parameters of the array ``p`` as a tuple (the type :data:`accelerations_call` is compiled for).
+
+    Parameters
+    ----------
+    p : numpy.ndarray, shape (18,)
+        ``Parameters.as_array()``.
+    """
     return (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13],
             p[14], p[15], p[16], p[17])
 
