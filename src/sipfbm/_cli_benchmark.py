@@ -16,7 +16,7 @@ from .errors import SettingsError
 _SCHEDULER_HELP = "Run on the Dask scheduler at this address (tcp://HOST:PORT)."
 
 
-@click.command(short_help="Score controllers on the robustness criteria (success fractions).")
+@click.command(short_help="Score controllers on the robustness criteria.")
 @click.argument("controllers", nargs=-1)
 @click.option("--runs-per-criterion", type=int, default=640, show_default=True,
               help="Runs of each criterion for each controller.")
@@ -103,7 +103,7 @@ def _executor(workers, scheduler, dask_local):
 
 
 
-@click.command(short_help="Region of attraction: success maps on 2-D slices and a Lyapunov inner estimate.")
+@click.command(short_help="Region of attraction: success maps and a Lyapunov estimate.")
 @click.argument("controller", default="lqr")
 @click.option("--grid", type=int, default=41, show_default=True, help="Points per axis of each slice.")
 @click.option("--samples", type=int, default=4000, show_default=True, help="Random full-state starts.")

@@ -542,8 +542,8 @@ def export_mjcf(params_file: str | None, output: str | None, timestep: float) ->
 def codegen(check: bool) -> None:
     """Regenerate the generated modules from the SymPy derivation (needs sympy).
 
-    src/sipfbm/_generated.py (the numeric model), optimal/_generated_casadi.py (the CasADi model) and
-    _generated_regressor.py (the identification regressor).
+    src/sipfbm/_generated.py (the numeric model), optimal/_casadi_generated.py (the CasADi model) and
+    _regressor_generated.py (the identification regressor).
     """
     try:
         from .symbolic import codegen as cg, codegen_casadi as cgc, regressor as cgr

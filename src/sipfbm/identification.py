@@ -68,11 +68,11 @@ def standard_names() -> tuple[str, ...]:
 def _read_standard() -> tuple[str, ...]:
     import ast
 
-    path = Path(__file__).with_name("_generated_regressor.py")
+    path = Path(__file__).with_name("_regressor_generated.py")
     for line in path.read_text(encoding="utf-8").splitlines():
         if line.startswith("# Columns of regressor_full: "):
             return tuple(ast.literal_eval(line.split(": ", 1)[1]))
-    raise RuntimeError("_generated_regressor.py has no column list")  # pragma: no cover
+    raise RuntimeError("_regressor_generated.py has no column list")  # pragma: no cover
 
 
 _STANDARD = _read_standard()
@@ -123,7 +123,7 @@ def regressor(q, qd, qdd, params: Parameters, *, eps: float = DEFAULT_EPS, branc
     numpy.ndarray, shape (N, 4, 26)
         Rows in the order of q, columns in the order of :func:`standard_names`.
     """
-    from . import _generated_regressor as gen
+    from . import _regressor_generated as gen
     from .kinematics import passive_angles
 
     q, qd, qdd = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (q, qd, qdd))

@@ -58,7 +58,7 @@ def test_generated_module_is_current():
 def test_a_hand_edit_of_the_generated_module_is_found(tmp_path):
     from sipfbm.symbolic import regressor as rg
 
-    copy = tmp_path / "_generated_regressor.py"
+    copy = tmp_path / "_regressor_generated.py"
     copy.write_text(rg.GENERATED_PATH.read_text().replace("out[:, 0, 0] =", "out[:, 0, 0] = 1.0 +", 1))
     ok, message = rg.check(copy)
     assert not ok and "edited by hand" in message

@@ -6,7 +6,7 @@ import sys
 import pytest
 
 
-def test_generated_casadi_module_is_up_to_date():
+def test_casadi_generated_module_is_up_to_date():
     from sipfbm.symbolic import codegen_casadi
 
     ok, message = codegen_casadi.check()
@@ -17,7 +17,7 @@ def test_check_detects_a_hand_edit(tmp_path):
     from sipfbm.symbolic import codegen_casadi
 
     text = codegen_casadi.GENERATED_PATH.read_text()
-    edited = tmp_path / "_generated_casadi.py"
+    edited = tmp_path / "_casadi_generated.py"
     edited.write_text(text.replace("    x0 = ", "    x0 = 1.0 + ", 1))
     ok, message = codegen_casadi.check(edited)
     assert not ok and "edited" in message
@@ -46,9 +46,9 @@ def test_codegen_check_command_covers_the_casadi_module(monkeypatch, capsys):
     from sipfbm.cli import main
     from sipfbm.symbolic import codegen_casadi
 
-    monkeypatch.setattr(codegen_casadi, "check", lambda: (False, "_generated_casadi.py is stale (test)"))
+    monkeypatch.setattr(codegen_casadi, "check", lambda: (False, "_casadi_generated.py is stale (test)"))
     assert main(["codegen", "--check"]) == 1
-    assert "_generated_casadi.py is stale (test)" in capsys.readouterr().err
+    assert "_casadi_generated.py is stale (test)" in capsys.readouterr().err
 
 
 def test_importing_sipfbm_optimal_does_not_import_casadi():

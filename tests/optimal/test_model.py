@@ -91,7 +91,7 @@ def test_passive_angles_measures_base_and_energy_match_the_kinematics(rng):
 
 def test_the_generated_passive_angles_close_the_loop(rng):
     """The SymPy closed form (derived in codegen_casadi) satisfies the model's loop constraint gamma = 0."""
-    from sipfbm.optimal import _generated_casadi as gen
+    from sipfbm.optimal import _casadi_generated as gen
 
     p = sipfbm.Parameters().as_array()
     for z in _random_states(rng, 20):

@@ -2,7 +2,7 @@
 
 ``f(z, tau, p) -> zdot`` is the same model as :meth:`sipfbm.SIPFBM.forward_dynamics`
 (``tests/optimal/test_model.py`` compares them to 1e-12 at random states): the
-passive angles are the closed form of ``_generated_casadi.passive_angles`` on
+passive angles are the closed form of ``_casadi_generated.passive_angles`` on
 the model's assembly branch, ``rhod = R qd``, and
 
 .. math::
@@ -109,7 +109,7 @@ def casadi_model(branch: int = 1) -> CasadiModel:
     if branch not in (1, -1):
         raise SettingsError(f"branch must be +1 or -1, got {branch!r}", ("branch",))
     ca = require_casadi("the CasADi model")
-    from . import _generated_casadi as gen
+    from . import _casadi_generated as gen
 
     z = ca.SX.sym("z", S.N_STATE)
     tau = ca.SX.sym("tau", S.N_INPUT)

@@ -1,4 +1,4 @@
-"""Code generation, CasADi target: SymPy expressions of the SIP+FBM -> ``sipfbm/optimal/_generated_casadi.py``.
+"""Code generation, CasADi target: SymPy expressions of the SIP+FBM -> ``sipfbm/optimal/_casadi_generated.py``.
 
 The generated module holds plain-Python functions that build CasADi expressions
 (``casadi.SX`` or ``casadi.MX``) from the same SymPy derivation as the numeric
@@ -35,7 +35,7 @@ from ..state import RHO_NAMES, RHO_OF_Q
 from . import model as mdl
 from .codegen import code_of
 
-GENERATED_PATH = Path(__file__).resolve().parent.parent / "optimal" / "_generated_casadi.py"
+GENERATED_PATH = Path(__file__).resolve().parent.parent / "optimal" / "_casadi_generated.py"
 _SOURCES = (
     Path(__file__).resolve(),
     Path(mdl.__file__).resolve(),
@@ -185,7 +185,7 @@ def _function_source(name: str, doc: str, args: tuple[str, ...], build) -> str:
 
 
 def generate() -> str:
-    """The full text of ``optimal/_generated_casadi.py``.
+    """The full text of ``optimal/_casadi_generated.py``.
 
     Returns
     -------
@@ -212,7 +212,7 @@ def generate() -> str:
 
 
 def write(path: Path = GENERATED_PATH) -> Path:
-    """Regenerate ``optimal/_generated_casadi.py``.
+    """Regenerate ``optimal/_casadi_generated.py``.
 
     Parameters
     ----------

@@ -80,7 +80,7 @@ TH = dict(zip(STANDARD_NAMES, theta))
 rhodd = sp.Matrix(sp.symbols(" ".join("dd" + n for n in RHO_NAMES), real=True))
 eps = sp.Symbol("eps", positive=True)
 
-GENERATED_PATH = Path(__file__).resolve().parent.parent / "_generated_regressor.py"
+GENERATED_PATH = Path(__file__).resolve().parent.parent / "_regressor_generated.py"
 _SOURCES = (Path(__file__).resolve(), Path(mdl.__file__).resolve(), Path(cc.__file__).resolve())
 
 
@@ -238,7 +238,7 @@ def source_hash() -> str:
     Returns
     -------
     str
-        Hexadecimal digest, the ``source-sha256`` line of ``_generated_regressor.py``'s header.
+        Hexadecimal digest, the ``source-sha256`` line of ``_regressor_generated.py``'s header.
     """
     from .codegen import code_of
 
@@ -251,7 +251,7 @@ def source_hash() -> str:
 
 
 def generate() -> str:
-    """The full text of ``_generated_regressor.py``.
+    """The full text of ``_regressor_generated.py``.
 
     Returns
     -------
@@ -282,12 +282,12 @@ import numpy
 
 
 def write(path: Path = GENERATED_PATH) -> Path:
-    """Regenerate ``_generated_regressor.py``.
+    """Regenerate ``_regressor_generated.py``.
 
     Parameters
     ----------
     path : pathlib.Path
-        Where to write it (default the package's ``_generated_regressor.py``).
+        Where to write it (default the package's ``_regressor_generated.py``).
 
     Returns
     -------
@@ -299,7 +299,7 @@ def write(path: Path = GENERATED_PATH) -> Path:
 
 
 def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
-    """Whether the committed ``_generated_regressor.py`` is what the derivation produces now.
+    """Whether the committed ``_regressor_generated.py`` is what the derivation produces now.
 
     Compares hashes only (regenerating takes a few seconds more and gives the same answer):
     the header's source hash with :func:`source_hash`, its body hash with its body.
