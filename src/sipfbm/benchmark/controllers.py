@@ -42,10 +42,24 @@ def _zero(params: Parameters, dt: float) -> LQRController:
     return design_controller("zero", params, dt)
 
 
+def _ppo(params: Parameters, dt: float):
+    from ..control.policy import ppo_balance  # the shipped learned policy (NumPy only)
+
+    return ppo_balance(params, dt)
+
+
+def _nmpc(params: Parameters, dt: float):
+    from ..optimal.nmpc import benchmark_factory  # needs CasADi: imported only when asked for
+
+    return benchmark_factory(params, dt)
+
+
 #: Built-in controllers: name -> factory(params, dt). ``paper``: the printed K; ``lqr``: the continuous
 #: LQR of the paper's Q, G designed on ``params`` (applied with a zero-order hold at ``dt``); ``dlqr``:
-#: the discrete LQR on the ZOH model at ``dt``; ``zero``: no torque.
-CONTROLLERS: dict[str, Factory] = {"paper": _paper, "lqr": _lqr, "dlqr": _dlqr, "zero": _zero}
+#: the discrete LQR on the ZOH model at ``dt``; ``zero``: no torque; ``ppo``: the shipped learned policy
+#: (:func:`sipfbm.control.policy.ppo_balance`); ``nmpc``: the real-time-iteration NMPC (needs CasADi).
+CONTROLLERS: dict[str, Factory] = {"paper": _paper, "lqr": _lqr, "dlqr": _dlqr, "zero": _zero, "ppo": _ppo,
+                                   "nmpc": _nmpc}
 
 
 class ControllerError(SettingsError):
