@@ -482,12 +482,12 @@ class SIPFBM:
     def linearize(self, z_eq=None):
         """A, B of ``zd = A (z - z_eq) + B tau`` at an upright equilibrium (Sec. 4.2.1).
 
+        See :func:`sipfbm.linearization.linearize`.
+
         Parameters
         ----------
         z_eq : array_like, shape (8,), optional
             The equilibrium; default the paper's.
-
-        See :func:`sipfbm.linearization.linearize`.
         """
         from .linearization import linearize
 

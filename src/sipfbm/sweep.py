@@ -160,7 +160,7 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
     workers : int, optional
         Threads (each runs chunks of runs with one numba thread); default the number of CPUs.
     fall_limit : float
-        A run stops when |phi| or |theta| exceeds this, rad.
+        A run stops when ``|phi|`` or ``|theta|`` exceeds this, rad.
     progress : callable, optional
         Called with the number of runs finished since the last call.
     dry_run : bool

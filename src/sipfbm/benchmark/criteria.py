@@ -31,7 +31,7 @@ import numpy as np
 
 from ..params import Parameters
 
-#: Largest initial |phi|, |theta| of a run of every criterion but ``tilt``, rad (1 deg).
+#: Largest initial ``|phi|``, ``|theta|`` of a run of every criterion but ``tilt``, rad (1 deg).
 BASE_TILT = math.radians(1.0)
 #: The cutoff of the filtered-difference rate estimate where rates are estimated, Hz (the paper-experiment's).
 CUTOFF_HZ = 20.0

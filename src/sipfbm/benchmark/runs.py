@@ -23,7 +23,7 @@ from .controllers import build, is_linear
 from .criteria import CRITERIA, CUTOFF_HZ, KNOCK_DURATION, KNOCK_T, Setting, condition_of, run_draws
 from .plan import Chunk, Plan
 
-#: The records of every run: StopCode, samples done, peak tilt (rad), peak commanded |tau_i| (N m),
+#: The records of every run: StopCode, samples done, peak tilt (rad), peak commanded ``|tau_i|`` (N m),
 #: last sample whose tilt is outside the plan's end band (-1: none).
 RECORDS = ("code", "done", "peak_tilt", "peak_tau", "last_out")
 _CODE_OF_WORD = {"completed": StopCode.OK, "fell": StopCode.FELL, "singular": StopCode.SINGULAR,

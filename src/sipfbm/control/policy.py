@@ -196,7 +196,7 @@ def _as_action(a: Any, policy: Any) -> np.ndarray:
 
 
 class MLPPolicy:
-    """A multilayer perceptron in NumPy: ``a = W_n f(... f(W_1 x + b_1) ...) + b_n`` on a normalized input.
+    """A multilayer perceptron in NumPy: ``a = W_n f(W_(n-1) f(...(W_1 x + b_1))) + b_n`` on a normalized input.
 
     ``x = clip((obs - obs_mean) * obs_scale, -obs_clip, obs_clip)`` (Stable-Baselines3's
     ``VecNormalize``); ``f`` the activation between layers; the last layer is linear (the

@@ -36,16 +36,18 @@ class BalanceEnv(gymnasium.Env):
     (``sensors=``) the angles are noisy and quantized and the rates are
     filtered differences. Observations are clipped to the bounds below.
 
-    | index | name     | unit  | min      | max     |
-    |-------|----------|-------|----------|---------|
-    | 0     | `q1`     | rad   | -2 pi    | 2 pi    |
-    | 1     | `phi`    | rad   | -pi/2    | pi/2    |
-    | 2     | `theta`  | rad   | -pi/2    | pi/2    |
-    | 3     | `q2`     | rad   | -2 pi    | 2 pi    |
-    | 4     | `dq1`    | rad/s | -100     | 100     |
-    | 5     | `dphi`   | rad/s | -100     | 100     |
-    | 6     | `dtheta` | rad/s | -100     | 100     |
-    | 7     | `dq2`    | rad/s | -100     | 100     |
+    =====  ==========  =====  =====  ====
+    index  name        unit   min    max
+    =====  ==========  =====  =====  ====
+    0      ``q1``      rad    -2 pi  2 pi
+    1      ``phi``     rad    -pi/2  pi/2
+    2      ``theta``   rad    -pi/2  pi/2
+    3      ``q2``      rad    -2 pi  2 pi
+    4      ``dq1``     rad/s  -100   100
+    5      ``dphi``    rad/s  -100   100
+    6      ``dtheta``  rad/s  -100   100
+    7      ``dq2``     rad/s  -100   100
+    =====  ==========  =====  =====  ====
 
     ## Action space
     ``Box(-1, 1, (2,), float32)``: ``[tau1, tau2] / torque_limit``; the torque is
@@ -66,7 +68,7 @@ class BalanceEnv(gymnasium.Env):
     ## Episode end
     ``terminated``: |phi| or |theta| past ``fall_limit`` (default 30 deg), within
     :data:`sipfbm.stops.SINGULARITY_LIMIT` of a parallel singularity, the five-bar
-    cannot assemble or |q1|, |q2| reach 2 pi (left the workspace), or a non-finite step
+    cannot assemble or ``|q1|``, ``|q2|`` reach 2 pi (left the workspace), or a non-finite step
     (the state stays the last finite one). ``truncated``: ``time_limit`` (default 5 s).
     ``info["stop"]`` is the :class:`sipfbm.StopCode` word, ``info["t"]`` the time, s.
 

@@ -68,7 +68,7 @@ class EnvConfig:
     time_limit : float
         Episode length, s; the episode is truncated there.
     fall_limit : float
-        Largest |phi|, |theta|, rad; terminated beyond.
+        Largest ``|phi|``, ``|theta|``, rad; terminated beyond.
     init_tilt : float
         The start's phi and theta are uniform in ``[-init_tilt, init_tilt]``, rad.
     sensors : Sensors

@@ -32,12 +32,14 @@ class TrackEnv(BalanceEnv):
     ``Box(low, high, (12,), float32)``: the measured state (indices 0-7, the table of
     :class:`BalanceEnv`), then the reference at the time of the observation:
 
-    | index | name  | unit | min  | max |
-    |-------|-------|------|------|-----|
-    | 8     | `xr`  | m    | -1   | 1   |
-    | 9     | `yr`  | m    | -1   | 1   |
-    | 10    | `vxr` | m/s  | -10  | 10  |
-    | 11    | `vyr` | m/s  | -10  | 10  |
+    =====  =======  ====  ===  ===
+    index  name     unit  min  max
+    =====  =======  ====  ===  ===
+    8      ``xr``   m     -1   1
+    9      ``yr``   m     -1   1
+    10     ``vxr``  m/s   -10  10
+    11     ``vyr``  m/s   -10  10
+    =====  =======  ====  ===  ===
 
     ## Reward
     ``1 - min(c / c_ref, 1)`` with ``c = e'Qe + tau'G tau + W |p - r|^2``: ``e`` is the state's

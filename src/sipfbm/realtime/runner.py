@@ -74,7 +74,7 @@ class RunResult:
     packets_lost : int
         Reads that timed out (each loses its deadline).
     max_tilt_deg : float
-        Largest tilt max(|phi|, |theta|) read, deg.
+        Largest tilt max(``|phi|``, ``|theta|``) read, deg.
     final_tilt_deg : float
         Last tilt read, deg.
     balanced : bool

@@ -3,7 +3,7 @@
 Checks, in order, on each cycle's measurement ``y`` and the controller's torque:
 
 1. the torque is finite (else: trip);
-2. the tilt |phi|, |theta| is within ``tilt_limit`` (else: trip);
+2. the tilt ``|phi|``, ``|theta|`` is within ``tilt_limit`` (else: trip);
 3. the five-bar can be assembled at (q1, q2) and is at least
    ``singularity_limit`` from a parallel singularity (else: trip) -- 2 and 3
    are the compiled checks the simulator uses for its events;
@@ -57,10 +57,10 @@ class Limits:
         software limit about twice the peak torque of the paper's simulation;
         the paper gives no gear ratio for its motors, so set it for your rig.
     tilt_limit : float
-        Largest |phi| or |theta|, rad (default 20 deg): past it the pendulum is
+        Largest ``|phi|`` or ``|theta|``, rad (default 20 deg): past it the pendulum is
         lost and the drives are disabled.
     singularity_limit : float
-        Smallest |sin(psi2 - psi1)| allowed (the parallel singularity).
+        Smallest ``|sin(psi2 - psi1)|`` allowed (the parallel singularity).
     read_timeout : float
         The watchdog: longest time without a reading, s (default 20 ms). A
         plant whose process or socket is gone is detected at once (the next

@@ -129,7 +129,7 @@ def inverse_kinematics(s: int = 1, *, atan2: bool = False) -> dict[str, sp.Expr]
 
 
 def inverse_kinematics_fixed(s: int = 1) -> dict[str, sp.Expr]:
-    """Fixed: ``atan2``, and ``beta2 = ±2 acos(...)`` (paired with ``q2 = ... ∓ acos``).
+    """Fixed: ``atan2``, and ``beta2 = ±2 acos(...)`` (paired with ``q2 = (...) ∓ acos``).
 
     Parameters
     ----------

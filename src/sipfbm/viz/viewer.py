@@ -11,19 +11,19 @@ Frames: one format for the file and for a live stream
 The page draws what it is given and computes no kinematics. Its data is a *batch*
 (:func:`frame_batch`), a JSON object with, for ``n`` samples:
 
-==========  ==========  ====================================================
-key         shape       what
-==========  ==========  ====================================================
-``t``       n           time, s
-``points``  n * 7 * 3   :func:`~sipfbm.viz.frames.rig_points` flattened, m
-``tilt``    n           tilt, deg
-``tau``     n * 2       tau1, tau2, N m
-``base``    n * 2       xb, yb, m
-``knocks``  list        (optional) ``{t, duration, force, arm}``, s, N, m
-``t_event`` number      (optional) time of the stop event, s
-``status``  str         (optional) ``"completed"``, ``"fell"``, ``"stopped"``, ...
-``message`` str         (optional) what stopped the run
-==========  ==========  ====================================================
+===========  ==========  ====================================================
+key          shape       what
+===========  ==========  ====================================================
+``t``        n           time, s
+``points``   n * 7 * 3   :func:`~sipfbm.viz.frames.rig_points` flattened, m
+``tilt``     n           tilt, deg
+``tau``      n * 2       tau1, tau2, N m
+``base``     n * 2       xb, yb, m
+``knocks``   list        (optional) ``{t, duration, force, arm}``, s, N, m
+``t_event` ` number      (optional) time of the stop event, s
+``status``   str         (optional) ``"completed"``, ``"fell"``, ``"stopped"``, ...
+``message` ` str         (optional) what stopped the run
+===========  ==========  ====================================================
 
 The file embeds one batch (the whole run) beside ``rig`` (``L``, ``h`` = 2 lcp,
 ``floor_z``; m), ``title``, ``description`` and ``speed``. Opened as
