@@ -46,6 +46,10 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 html_theme = "furo"
 html_title = f"sipfbm {release}"
 
+# A short name in a docstring's type ("plan : Plan") that two modules define is linked to one of them;
+# Sphinx warns of the ambiguity, which is not a broken link: those warnings (and only those) are off.
+suppress_warnings = ["ref.python"]
+
 # External links cannot be reached from the build machine: the link check skips them (internal links are
 # checked by the build itself: a cross-reference or page link that does not resolve is a warning, an error here).
 linkcheck_ignore = [r"https?://.*"]

@@ -66,7 +66,7 @@ class BalanceEnv(gymnasium.Env):
     ``options["z0"]``.
 
     ## Episode end
-    ``terminated``: |phi| or |theta| past ``fall_limit`` (default 30 deg), within
+    ``terminated``: ``|phi|`` or ``|theta|`` past ``fall_limit`` (default 30 deg), within
     :data:`sipfbm.stops.SINGULARITY_LIMIT` of a parallel singularity, the five-bar
     cannot assemble or ``|q1|``, ``|q2|`` reach 2 pi (left the workspace), or a non-finite step
     (the state stays the last finite one). ``truncated``: ``time_limit`` (default 5 s).

@@ -20,9 +20,9 @@ key          shape       what
 ``tau``      n * 2       tau1, tau2, N m
 ``base``     n * 2       xb, yb, m
 ``knocks``   list        (optional) ``{t, duration, force, arm}``, s, N, m
-``t_event` ` number      (optional) time of the stop event, s
+``t_event``  number      (optional) time of the stop event, s
 ``status``   str         (optional) ``"completed"``, ``"fell"``, ``"stopped"``, ...
-``message` ` str         (optional) what stopped the run
+``message``  str         (optional) what stopped the run
 ===========  ==========  ====================================================
 
 The file embeds one batch (the whole run) beside ``rig`` (``L``, ``h`` = 2 lcp,
