@@ -108,10 +108,13 @@ def test_the_live_page_follows_a_run_at_20_hz_or_more(tmp_path):
     assert rate >= 20, f"the page took {rate:.1f} batches/s"
     assert state["n"] > n0 and state["k"] == state["n"] - 1  # poses kept coming, and the view followed
     # every 10th cycle of the log (one pose per 10 ms), from the page's first pose to the run's end: none lost
+    # (the stream rounds t to 1 us, and so does this; the log's t and the loop's are the same instant written
+    # with different digits, so the two roundings may differ by one unit: cycles are 1 ms apart, 1.5 us is exact)
     log_t = np.round(read_log(tmp_path / "run.csv").t, 6)
-    first = int(np.flatnonzero(log_t == round(t_first, 6))[0])
+    first = int(np.argmin(np.abs(log_t - t_first)))
     expected = log_t[first::10]
-    assert first % 10 == 0 and n_end == len(expected) and t_last == expected[-1]
+    assert abs(log_t[first] - t_first) <= 1.5e-6 and abs(t_last - expected[-1]) <= 1.5e-6
+    assert first % 10 == 0 and n_end == len(expected)
     px = np.asarray(shot.crop((left, top, right, bottom))).reshape(-1, 3).astype(int)
     assert len(np.unique(px // 8, axis=0)) > 30, "the canvas is (nearly) one colour"
     red = (px[:, 0] > 100) & (px[:, 0] > 2 * px[:, 1]) & (px[:, 0] > 2 * px[:, 2])
