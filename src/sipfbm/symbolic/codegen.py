@@ -318,6 +318,67 @@ import math
     return header + body
 
 
+def write_generated(path: Path, text: str) -> Path:
+    """Write a generated module through a temporary file and a rename (never half-written).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The module.
+    text : str
+        Its source.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    from ..outputs import write_text
+
+    return write_text(path, text)
+
+
+def check_generated(path: Path, *, source_sha256: str, body_mark: str,
+                    generate: Callable[[], str] | None = None) -> tuple[bool, str]:
+    """Whether a generated module (header as :func:`generate` writes it) is current: the check of every generator.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The generated module.
+    source_sha256 : str
+        The hash of the sources it must have been generated from (the generator's ``source_hash()``).
+    body_mark : str
+        The text after which its body (the part the header's ``body-sha256`` covers) begins.
+    generate : callable, optional
+        Regenerates the module's text, to compare with the file; None: compare the hashes only.
+
+    Returns
+    -------
+    (ok, message)
+        ``ok`` is False when the file is missing or unreadable, was generated from other sources, was
+        edited by hand, or differs from a fresh generation.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        return False, f"{path} cannot be read ({exc.strerror or exc}); run `sipfbm codegen`"
+    header = dict(
+        line[2:].split(": ", 1) for line in text.splitlines()[:8] if line.startswith("# ") and ": " in line
+    )
+    if header.get("source-sha256") != source_sha256:
+        return False, f"{path.name} is stale: the derivation changed since it was generated; run `sipfbm codegen`"
+    body = text.split(body_mark, 1)[-1]
+    if header.get("body-sha256") != hashlib.sha256(body.encode()).hexdigest():
+        return False, f"{path.name} was edited by hand; run `sipfbm codegen`"
+    if generate is not None and generate() != text:
+        if header.get("sympy") != sp.__version__:
+            return False, (f"{path.name} differs from a fresh generation (it was generated with SymPy "
+                           f"{header.get('sympy')}, this is {sp.__version__}); run `sipfbm codegen`")
+        return False, f"{path.name} differs from a fresh generation; run `sipfbm codegen`"
+    return True, f"{path.name} is up to date"
+
+
 def write(path: Path = GENERATED_PATH) -> Path:
     """Regenerate ``_generated.py``.
 
@@ -331,8 +392,7 @@ def write(path: Path = GENERATED_PATH) -> Path:
     pathlib.Path
         ``path``.
     """
-    path.write_text(generate(), encoding="utf-8")
-    return path
+    return write_generated(path, generate())
 
 
 def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
@@ -349,21 +409,4 @@ def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
         ``ok`` is False when the file is missing, was edited by hand, was
         generated from other sources, or differs from a fresh generation.
     """
-    if not path.exists():
-        return False, f"{path} does not exist; run `sipfbm codegen`"
-    text = path.read_text(encoding="utf-8")
-    header = dict(
-        line[2:].split(": ", 1) for line in text.splitlines()[:8] if line.startswith("# ") and ": " in line
-    )
-    if header.get("source-sha256") != source_hash():
-        return False, f"{path.name} is stale: the derivation changed since it was generated; run `sipfbm codegen`"
-    body = text.split("\nimport math\n\n", 1)[-1]
-    if header.get("body-sha256") != hashlib.sha256(body.encode()).hexdigest():
-        return False, f"{path.name} was edited by hand; run `sipfbm codegen`"
-    fresh = generate()
-    if fresh != text:
-        if header.get("sympy") != sp.__version__:
-            return False, (f"{path.name} differs from a fresh generation (it was generated with SymPy "
-                           f"{header.get('sympy')}, this is {sp.__version__}); run `sipfbm codegen`")
-        return False, f"{path.name} differs from a fresh generation; run `sipfbm codegen`"
-    return True, f"{path.name} is up to date"
+    return check_generated(path, source_sha256=source_hash(), body_mark="\nimport math\n\n", generate=generate)

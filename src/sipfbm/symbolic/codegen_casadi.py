@@ -33,7 +33,7 @@ from sympy.printing.pycode import PythonCodePrinter
 from ..params import PARAM_NAMES
 from ..state import RHO_NAMES, RHO_OF_Q
 from . import model as mdl
-from .codegen import code_of
+from .codegen import check_generated, code_of, write_generated
 
 GENERATED_PATH = Path(__file__).resolve().parent.parent / "optimal" / "_casadi_generated.py"
 _SOURCES = (
@@ -224,8 +224,7 @@ def write(path: Path = GENERATED_PATH) -> Path:
     pathlib.Path
         ``path``.
     """
-    path.write_text(generate(), encoding="utf-8")
-    return path
+    return write_generated(path, generate())
 
 
 def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
@@ -242,16 +241,4 @@ def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
         ``ok`` is False when the file is missing, was edited by hand, was
         generated from other sources, or differs from a fresh generation.
     """
-    if not path.exists():
-        return False, f"{path} does not exist; run `sipfbm codegen`"
-    text = path.read_text(encoding="utf-8")
-    header = dict(line[2:].split(": ", 1) for line in text.splitlines()[:8]
-                  if line.startswith("# ") and ": " in line)
-    if header.get("source-sha256") != source_hash():
-        return False, f"{path.name} is stale: the derivation changed since it was generated; run `sipfbm codegen`"
-    body = text.split(_BODY_MARK, 1)[-1]
-    if header.get("body-sha256") != hashlib.sha256(body.encode()).hexdigest():
-        return False, f"{path.name} was edited by hand; run `sipfbm codegen`"
-    if generate() != text:
-        return False, f"{path.name} differs from a fresh generation; run `sipfbm codegen`"
-    return True, f"{path.name} is up to date"
+    return check_generated(path, source_sha256=source_hash(), body_mark=_BODY_MARK, generate=generate)

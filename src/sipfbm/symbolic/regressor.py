@@ -293,9 +293,9 @@ def write(path: Path = GENERATED_PATH) -> Path:
     -------
     pathlib.Path
     """
-    from ..outputs import write_text
+    from .codegen import write_generated
 
-    return write_text(path, generate())
+    return write_generated(path, generate())
 
 
 def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
@@ -313,14 +313,6 @@ def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
     (bool, str)
         Whether it is current, and a one-line message saying so (as ``codegen.check``).
     """
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        return False, f"{path}: cannot be read ({exc}); run sipfbm.symbolic.regressor.write()"
-    head = dict(line[2:].split(": ", 1) for line in text.splitlines()[:8] if ": " in line and line.startswith("# "))
-    if head.get("source-sha256") != source_hash():
-        return False, f"{path} is stale: the derivation changed since it was generated; regenerate it"
-    body = text.split("import numpy\n\n", 1)[-1]
-    if head.get("body-sha256") != hashlib.sha256(body.encode()).hexdigest():
-        return False, f"{path} was edited by hand (its body hash does not match); regenerate it"
-    return True, f"{path} is up to date"
+    from .codegen import check_generated
+
+    return check_generated(path, source_sha256=source_hash(), body_mark="import numpy\n\n")
