@@ -120,17 +120,15 @@ class TVLQRController:
         return A, B
 
     def _stationary(self, z_eq) -> tuple[np.ndarray, np.ndarray]:
-        import scipy.linalg
-
         from .model import linearize
-        from ..control.lqr import zoh
+        from ..control.lqr import dlqr
         from ..params import Parameters
 
         names = Parameters.__dataclass_fields__
         params = Parameters(**dict(zip(names, (float(v) for v in self.plan.params))))
-        A, B = zoh(*linearize(z_eq, np.zeros(S.N_INPUT), params, self.plan.branch), self.dt)
-        P = scipy.linalg.solve_discrete_are(A, B, self.Q, self.G)
-        return P, np.linalg.solve(self.G + B.T @ P @ B, B.T @ P @ A)
+        design = dlqr(*linearize(z_eq, np.zeros(S.N_INPUT), params, self.plan.branch), self.dt, self.Q, self.G,
+                      z_eq=z_eq)
+        return design.P, design.K
 
     def reset(self) -> None:
         """Stateless between calls: nothing to reset."""
