@@ -101,3 +101,38 @@ def test_editing_a_dependency_recompiles_a_cached_kernel(tmp_path):
     assert run() == ["1.0", "1.0"]
     (tmp_path / "dep.py").write_text("VALUE = 2.0\n")
     assert run() == ["1.0", "2.0"]  # numba's own stamp sees only kern.py: stale
+
+
+def _in_fresh_process(code: str) -> str:
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
+                          timeout=600).stdout
+
+
+def test_numba_blas_probe_deferred_without_changing_what_numba_can_do():
+    # The kernels' module loads numba's array functions without importing SciPy's linalg; numba still
+    # knows BLAS is there (the probe's answer), and np.dot / np.correlate still compile and agree with NumPy.
+    out = _in_fresh_process(
+        "import sys, numpy as np\n"
+        "import sipfbm._jitcache\n"
+        "import numba, numba.np.arraymath as am\n"
+        "print('linalg' if 'scipy.linalg' in sys.modules else 'no-linalg', am._HAVE_BLAS)\n"
+        "f = numba.njit(lambda a, b: (np.dot(a, b), np.correlate(a, b)))\n"
+        "a, b = np.arange(5.0), np.linspace(-1, 2, 5)\n"
+        "d, c = f(a, b)\n"
+        "print(abs(d - np.dot(a, b)) < 1e-12, np.allclose(c, np.correlate(a, b), rtol=0, atol=1e-12))\n"
+        "import scipy.linalg.cython_blas\n"
+        "print('cython_blas', sys.modules['scipy.linalg.cython_blas'] is not None)\n")
+    assert out.split() == ["no-linalg", "True", "True", "True", "cython_blas", "True"]
+
+
+def test_the_main_job_does_not_import_scipy_linalg():
+    # The paper's simulation with its printed gains needs no SciPy linear algebra (0.26 s of start-up).
+    out = _in_fresh_process(
+        "import sys\n"
+        "from sipfbm import scenario as sc\n"
+        "sc.run(sc.load('paper-simulation'), t_final=0.05).summary()\n"
+        "print('scipy.linalg' in sys.modules)\n")
+    assert out.split()[-1] == "False"

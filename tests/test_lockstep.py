@@ -156,3 +156,26 @@ def test_the_scalar_push_jacobians_agree_with_the_array_kernel():
         ref = np.concatenate([Jb.ravel(), Jz.ravel()])
         got = np.array(gen.pendulum_axis_jacobians_s(*_trig_args(rho)[0:8], P))
         np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("n", [1, _lockstep.LANES - 1, _lockstep.LANES + 1, 1000])
+def test_derivative_lanes_are_the_row_by_row_forward_dynamics_bit_for_bit(n):
+    # The batch of forward_dynamics runs in SIMD lanes: the same numbers, rows and statuses as the row-by-row
+    # kernel, also for rows that fail (a NaN state, an infinite torque, a base beyond reach or at a singularity).
+    rng = np.random.default_rng(n)
+    z = np.tile(sipfbm.PAPER_EQUILIBRIUM, (n, 1))
+    z[:, :4] += rng.uniform(-1.5, 1.5, (n, 4))
+    z[:, 4:] = rng.uniform(-5.0, 5.0, (n, 4))
+    tau = rng.uniform(-1.0, 1.0, (n, 2))
+    z[n // 2, 3] = np.nan
+    tau[n // 3, 1] = np.inf
+    z[0, 0] = 3.0  # with q2 = pi/2 + ...: a base out of reach
+    rows, lanes = np.full_like(z, 7.0), np.full_like(z, 7.0)
+    s_rows, s_lanes = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    _kernels.forward_dynamics_batch(z, tau, P, 1, rows, s_rows)
+    _lockstep.derivative_lanes(z, tau, P, 1, lanes, s_lanes)
+    np.testing.assert_array_equal(s_lanes, s_rows)
+    assert np.array_equal(lanes, rows, equal_nan=True)
+    if n == 1000:
+        assert {int(StopCode.OK), int(StopCode.NONFINITE)} <= set(s_rows.tolist()) and len(set(s_rows.tolist())) >= 3
+    np.testing.assert_array_equal(MODEL.forward_dynamics(z[s_rows == 0], tau[s_rows == 0]), rows[s_rows == 0])

@@ -21,10 +21,39 @@ pins the mechanism on the numba this package is tested with).
 from __future__ import annotations
 
 import hashlib
+import sys
 from pathlib import Path
 from typing import Callable
 
 import numba
+
+
+def _defer_blas_probe() -> None:
+    """Import numba's array functions without their import-time BLAS probe (SciPy's linalg, 0.26 s).
+
+    ``numba.np.arraymath`` asks at import whether a BLAS is there by importing
+    ``scipy.linalg.cython_blas``, which imports all of ``scipy.linalg``; every
+    process that runs a compiled kernel pays that, although no kernel of this
+    package calls BLAS. SciPy is a dependency of this package, so the answer is
+    known: the probe is made to fail fast (the module is marked absent for the
+    one import), and its answer is then set to what it would have been. Every
+    numba feature that uses BLAS imports it itself when it is compiled
+    (``numba.np.linalg.ensure_blas``), so nothing else changes (tested).
+    Where SciPy's linalg or numba's array functions are already imported, nothing is done.
+    """
+    probe = "scipy.linalg.cython_blas"
+    if "numba.np.arraymath" in sys.modules or probe in sys.modules:
+        return
+    sys.modules[probe] = None  # type: ignore[assignment]  # an import of it raises ImportError at once
+    try:
+        import numba.np.arraymath as arraymath
+    finally:
+        if sys.modules.get(probe, 0) is None:
+            del sys.modules[probe]
+    arraymath._HAVE_BLAS = True
+
+
+_defer_blas_probe()
 
 #: The package's files whose code or constants end up in compiled kernels.
 KERNEL_SOURCES = ("_generated.py", "kinematics.py", "stops.py", "_sincos.py", "_scalar_dynamics.py", "_jitcache.py",

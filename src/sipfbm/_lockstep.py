@@ -27,9 +27,11 @@ the finiteness checks turn into ``STATUS_NONFINITE`` as in
 round-off (the expansions of sines of sums differ from libm's sines of sums by
 about 1e-16), and the statuses are those of its checks, in its order.
 
-Two entry points: :func:`step_lanes` (states and torques in, states and
-per-lane statuses out: for a vectorised environment) and :func:`sweep_linear`
-(whole sampled LQR runs with ideal sensors, for :func:`sipfbm.sweep.sweep`).
+Three entry points: :func:`step_lanes` (states and torques in, states and
+per-lane statuses out: for a vectorised environment), :func:`derivative_lanes`
+(the forward dynamics of a batch of states, for
+:meth:`sipfbm.SIPFBM.forward_dynamics`) and :func:`sweep_linear` (whole sampled
+LQR runs with ideal sensors, for :func:`sipfbm.sweep.sweep`).
 
 The compiled entry points are cached on disk by :func:`sipfbm._jitcache.njit`:
 a regeneration of ``_generated.py`` or an edit of any file of
@@ -209,6 +211,50 @@ def step_lanes(z, tau, p, branch, h, nsub, out, status):
             for i in range(8):
                 out[lo + l, i] = wk[i, l]
             status[lo + l] = int(wk[_ST, l])
+
+
+@_jit
+def derivative_lanes(z, tau, p, branch, out, status):
+    """zdot = [qd, qdd] of each row of ``z``, in lockstep lanes (one thread).
+
+    The batched counterpart of :func:`sipfbm._kernels.forward_dynamics_batch`,
+    with the same arguments, the same arithmetic (the same inlined scalar
+    dynamics, in the same order: the same numbers, tested) and the same
+    statuses, evaluated :data:`LANES` rows side by side in SIMD lanes.
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (N, 8)
+        States, see :mod:`sipfbm.state`.
+    tau : numpy.ndarray, shape (N, 2)
+        Joint torques, N m.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch.
+    out : numpy.ndarray, shape (N, 8)
+        Receives ``[qd, qdd]``, rad/s and rad/s^2, in the rows whose status is OK (the others are left).
+    status : numpy.ndarray of int64, shape (N,)
+        Receives a ``StopCode`` per row, as :func:`sipfbm._kernels.dynamics_rows`.
+    """
+    n = z.shape[0]
+    pt = _params(p)
+    wk = np.zeros((ROWS, LANES))
+    for lo in range(0, n, LANES):
+        nl = min(LANES, n - lo)
+        for l in range(nl):
+            for i in range(8):
+                wk[i, l] = z[lo + l, i]
+            wk[_TAU, l] = tau[lo + l, 0]
+            wk[_TAU + 1, l] = tau[lo + l, 1]
+            wk[_ST, l] = _OK
+        _stage(wk, nl, pt, branch, 0, 0.0, 0.0)  # rows 8-15: k = f(z), the derivative
+        for l in range(nl):
+            st = wk[_ST, l]
+            status[lo + l] = int(st)
+            if st == _OK:
+                for i in range(8):
+                    out[lo + l, i] = wk[_K + i, l]
 
 
 @_inl

@@ -307,7 +307,6 @@ class SIPFBM:
         return out
 
     def _forward_batch(self, z, tau, tau_single, out) -> np.ndarray:
-        k = _k()
         if tau_single:
             tau = np.broadcast_to(tau, (z.shape[0], S.N_INPUT))
         if tau.shape[0] != z.shape[0]:
@@ -320,7 +319,9 @@ class SIPFBM:
             _bad_out(out, z.shape)
         result = np.empty_like(z)  # a given out is left as it was if a row fails
         status = np.zeros(z.shape[0], dtype=np.int64)
-        k.forward_dynamics_batch(z, tau, self._p, self.branch, result, status)
+        from . import _lockstep  # the batch in SIMD lanes: the numbers of k.forward_dynamics_batch (tested)
+
+        _lockstep.derivative_lanes(z, tau, self._p, self.branch, result, status)
         bad = np.flatnonzero(status)
         if bad.size:
             row = int(bad[0])
