@@ -11,6 +11,8 @@ Keys (all optional but ``z0_deg``, which a tracking scenario may leave out)::
     method = "fast" | "reference"    # plant integrator for sampled control
     substeps = 1                     # RK4 steps per sample
     gains = "paper" | "lqr" | "dlqr" | "zero"
+    controller = "ppo" | "nmpc" | "package.module:factory" | ...   # instead of gains (not both):
+                                     # any controller of sipfbm.control.registry
     tau_limit = 1.0                  # N m, torque saturation (default: none)
     delay = 0 | 1                    # actuation delay, samples
     fall_limit_deg = 30.0
@@ -21,6 +23,9 @@ Keys (all optional but ``z0_deg``, which a tracking scenario may leave out)::
     [[knocks]]    t = 6.0, duration = 0.02, force = [Fx, Fy], arm = 0.31 (optional, m)
     [reference]   kind = "circle", center_mm = [127, 127], radius_mm = 30, period = 4.0, ...
                   (a tracking run: see :mod:`sipfbm.tracking` for the keys)
+
+A ``controller`` other than the LQR family is sampled: a continuous scenario runs it at 1 ms ZOH
+(:func:`with_controller`, which also runs a plan with TVLQR from the plan's start).
 
 A scenario with a ``[reference]`` table is a tracking run: the controller follows the reference
 (:func:`sipfbm.tracking.build_controller`), and its trajectory records the reference beside the state.
@@ -45,7 +50,7 @@ from .params import Parameters
 from .sensors import Sensors
 from .stops import FALL_LIMIT, MIN_FALL_LIMIT
 
-_TOP_KEYS = {"description", "t_final", "dt", "method", "substeps", "gains", "tau_limit", "delay",
+_TOP_KEYS = {"description", "t_final", "dt", "method", "substeps", "gains", "controller", "tau_limit", "delay",
              "fall_limit_deg", "z0_deg", "parameters", "sensors", "knocks", "reference"}
 _SENSOR_KEYS = {"counts_per_rev", "noise_std_deg", "velocity", "cutoff_hz", "seed"}
 _KNOCK_KEYS = {"t", "duration", "force", "arm"}
@@ -93,6 +98,9 @@ class Scenario:
         One line saying what the run shows.
     reference : ReferenceSpec or None
         The ``[reference]`` table of a tracking run (:class:`sipfbm.tracking.ReferenceSpec`); None otherwise.
+    controller : str or None
+        A controller of :mod:`sipfbm.control.registry` (a built-in name or ``module:factory``) used
+        instead of ``gains``; None: ``gains``.
     """
 
     name: str
@@ -110,6 +118,7 @@ class Scenario:
     knocks: tuple[Knock, ...] = ()
     description: str = ""
     reference: Any = None
+    controller: str | None = None
 
 
 def _number(data: dict, key: str, where: str, *, positive=False, integer=False, default=None,
@@ -182,6 +191,7 @@ def from_dict(data: dict[str, Any], name: str = "scenario", base_dir: str | Path
     gains = data.get("gains", "paper")
     if gains not in GAINS:
         raise ScenarioError(f"{where}: key 'gains' must be one of {', '.join(GAINS)}, got {gains!r}")
+    controller = _controller_key(data, where)
     delay = _number(data, "delay", where, integer=True, default=0)
     if delay not in (0, 1):
         raise ScenarioError(f"{where}: key 'delay' must be 0 or 1 (samples), got {delay!r}")
@@ -231,7 +241,25 @@ def from_dict(data: dict[str, Any], name: str = "scenario", base_dir: str | Path
         fall_limit=math.radians(_number(data, "fall_limit_deg", where, default=30.0,
                                         minimum=math.degrees(MIN_FALL_LIMIT), maximum=180.0)),
         params=params, sensors=sensors, knocks=tuple(knocks), description=description, reference=reference,
+        controller=controller,
     )
+
+
+def _controller_key(data: dict, where: str) -> str | None:
+    """The ``controller`` key, checked against the registry (a ``module:factory`` is imported here)."""
+    if "controller" not in data:
+        return None
+    from .control.registry import factory_of
+
+    if "gains" in data:
+        raise ScenarioError(f"{where}: give key 'gains' or key 'controller', not both")
+    if "reference" in data:
+        raise ScenarioError(f"{where}: key 'controller': a [reference] scenario runs its tracking controller")
+    try:
+        factory_of(data["controller"])
+    except SettingsError as exc:
+        raise ScenarioError(f"{where}: key 'controller': {exc}") from None
+    return data["controller"]
 
 
 def _parameters(data: dict, where: str) -> Parameters:
@@ -337,8 +365,12 @@ def controller_for(scenario: Scenario, gains: str | None = None):
     controller
         An :class:`~sipfbm.control.LQRController`, or for a tracking scenario a
         :class:`~sipfbm.control.schedule.TrackingController` (an infeasible reference is refused with
-        :class:`~sipfbm.references.InfeasibleReferenceError`, before any run).
+        :class:`~sipfbm.references.InfeasibleReferenceError`, before any run). A scenario whose
+        ``controller`` key names another controller gets that (:func:`with_controller`) when no ``gains``
+        is given.
     """
+    if gains is None and scenario.controller is not None and scenario.reference is None:
+        return with_controller(scenario).controller
     if scenario.reference is not None:
         from .tracking import build_controller
 
@@ -350,7 +382,8 @@ def controller_for(scenario: Scenario, gains: str | None = None):
         raise ScenarioError(str(exc)) from None
 
 
-def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None = None, controller=None):
+def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None = None, controller=None,
+        z_eq=None):
     """Simulate a scenario; returns the :class:`~sipfbm.trajectory.Trajectory`.
 
     Parameters
@@ -363,7 +396,10 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
         Overrides the scenario's duration, s.
     controller : object, optional
         The controller to use, already built by :func:`controller_for` (e.g. to refuse an infeasible
-        reference before preparing outputs); default: built here.
+        reference before preparing outputs); default: chosen here (:func:`with_controller`).
+    z_eq : array_like, shape (8,), optional
+        The state the run's errors are measured against (e.g. a plan's goal, :attr:`Controlled.z_eq`);
+        default the scenario's equilibrium.
 
     Returns
     -------
@@ -381,7 +417,9 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
     from .simulation import simulate
 
     model = SIPFBM(scenario.params)
-    controller = controller_for(scenario, gains) if controller is None else controller
+    if controller is None:
+        chosen = with_controller(scenario, gains=gains)
+        scenario, controller = chosen.scenario, chosen.controller
     if t_final is not None and not (math.isfinite(t_final) and t_final > 0):
         raise ScenarioError(f"t_final must be a positive number of seconds, got {t_final!r}")
     try:
@@ -393,6 +431,8 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
                     fall_limit=scenario.fall_limit, method=scenario.method, substeps=scenario.substeps)
     traj.meta.update({"scenario": scenario.name, "gains": gains or scenario.gains,
                       "description": scenario.description})
+    if z_eq is not None:
+        traj.z_eq = np.array(z_eq, dtype=float)
     if scenario.reference is not None:
         from .control.schedule import describe
 
@@ -401,3 +441,163 @@ def run(scenario: Scenario, *, gains: str | None = None, t_final: float | None =
         traj.z_eq = np.array(controller.plan.at(end)[0])  # errors against where the reference ends
         traj.meta.update({"reference": scenario.reference.describe(), "tracking": describe(controller)})
     return traj
+
+
+#: After a plan's end, a scenario run with the plan lasts at least this long (holding the goal), s.
+PLAN_HOLD = 1.0
+#: The sampling period of a sampled controller in a continuous scenario, s.
+SAMPLED_DT = 1e-3
+
+
+@dataclass(frozen=True)
+class Controlled:
+    """A scenario as it will run with its chosen controller (:func:`with_controller`).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario, moved to a plan's start and sampled where the controller needs it.
+    controller : object
+        ``reset()`` and ``__call__(t, y) -> tau``.
+    name : str
+        What runs: the spec (``"paper"``, ``"ppo"``, ``"pkg.mod:factory"``) or ``"plan + TVLQR"``.
+    plan : Plan or None
+        The plan executed, if any.
+    note : str
+        How the scenario was changed for the controller ("" if it was not).
+    """
+
+    scenario: Scenario
+    controller: Any
+    name: str
+    plan: Any = None
+    note: str = ""
+
+    @property
+    def z_eq(self) -> np.ndarray | None:
+        """Where the run should end: the plan's goal state (None: the scenario's usual equilibrium)."""
+        return None if self.plan is None else np.array(self.plan.z[-1])
+
+    def extra(self, t, z, tau) -> dict[str, Any]:
+        """The summary's lines about the controller: its name, its own ``summary()``, the plan's execution.
+
+        Parameters
+        ----------
+        t : numpy.ndarray, shape (n,)
+            Times of the run, s.
+        z : numpy.ndarray, shape (n, 8)
+            States of the run (true or measured).
+        tau : numpy.ndarray, shape (n, 2)
+            Torques, N m.
+
+        Returns
+        -------
+        dict
+            ``controller``, and ``controller_summary`` and ``plan`` where they exist.
+        """
+        from .control.registry import summary_of
+
+        out: dict[str, Any] = {"controller": self.name}
+        own = summary_of(self.controller)
+        if own is not None:
+            out["controller_summary"] = own
+        if self.plan is not None:
+            from .optimal.execute import report
+
+            out["plan"] = report(self.plan, t, z, tau, self.scenario.params)
+        if self.note:
+            out["controller_note"] = self.note
+        return out
+
+
+class _Clipped:
+    """A controller's torque clipped to ``+-tau_limit`` (a scenario's saturation), its ``summary()`` kept."""
+
+    def __init__(self, controller, tau_limit: float) -> None:
+        self.controller, self.tau_limit = controller, float(tau_limit)
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        return np.clip(np.asarray(self.controller(t, y), dtype=float), -self.tau_limit, self.tau_limit)
+
+
+def with_controller(scenario: Scenario, *, gains: str | None = None, controller: str | None = None,
+                    plan=None) -> Controlled:
+    """The one place that chooses what a scenario runs: ``gains``, a registry ``controller``, or a ``plan``.
+
+    Precedence: a ``plan`` (TVLQR along it), else ``controller`` or ``gains`` (not both), else the
+    scenario's ``controller`` key, else its ``gains``. The LQR family is designed as
+    :func:`controller_for` always did; any other controller is built by
+    :func:`sipfbm.control.registry.build` for the scenario's rig at its ``dt`` (a continuous scenario is
+    run at :data:`SAMPLED_DT` ZOH instead, and :attr:`Controlled.note` says so), clipped to the
+    scenario's ``tau_limit``. A plan is checked against the scenario's rig, the run starts at the
+    plan's start state and lasts at least the plan plus :data:`PLAN_HOLD`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    gains : str, optional
+        One of :data:`sipfbm.control.design.GAINS`.
+    controller : str, optional
+        A built-in name or ``module:factory`` (:mod:`sipfbm.control.registry`).
+    plan : str, pathlib.Path or Plan, optional
+        A plan written by ``sipfbm plan`` (needs CasADi to run).
+
+    Returns
+    -------
+    Controlled
+
+    Raises
+    ------
+    ControllerError
+        Both ``gains`` and ``controller``, an unknown controller, a failing factory (settings ``gains``,
+        ``controller``).
+    SettingsError
+        A plan with ``gains`` or ``controller``, a file that is not a plan, or a plan for another rig
+        (settings ``plan``); a tracking scenario with a controller or a plan.
+    ScenarioError
+        A bad design for the scenario.
+    """
+    from .control import registry
+
+    spec = registry.choose(gains, controller)
+    if plan is not None and spec is not None:
+        raise SettingsError("a plan runs with TVLQR along it: give no gains or controller with it",
+                            ("plan", "gains" if gains is not None else "controller"))
+    if scenario.reference is not None:
+        if plan is not None or not (spec is None or registry.is_gains(spec)):
+            raise SettingsError(f"{scenario.name} is a tracking scenario ([reference]): it runs its tracking "
+                                "controller, with gains at most", ("plan" if plan is not None else "controller",))
+        return Controlled(scenario, controller_for(scenario, spec), spec or scenario.gains)
+    if plan is not None:
+        return _with_plan(scenario, plan)
+    spec = spec or scenario.controller or scenario.gains
+    if registry.is_gains(spec):
+        return Controlled(scenario, controller_for(scenario, spec), spec)
+    note = ""
+    if scenario.dt is None:
+        scenario = _replace(scenario, dt=SAMPLED_DT)
+        note = f"the scenario is continuous; {spec!r} runs sampled at {SAMPLED_DT:g} s ZOH"
+    built = registry.build(spec, scenario.params, scenario.dt)
+    if scenario.tau_limit is not None:
+        built = _Clipped(built, scenario.tau_limit)
+    return Controlled(scenario, built, spec, note=note)
+
+
+def _replace(scenario: Scenario, **changes) -> Scenario:
+    import dataclasses
+
+    return dataclasses.replace(scenario, **changes)
+
+
+def _with_plan(scenario: Scenario, plan) -> Controlled:
+    """TVLQR along ``plan`` from its start, the scenario sampled and long enough."""
+    from .optimal.execute import check_plan, load_plan, plan_controller
+
+    plan = load_plan(plan, scenario.params) if isinstance(plan, (str, Path)) else check_plan(plan, scenario.params)
+    dt = SAMPLED_DT if scenario.dt is None else scenario.dt
+    moved = _replace(scenario, z0=np.array(plan.z[0]), dt=dt, t_final=max(scenario.t_final, plan.duration + PLAN_HOLD))
+    note = "" if scenario.dt is not None else f"the scenario is continuous; the plan runs at {dt:g} s ZOH"
+    return Controlled(moved, plan_controller(plan, dt, scenario.tau_limit), "plan + TVLQR", plan=plan, note=note)

@@ -1,160 +1,19 @@
-"""The controllers a benchmark can score: built-in names and a user's ``module:factory``.
+"""The controllers a benchmark can score: the registry of :mod:`sipfbm.control.registry`, under its old name.
 
-A factory is called as ``factory(params, dt)`` with the rig the controller is
-designed for (:class:`sipfbm.Parameters`, Table 1 by default: the benchmark's
-plants are mismatched versions of it, the design is not) and the sample
-period ``dt`` (s); it returns a controller: an object with ``reset()`` and
-``__call__(t, y) -> tau`` (:class:`sipfbm.control.Controller`). An
-:class:`~sipfbm.control.LQRController` runs on the compiled lockstep path;
-anything else is called from Python at every sample.
+``sipfbm benchmark``, ``sipfbm simulate --controller`` and ``sipfbm run --controller``
+resolve names through the same registry; this module keeps the benchmark's
+imports (``from sipfbm.benchmark.controllers import build``) working. A factory is
+called as ``factory(params, dt)`` and returns an object with ``reset()`` and
+``__call__(t, y) -> tau``; an :class:`~sipfbm.control.LQRController` runs on the
+compiled lockstep path, anything else is called from Python at every sample.
 
-Another module adds a built-in with one line::
+Another module adds a built-in with one line (the dict is the registry's own)::
 
     CONTROLLERS["mine"] = my_factory
 """
 
 from __future__ import annotations
 
-import importlib
-from typing import Callable
+from ..control.registry import CONTROLLERS, ControllerError, Factory, build, factory_of, is_linear
 
-from ..control.controllers import LQRController
-from ..control.design import design_controller
-from ..errors import SettingsError
-from ..params import Parameters
-
-Factory = Callable[[Parameters, float], object]
-
-
-def _paper(params: Parameters, dt: float) -> LQRController:
-    return design_controller("paper", params, dt)
-
-
-def _lqr(params: Parameters, dt: float) -> LQRController:
-    return design_controller("lqr", params, dt)
-
-
-def _dlqr(params: Parameters, dt: float) -> LQRController:
-    return design_controller("dlqr", params, dt)
-
-
-def _zero(params: Parameters, dt: float) -> LQRController:
-    return design_controller("zero", params, dt)
-
-
-def _ppo(params: Parameters, dt: float):
-    from ..control.policy import ppo_balance  # the shipped learned policy (NumPy only)
-
-    return ppo_balance(params, dt)
-
-
-def _nmpc(params: Parameters, dt: float):
-    from ..optimal.nmpc import benchmark_factory  # needs CasADi: imported only when asked for
-
-    return benchmark_factory(params, dt)
-
-
-#: Built-in controllers: name -> factory(params, dt). ``paper``: the printed K; ``lqr``: the continuous
-#: LQR of the paper's Q, G designed on ``params`` (applied with a zero-order hold at ``dt``); ``dlqr``:
-#: the discrete LQR on the ZOH model at ``dt``; ``zero``: no torque; ``ppo``: the shipped learned policy
-#: (:func:`sipfbm.control.policy.ppo_balance`); ``nmpc``: the real-time-iteration NMPC (needs CasADi).
-CONTROLLERS: dict[str, Factory] = {"paper": _paper, "lqr": _lqr, "dlqr": _dlqr, "zero": _zero, "ppo": _ppo,
-                                   "nmpc": _nmpc}
-
-
-class ControllerError(SettingsError):
-    """A controller name that is not built in, a ``module:factory`` that fails, or a result that is no controller.
-
-    Parameters
-    ----------
-    message : str
-        One line naming what is wrong.
-    settings : tuple of str
-        The settings at fault (as :class:`sipfbm.errors.SettingsError`).
-    """
-
-
-def factory_of(spec: str) -> Factory:
-    """The factory of a built-in name or of ``module:factory`` (imported).
-
-    Parameters
-    ----------
-    spec : str
-        A key of :data:`CONTROLLERS` or ``"package.module:callable"``.
-
-    Returns
-    -------
-    callable ``(params, dt) -> controller``
-
-    Raises
-    ------
-    ControllerError
-        Unknown name, a module that fails to import, or no such callable in it.
-    """
-    if not isinstance(spec, str) or not spec:
-        raise ControllerError(f"a controller is a name or module:factory, got {spec!r}", ("controller",))
-    if ":" not in spec:
-        if spec not in CONTROLLERS:
-            raise ControllerError(f"unknown controller {spec!r} (built in: {', '.join(CONTROLLERS)}; "
-                                  "or give module:factory)", ("controller",))
-        return CONTROLLERS[spec]
-    module, _, name = spec.partition(":")
-    try:
-        mod = importlib.import_module(module)
-    except Exception as exc:  # a user's module may fail in any way: one line naming it
-        raise ControllerError(f"controller {spec!r}: cannot import {module!r}: {type(exc).__name__}: {exc}",
-                              ("controller",)) from None
-    factory = getattr(mod, name, None)
-    if not callable(factory):
-        raise ControllerError(f"controller {spec!r}: {module!r} has no callable {name!r}", ("controller",))
-    return factory
-
-
-def build(spec: str, params: Parameters, dt: float):
-    """The controller of ``spec`` designed for ``params`` at the period ``dt`` (s), checked.
-
-    Parameters
-    ----------
-    spec : str
-        See :func:`factory_of`.
-    params : Parameters
-        The rig the controller is designed for.
-    dt : float
-        Sample period, s.
-
-    Returns
-    -------
-    object
-        A controller (``reset()`` and ``__call__(t, y)``).
-
-    Raises
-    ------
-    ControllerError
-        As :func:`factory_of`, or the factory fails or returns something that is not a controller.
-    """
-    factory = factory_of(spec)
-    try:
-        controller = factory(params, dt)
-    except SettingsError:
-        raise
-    except Exception as exc:
-        raise ControllerError(f"controller {spec!r}: the factory failed: {type(exc).__name__}: {exc}",
-                              ("controller",)) from None
-    if not (callable(controller) and callable(getattr(controller, "reset", None))):
-        raise ControllerError(f"controller {spec!r}: the factory returned {type(controller).__name__}, not a "
-                              "controller (needs reset() and __call__(t, y) -> tau)", ("controller",))
-    return controller
-
-
-def is_linear(controller) -> bool:
-    """True for an :class:`LQRController` whose call is its own: the compiled paths may evaluate it.
-
-    Parameters
-    ----------
-    controller : object
-
-    Returns
-    -------
-    bool
-    """
-    return isinstance(controller, LQRController) and type(controller).__call__ is LQRController.__call__
+__all__ = ["CONTROLLERS", "ControllerError", "Factory", "build", "factory_of", "is_linear"]

@@ -1,0 +1,247 @@
+"""The controllers by name: built-in names and a user's ``module:factory``, one registry for every command.
+
+``sipfbm simulate --controller``, ``sipfbm run --controller``, a scenario's ``controller = "..."`` and
+``sipfbm benchmark`` all resolve a controller here (:func:`build`).
+
+A factory is called as ``factory(params, dt)`` with the rig the controller is
+designed for (:class:`sipfbm.Parameters`, Table 1 by default: the benchmark's
+plants are mismatched versions of it, the design is not) and the sample
+period ``dt`` (s); it returns a controller: an object with ``reset()`` and
+``__call__(t, y) -> tau`` (:class:`sipfbm.control.Controller`). An
+:class:`~sipfbm.control.LQRController` runs on the compiled lockstep path;
+anything else is called from Python at every sample.
+
+Another module adds a built-in with one line::
+
+    CONTROLLERS["mine"] = my_factory
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+from contextlib import contextmanager
+from typing import Callable, Iterator
+
+from .controllers import LQRController
+from .design import GAINS, design_controller
+from ..errors import SettingsError
+from ..params import Parameters
+
+Factory = Callable[[Parameters, float], object]
+
+
+def _paper(params: Parameters, dt: float) -> LQRController:
+    return design_controller("paper", params, dt)
+
+
+def _lqr(params: Parameters, dt: float) -> LQRController:
+    return design_controller("lqr", params, dt)
+
+
+def _dlqr(params: Parameters, dt: float) -> LQRController:
+    return design_controller("dlqr", params, dt)
+
+
+def _zero(params: Parameters, dt: float) -> LQRController:
+    return design_controller("zero", params, dt)
+
+
+def _ppo(params: Parameters, dt: float):
+    from .policy import ppo_balance  # the shipped learned policy (NumPy only)
+
+    return ppo_balance(params, dt)
+
+
+@contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """File descriptor 1 pointed at 2 for the block: a C library's banner stays off a command's JSON output."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _nmpc(params: Parameters, dt: float):
+    from ..optimal.nmpc import benchmark_factory  # needs CasADi: imported only when asked for
+
+    with _stdout_to_stderr():  # qpOASES prints its notice on standard output when the QP is made
+        return benchmark_factory(params, dt)
+
+
+#: Built-in controllers: name -> factory(params, dt). ``paper``: the printed K; ``lqr``: the continuous
+#: LQR of the paper's Q, G designed on ``params`` (applied with a zero-order hold at ``dt``); ``dlqr``:
+#: the discrete LQR on the ZOH model at ``dt``; ``zero``: no torque; ``ppo``: the shipped learned policy
+#: (:func:`sipfbm.control.policy.ppo_balance`); ``nmpc``: the real-time-iteration NMPC (needs CasADi).
+CONTROLLERS: dict[str, Factory] = {"paper": _paper, "lqr": _lqr, "dlqr": _dlqr, "zero": _zero, "ppo": _ppo,
+                                   "nmpc": _nmpc}
+
+
+class ControllerError(SettingsError):
+    """A controller name that is not built in, a ``module:factory`` that fails, or a result that is no controller.
+
+    Parameters
+    ----------
+    message : str
+        One line naming what is wrong.
+    settings : tuple of str
+        The settings at fault (as :class:`sipfbm.errors.SettingsError`).
+    """
+
+
+def factory_of(spec: str) -> Factory:
+    """The factory of a built-in name or of ``module:factory`` (imported).
+
+    Parameters
+    ----------
+    spec : str
+        A key of :data:`CONTROLLERS` or ``"package.module:callable"``.
+
+    Returns
+    -------
+    callable ``(params, dt) -> controller``
+
+    Raises
+    ------
+    ControllerError
+        Unknown name, a module that fails to import, or no such callable in it.
+    """
+    if not isinstance(spec, str) or not spec:
+        raise ControllerError(f"a controller is a name or module:factory, got {spec!r}", ("controller",))
+    if ":" not in spec:
+        if spec not in CONTROLLERS:
+            raise ControllerError(f"unknown controller {spec!r} (built in: {', '.join(CONTROLLERS)}; "
+                                  "or give module:factory)", ("controller",))
+        return CONTROLLERS[spec]
+    module, _, name = spec.partition(":")
+    try:
+        mod = importlib.import_module(module)
+    except Exception as exc:  # a user's module may fail in any way: one line naming it
+        raise ControllerError(f"controller {spec!r}: cannot import {module!r}: {type(exc).__name__}: {exc}",
+                              ("controller",)) from None
+    factory = getattr(mod, name, None)
+    if not callable(factory):
+        raise ControllerError(f"controller {spec!r}: {module!r} has no callable {name!r}", ("controller",))
+    return factory
+
+
+def build(spec: str, params: Parameters, dt: float):
+    """The controller of ``spec`` designed for ``params`` at the period ``dt`` (s), checked.
+
+    Parameters
+    ----------
+    spec : str
+        See :func:`factory_of`.
+    params : Parameters
+        The rig the controller is designed for.
+    dt : float
+        Sample period, s.
+
+    Returns
+    -------
+    object
+        A controller (``reset()`` and ``__call__(t, y)``).
+
+    Raises
+    ------
+    ControllerError
+        As :func:`factory_of`, or the factory fails or returns something that is not a controller.
+    """
+    factory = factory_of(spec)
+    try:
+        controller = factory(params, dt)
+    except SettingsError:
+        raise
+    except Exception as exc:
+        raise ControllerError(f"controller {spec!r}: the factory failed: {type(exc).__name__}: {exc}",
+                              ("controller",)) from None
+    if not (callable(controller) and callable(getattr(controller, "reset", None))):
+        raise ControllerError(f"controller {spec!r}: the factory returned {type(controller).__name__}, not a "
+                              "controller (needs reset() and __call__(t, y) -> tau)", ("controller",))
+    return controller
+
+
+def is_linear(controller) -> bool:
+    """True for an :class:`LQRController` whose call is its own: the compiled paths may evaluate it.
+
+    Parameters
+    ----------
+    controller : object
+
+    Returns
+    -------
+    bool
+    """
+    return isinstance(controller, LQRController) and type(controller).__call__ is LQRController.__call__
+
+
+def choose(gains: str | None = None, controller: str | None = None, default: str | None = None) -> str | None:
+    """The one controller spec of a command that takes both ``--gains`` and ``--controller``.
+
+    ``--gains NAME`` is the older spelling of ``--controller NAME`` for the LQR family; naming both is
+    refused (even when they agree), so that a command line never carries two answers.
+
+    Parameters
+    ----------
+    gains : str, optional
+        One of :data:`sipfbm.control.design.GAINS`.
+    controller : str, optional
+        A built-in name or ``module:factory`` (:func:`factory_of`).
+    default : str, optional
+        The spec when neither is given (e.g. the scenario's).
+
+    Returns
+    -------
+    str or None
+
+    Raises
+    ------
+    ControllerError
+        Both given (naming ``gains`` and ``controller``).
+    """
+    if gains is not None and controller is not None:
+        raise ControllerError(f"give the gains or the controller, not both (got gains {gains!r} and controller "
+                              f"{controller!r}; gains NAME is the same as controller NAME)", ("gains", "controller"))
+    return controller if controller is not None else (gains if gains is not None else default)
+
+
+def is_gains(spec: str | None) -> bool:
+    """True for a name of the LQR family (:data:`sipfbm.control.design.GAINS`): designed, not built.
+
+    Parameters
+    ----------
+    spec : str or None
+
+    Returns
+    -------
+    bool
+    """
+    return spec in GAINS
+
+
+def summary_of(controller) -> dict | None:
+    """The controller's own ``summary()`` (e.g. NMPC solve times), JSON-ready, or None if it has none.
+
+    Wrappers that keep the controller they wrap as ``controller`` (e.g. an excitation) are looked through.
+
+    Parameters
+    ----------
+    controller : object
+
+    Returns
+    -------
+    dict or None
+    """
+    for _ in range(4):
+        method = getattr(controller, "summary", None)
+        if callable(method):
+            return dict(method())
+        controller = getattr(controller, "controller", None) or getattr(controller, "inner", None)
+        if controller is None:
+            return None
+    return None
