@@ -12,6 +12,7 @@ import click
 import numpy as np
 
 from . import state as S
+from . import _cli_controller
 from .errors import SipfbmError
 from .outputs import dumps, prepare_directory
 from .params import Parameters
@@ -190,13 +191,16 @@ def _print_summary(summary: dict, files: list[str]) -> None:
               help="Directory for trajectory.csv, summary.json and the figures.")
 @click.option("--gains", type=click.Choice(["paper", "lqr", "dlqr"]), default=None,
               help="Override the scenario's gains: the paper's printed K, or designed by sipfbm.")
+@_cli_controller.controller_option
+@_cli_controller.plan_option
 @click.option("--t-final", "t_final", type=float, default=None, help="Override the duration, s.")
 @click.option("--no-figures", is_flag=True, help="Write only the CSV and the summary.")
 @click.option("--excite", default=None, help="Add an excitation torque for identification, e.g. "
               "'multisine,amplitude=0.02,band=0.2-6' or 'prbs,amplitude=0.01,band=0.1-20' (sipfbm.excitation).")
 @_json_option
 def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | None, no_figures: bool,
-             excite: str | None, as_json: bool) -> None:
+             excite: str | None, as_json: bool, controller_spec: str | None = None,
+             plan_file: str | None = None) -> None:
     """Run a SCENARIO (a shipped name, see `sipfbm scenarios`, or a TOML file).
 
     Writes DIR/trajectory.csv, DIR/summary.json and PNG figures in the style of
@@ -206,26 +210,28 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
     from . import scenario as sc
     from .painter import Painter
 
-    sc_obj = sc.load(scenario)
-    controller = sc.controller_for(sc_obj, gains)  # an infeasible reference is refused before anything is written
+    with _options_named(_cli_controller.OPTION_NAMES):  # an infeasible reference is refused before anything is written
+        chosen = sc.with_controller(sc.load(scenario), gains=gains, controller=controller_spec, plan=plan_file)
+    sc_obj, controller = chosen.scenario, chosen.controller
     if excite is not None:
         from .excitation import Excited, parse_spec
 
         controller = Excited(controller, parse_spec(excite))
     prepare_directory(out_dir)  # before the run: a bad --out is found at once
     with Painter(enabled=not no_figures) as painter:  # imports matplotlib in a child while the run computes
-        traj = sc.run(sc_obj, gains=gains, t_final=t_final, controller=controller)
+        traj = sc.run(sc_obj, gains=gains, t_final=t_final, controller=controller, z_eq=chosen.z_eq)
         summary, files = traj.save(out_dir, figures=not no_figures, title=Path(sc_obj.name).stem, painter=painter,
-                                   extra={"scenario": sc_obj.name, "gains": gains or sc_obj.gains,
-                                          "dt": sc_obj.dt,
+                                   extra={"scenario": sc_obj.name, "gains": _cli_controller.gains_of(chosen),
+                                          "dt": sc_obj.dt, **chosen.extra(traj.t, traj.z, traj.tau),
                                           **({"excitation": controller.spec.to_dict()} if excite else {})})
     if as_json:
         click.echo(dumps(summary, indent=2))
     else:
-        click.echo(f"scenario          {sc_obj.name} (gains: {gains or sc_obj.gains}, "
+        click.echo(f"scenario          {sc_obj.name} (controller: {chosen.name}, "
                    f"{'continuous' if sc_obj.dt is None else f'dt = {sc_obj.dt:g} s'})")
         _print_summary(summary, files)
         _print_tracking(summary)
+        _cli_controller.echo_controller(summary)
 
 
 def _print_tracking(summary: dict) -> None:
@@ -295,7 +301,10 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
 @click.option("--plant", "plant_kind", type=click.Choice(["sim", "comedi"]), default="sim", show_default=True,
               help="sim: a simulated rig in its own process on UDP loopback; comedi: a Sensoray 626 board.")
 @click.option("--duration", type=float, default=10.0, show_default=True, help="Length of the run, s.")
-@click.option("--gains", type=click.Choice(["paper", "lqr", "dlqr"]), default="paper", show_default=True)
+@click.option("--gains", type=click.Choice(["paper", "lqr", "dlqr"]), default=None,
+              help="The LQR gains (default paper, unless the scenario's file names a controller).")
+@_cli_controller.controller_option
+@_cli_controller.plan_option
 @click.option("--scenario", "scenario_name", default="paper-experiment", show_default=True,
               help="Start, encoders and knocks of the simulated rig (a shipped name or a TOML file).")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
@@ -331,7 +340,7 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
 def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff_hz, tau_limit, tilt_limit_deg,
             watchdog_ms, latency_us, loss, seed, calibration, rt_priority, as_json, overwrite=False,
             spin_us=300.0, lock_memory=False, params_file=None, tracking_limit_mm=10.0, live_port=None,
-            live_host="127.0.0.1") -> None:
+            live_host="127.0.0.1", controller_spec=None, plan_file=None) -> None:
     """Balance the pendulum in real time at 1 kHz (the paper's experiment, Sec. 4.3.2).
 
     Exit status: 0 when the run completed, 1 when the supervisor, the watchdog,
@@ -343,7 +352,7 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
     import math
 
     from . import scenario as sc
-    from .realtime.config import RunConfig
+    from .realtime.controlled import SummaryLog, run_config
     from .realtime.runner import run_loop
     from .realtime.scheduling import stop_on_signals
     from .viz.live import live_view, run_end
@@ -352,7 +361,8 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
     # command: the report is printed whatever follows, and after a signal the command exits ignoring the next ones.
     with stop_on_signals(ignore_after_a_signal=True) as stop, contextlib.ExitStack() as live_stack:
         with _options_named(_RUN_OPTIONS):
-            config = RunConfig(
+            config = run_config(
+                controller=controller_spec, plan=plan_file,
                 scenario=sc.load(scenario_name), plant=plant_kind, duration_s=duration, period_s=period, gains=gains,
                 params=None if params_file is None else Parameters.from_toml(params_file), cutoff_hz=cutoff_hz,
                 tau_limit=tau_limit, tilt_limit=math.radians(tilt_limit_deg), watchdog_s=watchdog_ms * 1e-3,
@@ -364,9 +374,9 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
                                                       host=live_host, branch=supervisor.branch,
                                                       knocks=config.description()["knocks"],
                                                       title=f"sipfbm run {scenario_name}"))
-            log = _open_log(config)
+            log = SummaryLog(_open_log(config), config)
         click.echo(f"running {duration:g} s at {1 / period:g} Hz on the {plant_kind} plant "
-                   f"(gains: {gains}, log: {log.path}); Ctrl-C stops cleanly", err=True)
+                   f"(controller: {config.name}, log: {log.path}); Ctrl-C stops cleanly", err=True)
         if view is not None:
             click.echo(f"live view: {view.url}", err=True)
         result = run_loop(plant, controller, supervisor, duration_s=config.duration_s, period_s=config.period_s,
@@ -378,16 +388,19 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
         summary = result.summary()
         if plant_kind == "sim":
             summary["plant"] = "sim"
+        summary.update(log.extra)
         if as_json:
             click.echo(dumps(summary, indent=2))
         else:
             _print_run(summary, result.timing_warning())
+            _cli_controller.echo_controller(summary)
     if result.stop_reason != "completed" or result.log_error:
         sys.exit(1)
 
 
 #: The library's names of the run's settings, and the options of `sipfbm run` that set them.
 _RUN_OPTIONS = {"duration_s": "--duration", "period_s": "--period", "gains": "--gains", "plant": "--plant",
+                "controller": "--controller", "plan": "--plan",
                 "cutoff_hz": "--cutoff-hz", "tau_limit": "--tau-limit", "tilt_limit": "--tilt-limit-deg",
                 "tracking_limit": "--tracking-limit-mm",
                 "watchdog_s": "--watchdog-ms", "read_timeout": "--watchdog-ms", "max_late_periods": "--watchdog-ms",
