@@ -6,4 +6,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install --quiet -e .
+# The last step of the install: compile the numba kernels into their disk cache (`sipfbm compile`, both
+# cores; about a minute on a fresh 2-core machine), so that no run pays for it. Done again only when
+# the package's sources change (then it mostly loads the cache).
+key=$(cat pyproject.toml src/sipfbm/*.py | sha256sum | cut -c1-64)
+if [ "$(cat .venv/.sipfbm-compiled 2>/dev/null)" != "$key" ]; then
+  .venv/bin/sipfbm compile >&2
+  echo "$key" > .venv/.sipfbm-compiled
+fi
 exec .venv/bin/sipfbm simulate "$@"
