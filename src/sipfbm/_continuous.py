@@ -39,7 +39,7 @@ import numpy as np
 
 from . import _jitcache
 from ._events import check_events
-from ._scalar_dynamics import accelerations_call, params_tuple
+from ._scalar_dynamics import accelerations_call, accelerations_ext_call, extensions_tuple, params_tuple
 from .stops import StopCode
 
 _OK = int(StopCode.OK)
@@ -93,12 +93,14 @@ def _torque(y, K, z_eq, lim):
 def _rhs(y, kr, m):
     """kr = f(y) under the LQR torque and the piece's force; returns a StopCode (int).
 
-    ``m`` is the model's tuple ``(p, branch, K, z_eq, tau_limit, force)``, ``force = (fx, fy, fz, arm)``.
+    ``m`` is the model's tuple ``(p, branch, K, z_eq, tau_limit, force, x, extended)``, ``force = (fx, fy, fz,
+    arm)``, ``x`` the 16 extensions (``Parameters.extensions()``, a tuple) and ``extended`` whether to use
+    them (:func:`~sipfbm._scalar_dynamics.accelerations_ext`; else Table 1's model as it was).
     Compiled as a function of its own, called by the stages (inlined at each of them, Numba's type
     inference of the loop took minutes). The dynamics are
     :func:`sipfbm._scalar_dynamics.accelerations`, those of every compiled path.
     """
-    p, branch, K, z_eq, lim, force = m
+    p, branch, K, z_eq, lim, force, x, extended = m
     t0, t1 = _torque(y, K, z_eq, lim)
     fin = 0.0 * t0 + 0.0 * t1
     for i in range(8):
@@ -106,8 +108,12 @@ def _rhs(y, kr, m):
     if not math.isfinite(fin):
         return _NONFINITE
     fx, fy, fz, arm = force
-    x0, x1, x2, x3, st = accelerations_call(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx, fy,
-                                            fz, arm, params_tuple(p), branch)
+    if extended:
+        x0, x1, x2, x3, st = accelerations_ext_call(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx,
+                                                    fy, fz, arm, params_tuple(p), x, branch)
+    else:
+        x0, x1, x2, x3, st = accelerations_call(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx, fy,
+                                                fz, arm, params_tuple(p), branch)
     if st != 0.0:
         return int(st)
     for i in range(4):
@@ -351,15 +357,42 @@ def run_lqr(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_
     nevals : int
         Right-hand-side evaluations used.
     """
+    return _run(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_limit, singularity_limit,
+                rtol, atol, max_evals, T, Z, TAU, (0.0,) * 16, False)
+
+
+@_jit
+def run_lqr_ext(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_limit,
+                singularity_limit, rtol, atol, max_evals, T, Z, TAU, x):
+    """:func:`run_lqr` for a rig with friction and rotor inertia: ``x`` (shape (16,)) is ``Parameters.extensions()``.
+
+    The dynamics are :func:`sipfbm._scalar_dynamics.accelerations_ext`; the other arguments and the
+    results are :func:`run_lqr`'s. The actuator lag (``x[14]``) is not modelled here: the caller refuses
+    a rig with one (with continuous control, the lag would be a state of the integrator).
+
+    Returns
+    -------
+    rows, code, nevals : int
+        As :func:`run_lqr`.
+    """
+    return _run(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_limit, singularity_limit,
+                rtol, atol, max_evals, T, Z, TAU, extensions_tuple(x), True)
+
+
+@_jit
+def _run(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_limit, singularity_limit,
+         rtol, atol, max_evals, T, Z, TAU, x, extended):
+    """The body of :func:`run_lqr` and :func:`run_lqr_ext`."""
     y, ys, ynew, yd, beta = z0.copy(), np.empty(8), np.empty(8), np.empty(8), np.empty(2)
     k, rc = np.zeros((7, 8)), np.zeros((5, 8))
     out = (T, Z, TAU)
     opts = (rtol, atol, max_evals, fall_limit, singularity_limit)
-    m0 = (p, branch, K, z_eq, tau_limit, (0.0, 0.0, 0.0, arm))
+    m0 = (p, branch, K, z_eq, tau_limit, (0.0, 0.0, 0.0, arm), x, extended)
     rows = _record(t_grid[0], y, out, 0, m0)
     t, h, gi, nevals, facold = edges[0], 0.0, 1, 0, 1e-4
     for piece in range(edges.shape[0] - 1):
-        m = (p, branch, K, z_eq, tau_limit, (forces[piece, 0], forces[piece, 1], forces[piece, 2], arm))
+        m = (p, branch, K, z_eq, tau_limit, (forces[piece, 0], forces[piece, 1], forces[piece, 2], arm), x,
+             extended)
         st = _rhs(y, k[0], m)
         nevals += 1
         if st != _OK:

@@ -325,3 +325,85 @@ def params_tuple(p):
 #: ``p`` a tuple of 18 floats (:func:`params_tuple`), instead of once per inlined copy (six copies cost
 #: minutes of compilation on a loaded machine); the lockstep lanes inline :func:`accelerations` (SIMD).
 accelerations_call = _jitcache.njit(nogil=True, _nrt=False, error_model="numpy")(accelerations.py_func)
+
+
+# ----------------------------------------------------------------- the model extensions
+extension_terms_s = _inl(gen.extension_terms_s)
+
+
+@_inl
+def with_rotors(ft, m0, m4):
+    """``forward_terms_s``'s tuple with ``m0``, ``m4`` added to M's entries (q1, q1) and (q2, q2) (0 and 28).
+
+    Parameters
+    ----------
+    ft : tuple of float
+        ``forward_terms_s``'s 54 numbers.
+    m0, m4 : float
+        The rotor inertias reflected at q1 and q2, kg m^2.
+    """
+    return (ft[0] + m0,) + ft[1:28] + (ft[28] + m4,) + ft[29:]
+
+
+@_inl
+def accelerations_ext(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm, p, x, branch):
+    """:func:`accelerations` with the model extensions ``x`` (``Parameters.extensions()``): friction, rotors.
+
+    The generated ``extension_terms_s`` gives the friction force at rho (at the rates
+    ``rhod = R qd``) and the rotors' part of M; the force joins the torques and the push,
+    the rotors M, and the reduced solve is that of :func:`accelerations` (:func:`reduced_q`).
+    The torques ``t0, t1`` are those applied (after any actuator lag: the caller's).
+
+    Parameters
+    ----------
+    q1, phi, th, q2 : float
+        The coordinates, rad.
+    dq1, dphi, dth, dq2 : float
+        Their rates, rad/s.
+    t0, t1 : float
+        The applied torques at q1 and q2, N m.
+    fx, fy, fz : float
+        A push at the pendulum, N.
+    arm : float
+        Where it acts along the pendulum's axis, m.
+    p : tuple of float
+        The 18 parameters (:func:`params_tuple`).
+    x : tuple of float
+        The 16 extensions (``Parameters.extensions()``).
+    branch : int
+        Assembly branch, +1 or -1.
+
+    Returns
+    -------
+    tuple
+        ``(qdd0, qdd1, qdd2, qdd3, status)`` as :func:`accelerations`.
+    """
+    ft, j11, j12, j21, j22, s1, c1, sb1, cb1, sp_, cp_, st_, ct_, st = terms(q1, phi, th, q2, dq1, dphi, dth,
+                                                                           dq2, p, branch)
+    db1 = j11 * dq1 + j12 * dq2
+    db2 = j21 * dq1 + j22 * dq2
+    ex = extension_terms_s(dq1, db1, dphi, dth, dq2, db2, x)
+    e0, e1, e2, e3, e4, e5 = t0 + ex[0], ex[1], ex[2], ex[3], t1 + ex[4], ex[5]
+    if fx != 0.0 or fy != 0.0 or fz != 0.0:
+        f0, f1, f2, f3, f4, f5 = push(s1, c1, sb1, cb1, sp_, cp_, st_, ct_, p, fx, fy, fz, arm)
+        e0, e1, e2, e3, e4, e5 = e0 + f0, e1 + f1, e2 + f2, e3 + f3, e4 + f4, e5 + f5
+    x0, x1, x2, x3, ok = reduced_q(with_rotors(ft, ex[6], ex[10]), j11, j12, j21, j22, e0, e1, e2, e3, e4, e5)
+    return checked(x0, x1, x2, x3, ok, st)
+
+
+@_inl
+def extensions_tuple(x):
+    """The 16 extensions of the array ``x`` as a tuple (the type :data:`accelerations_ext_call` is compiled for).
+
+    Parameters
+    ----------
+    x : numpy.ndarray, shape (16,)
+        ``numpy.array(Parameters.extensions())``.
+    """
+    return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12], x[13],
+            x[14], x[15])
+
+
+#: :func:`accelerations_ext` as one compiled function (called, not inlined), for the extended paths
+#: (``_simloop``'s extended loop, ``_continuous``): ``p`` a tuple of 18 floats, ``x`` one of 16.
+accelerations_ext_call = _jitcache.njit(nogil=True, _nrt=False, error_model="numpy")(accelerations_ext.py_func)

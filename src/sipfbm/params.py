@@ -17,17 +17,37 @@ PARAM_NAMES: Final = (
     "I1", "I2", "I3", "I4", "lcp", "mp", "Ipx", "Ipz", "g",
 )
 
+#: The six coordinates of rho, as in :data:`sipfbm.state.RHO_NAMES` (written here too: params imports no
+#: module of the model; a test pins the two together).
+_RHO = ("q1", "beta1", "phi", "theta", "q2", "beta2")
+#: Viscous friction coefficient at each coordinate of rho, N m s/rad.
+VISCOUS_NAMES: Final = tuple("b_" + n for n in _RHO)
+#: Coulomb friction level at each coordinate of rho, N m (smoothed: ``Fc tanh(rhod / v_s)``).
+COULOMB_NAMES: Final = tuple("Fc_" + n for n in _RHO)
+#: Rotor (and coupling) inertia reflected at q1 and q2, kg m^2.
+ROTOR_NAMES: Final = ("Jr1", "Jr2")
+#: The model extensions, all zero in Table 1's model, in the order of :meth:`Parameters.extensions`
+#: (then ``v_s``, the Coulomb smoothing rate): friction, rotor inertia, the actuator lag.
+EXTENSION_NAMES: Final = VISCOUS_NAMES + COULOMB_NAMES + ROTOR_NAMES + ("T_act",)
+#: Default smoothing rate of the Coulomb terms, rad/s (that of the identification's regressor).
+DEFAULT_V_S: Final = 0.05
+
 _LINK_COM = ("lc1", "lc2", "lc3", "lc4")
 #: Largest accepted value of each kind, SI: far beyond any bench-top rig, small
 #: enough that the model's arithmetic cannot overflow (a hostile file gets an
 #: error naming the field, not an inf deep inside the dynamics).
-_UPPER = {"m": 1e4, "kg": 1e4, "kg m^2": 1e4, "m/s^2": 1e3}
+_UPPER = {"m": 1e4, "kg": 1e4, "kg m^2": 1e4, "m/s^2": 1e3, "N m s/rad": 1e4, "N m": 1e4, "s": 1e3,
+          "rad/s": 1e4}
 _UNITS: Final = {
     "L": "m", "lc1": "m", "lc2": "m", "lc3": "m", "lc4": "m", "lcp": "m",
     "m1": "kg", "m2": "kg", "m3": "kg", "m4": "kg", "mp": "kg",
     "I1": "kg m^2", "I2": "kg m^2", "I3": "kg m^2", "I4": "kg m^2",
     "Ipx": "kg m^2", "Ipz": "kg m^2", "g": "m/s^2",
+    **{n: "N m s/rad" for n in VISCOUS_NAMES}, **{n: "N m" for n in COULOMB_NAMES},
+    "Jr1": "kg m^2", "Jr2": "kg m^2", "T_act": "s", "v_s": "rad/s",
 }
+#: Every field, in the dataclass's order.
+_ALL_NAMES: Final = PARAM_NAMES + EXTENSION_NAMES + ("v_s",)
 
 
 @dataclass(frozen=True)
@@ -56,6 +76,31 @@ class Parameters:
         Pendulum inertia about its own long axis, kg m^2 (Table 1 calls it Ipy).
     g : float
         Gravitational acceleration, m/s^2 (not in Table 1; 9.81 assumed).
+    b_q1, b_beta1, b_phi, b_theta, b_q2, b_beta2 : float
+        Viscous friction at each coordinate of rho (:data:`sipfbm.state.RHO_NAMES`: the two base
+        joints, the two elbows, the pendulum's two axes), N m s/rad, >= 0; default 0. Generalized
+        force ``-b rhod`` at that coordinate.
+    Fc_q1, Fc_beta1, Fc_phi, Fc_theta, Fc_q2, Fc_beta2 : float
+        Coulomb friction at each coordinate of rho, N m, >= 0; default 0. Smoothed for
+        integration: generalized force ``-Fc tanh(rhod / v_s)``.
+    Jr1, Jr2 : float
+        Rotor (and coupling, gearbox) inertia reflected at the actuated joints q1 and q2,
+        kg m^2, >= 0; default 0. Added to the full-coordinate inertia at (q1, q1) and (q2, q2).
+    T_act : float
+        Time constant of a first-order lag between commanded and applied torque (the current
+        loop), s, >= 0; default 0 (no lag).
+    v_s : float
+        Smoothing rate of the Coulomb terms, rad/s, > 0; default 0.05 (that of the
+        identification's regressor). Below about ``v_s`` the Coulomb force is viscous-like
+        (slope ``Fc / v_s``); at ``|rhod| = 3 v_s`` it is 99.5 % of ``Fc``. No stiction.
+
+    Notes
+    -----
+    Table 1's model is the one with every extension zero (the default): then :attr:`extended`
+    is False and every path computes exactly what it did without them. Only some paths simulate
+    the extensions (:func:`sipfbm.simulate` with sampled or continuous control, the simulated
+    rig of ``sipfbm run``); the rest (linearization, the lockstep and vector-environment lanes,
+    the benchmark) refuse an extended rig by name (:meth:`require_table_model`).
     """
 
     L: float = 0.127
@@ -76,12 +121,29 @@ class Parameters:
     Ipx: float = 0.0017
     Ipz: float = 0.000003
     g: float = 9.81
+    b_q1: float = 0.0
+    b_beta1: float = 0.0
+    b_phi: float = 0.0
+    b_theta: float = 0.0
+    b_q2: float = 0.0
+    b_beta2: float = 0.0
+    Fc_q1: float = 0.0
+    Fc_beta1: float = 0.0
+    Fc_phi: float = 0.0
+    Fc_theta: float = 0.0
+    Fc_q2: float = 0.0
+    Fc_beta2: float = 0.0
+    Jr1: float = 0.0
+    Jr2: float = 0.0
+    T_act: float = 0.0
+    v_s: float = DEFAULT_V_S
 
     def __post_init__(self) -> None:
         for f in fields(self):
             unit = _UNITS[f.name]
+            nonneg = f.name == "g" or f.name in EXTENSION_NAMES
             value = real(getattr(self, f.name), f"parameter {f.name!r}", error=ParameterError, unit=unit,
-                         positive=f.name != "g", minimum=0.0 if f.name == "g" else None)
+                         positive=not nonneg, minimum=0.0 if nonneg else None)
             object.__setattr__(self, f.name, value)
             upper = _UPPER[unit]
             if value > upper:  # plausibility, not a number check: its own message
@@ -105,6 +167,55 @@ class Parameters:
         numpy.ndarray, shape (18,)
         """
         return np.array([getattr(self, name) for name in PARAM_NAMES], dtype=float)
+
+    def extensions(self) -> tuple[float, ...]:
+        """The model extensions and the smoothing rate as a tuple of 16 floats, the ``x`` of the extended paths.
+
+        Returns
+        -------
+        tuple of float, length 16
+            :data:`EXTENSION_NAMES` (``b_*`` N m s/rad, ``Fc_*`` N m, ``Jr1, Jr2`` kg m^2, ``T_act`` s),
+            then ``v_s`` (rad/s).
+        """
+        return tuple(float(getattr(self, name)) for name in EXTENSION_NAMES) + (float(self.v_s),)
+
+    @property
+    def extended(self) -> bool:
+        """Whether any model extension (friction, rotor inertia, actuator lag) is non-zero."""
+        return any(getattr(self, name) != 0.0 for name in EXTENSION_NAMES)
+
+    def extensions_set(self) -> tuple[str, ...]:
+        """The names of the non-zero extensions, in the order of :data:`EXTENSION_NAMES`.
+
+        Returns
+        -------
+        tuple of str
+        """
+        return tuple(name for name in EXTENSION_NAMES if getattr(self, name) != 0.0)
+
+    def require_table_model(self, what: str, *, allow: tuple[str, ...] = ()) -> None:
+        """Refuse the extensions a path does not simulate, naming the first one.
+
+        Parameters
+        ----------
+        what : str
+            The path, for the message (e.g. ``"the lockstep lanes"``).
+        allow : tuple of str, optional
+            Extensions the path does simulate.
+
+        Raises
+        ------
+        ParameterError
+            If an extension outside ``allow`` is non-zero (``exc.names`` holds them).
+        """
+        bad = tuple(n for n in self.extensions_set() if n not in allow)
+        if bad:
+            exc = ParameterError(
+                f"parameter {bad[0]!r} = {getattr(self, bad[0])!r} {_UNITS[bad[0]]}: {what} do not model "
+                f"{_kind(bad[0])}; set it to 0 or use a path that does (sipfbm.simulate, sipfbm run's sim rig)"
+            )
+            exc.names = bad
+            raise exc
 
     def replace(self, **changes: float) -> "Parameters":
         """A copy with some fields changed, validated like the constructor.
@@ -148,10 +259,10 @@ class Parameters:
         """
         if not isinstance(data, Mapping):
             raise ParameterError(f"{source}: expected a table of parameters, got {type(data).__name__}")
-        unknown = sorted(set(data) - set(PARAM_NAMES))
+        unknown = sorted(set(data) - set(_ALL_NAMES))
         if unknown:
             raise ParameterError(
-                f"{source}: unknown parameter {unknown[0]!r} (known: {', '.join(PARAM_NAMES)})"
+                f"{source}: unknown parameter {unknown[0]!r} (known: {', '.join(_ALL_NAMES)})"
             )
         try:
             return cls(**dict(data))
@@ -187,9 +298,10 @@ class Parameters:
         return cls.from_dict(data, source=str(path))
 
     def to_toml(self) -> str:
-        """The parameters as TOML text (every field, SI units in comments)."""
+        """The parameters as TOML text (SI units in comments): Table 1's fields, then the non-zero extensions."""
         lines = ["# sipfbm parameters, SI units"]
-        for name in PARAM_NAMES:
+        extra = self.extensions_set() + (("v_s",) if self.extended or self.v_s != DEFAULT_V_S else ())
+        for name in PARAM_NAMES + extra:
             lines.append(f"{name} = {getattr(self, name)!r}  # {_UNITS[name]}")
         return "\n".join(lines) + "\n"
 
@@ -202,3 +314,12 @@ class Parameters:
             The file, overwritten (UTF-8).
         """
         Path(path).write_text(self.to_toml(), encoding="utf-8")
+
+
+def _kind(name: str) -> str:
+    """What an extension field is, in words."""
+    if name.startswith("b_"):
+        return "viscous friction"
+    if name.startswith("Fc_"):
+        return "Coulomb friction"
+    return "rotor inertia" if name.startswith("Jr") else "an actuator lag"

@@ -185,6 +185,10 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
     check_settings(t_final, dt, substeps=substeps, delay=delay, method=method, fall_limit=fall_limit,
                    singularity_limit=singularity_limit, rtol=rtol, atol=atol, output_dt=output_dt, sensors=sensors)
     z0 = check_start(model, z0)
+    if model.params.extended:  # friction, rotor inertia, actuator lag: sipfbm._simulate_ext
+        from ._simulate_ext import check_extended
+
+        check_extended(model, dt, method, _is_linear(controller))
     t_final, output_dt = float(t_final), float(output_dt)  # NumPy scalars are welcome; from here on, floats
     dt = None if dt is None else float(dt)
     fall_limit, singularity_limit, rtol, atol = float(fall_limit), float(singularity_limit), float(rtol), float(atol)
@@ -257,7 +261,12 @@ def _sampled(model, controller, z0, t_final, dt, sensors, delay, knocks, arm, fa
     linear = _is_linear(controller)
     if method == "solve_ivp":
         method = "reference"
-    if method == "fast" and linear:
+    if model.params.extended:
+        from ._simulate_ext import sampled
+
+        done, code = sampled(model, controller, z0, dt, n, delay, steps, noise, filtered, alpha, force, arm,
+                             fall_limit, singularity_limit, method, substeps, rtol, atol, Z, TAU, Y, linear)
+    elif method == "fast" and linear:
         from . import _simloop
 
         done, code = _simloop.run_linear(z0, p, model.branch, dt, substeps, controller.K, controller.z_eq,
@@ -490,9 +499,15 @@ def _continuous_compiled(model, controller, z0, t_final, knocks, arm, fall_limit
     n = t_grid.size + 1
     T, Z, TAU = np.empty(n), np.empty((n, S.N_STATE)), np.empty((n, S.N_INPUT))
     budget = max(1000, int(MAX_EVALS_PER_SECOND * t_final))
-    rows, code, _ = _continuous.run_lqr(z0, model._p, model.branch, controller.K, controller.z_eq,
-                                        controller.tau_limit, edges, forces, arm, t_grid, fall_limit,
-                                        singularity_limit, rtol, atol, budget, T, Z, TAU)
+    if model.params.extended:
+        from ._simulate_ext import continuous_lqr
+
+        rows, code, _ = continuous_lqr(model, controller, z0, edges, forces, arm, t_grid, fall_limit,
+                                       singularity_limit, rtol, atol, budget, T, Z, TAU)
+    else:
+        rows, code, _ = _continuous.run_lqr(z0, model._p, model.branch, controller.K, controller.z_eq,
+                                            controller.tau_limit, edges, forces, arm, t_grid, fall_limit,
+                                            singularity_limit, rtol, atol, budget, T, Z, TAU)
     rows, code = int(rows), int(code)
     t, Z, TAU = T[:rows].copy(), Z[:rows].copy(), TAU[:rows].copy()
     status, message, t_event = "completed", f"completed {t[-1]:.4f} s", None

@@ -102,7 +102,7 @@ from typing import Final
 
 from .._checks import is_real
 from ..errors import SettingsError
-from ..params import Parameters
+from ..params import PARAM_NAMES, Parameters
 
 __all__ = ["mjcf", "JOINT_NAMES", "ACTUATOR_NAMES", "SITE_NAMES", "EQUILIBRIUM_QPOS", "SOLIMP", "CAMERA_NAMES",
            "FLOOR_Z"]
@@ -254,7 +254,7 @@ def mjcf(
 
     xml = f"""<mujoco model="sipfbm">
   <!-- Spherical inverted pendulum on a five-bar mechanism (Soto & Campa 2015), written by sipfbm.
-       Parameters (SI): {", ".join(f"{k}={_f(getattr(p, k))}" for k in p.__dataclass_fields__)} -->
+       Parameters (SI): {", ".join(f"{k}={_f(getattr(p, k))}" for k in _listed(p))} -->
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>{_scene_assets() if visual else ""}
   <option timestep="{_f(timestep)}" integrator="RK4" gravity="0 0 {_f(-p.g)}" solver="Newton"
           iterations="20" tolerance="1e-12" jacobian="dense">
@@ -263,26 +263,26 @@ def mjcf(
   <worldbody>{_scene_world(p) if visual else ""}
     <!-- left leg: link 1 (actuated, q1 absolute) and link 2 (beta1 relative to link 1) -->
     <body name="link1" pos="0 0 0" quat="{_quat_z(q1)}">
-      <joint name="q1" type="hinge" axis="0 0 1" ref="{_f(q1)}"/>
+      <joint name="q1" type="hinge" axis="0 0 1" ref="{_f(q1)}"{_losses(p, "q1")}/>
       {inertial("link1", p.lc1, p.m1)}{link_geom("link1", "      ")}
       <body name="link2" pos="{_v(L, 0, 0)}" quat="{_quat_z(beta1)}">
-        <joint name="beta1" type="hinge" axis="0 0 1" ref="{_f(beta1)}"/>
+        <joint name="beta1" type="hinge" axis="0 0 1" ref="{_f(beta1)}"{_losses(p, "beta1")}/>
         {inertial("link2", p.lc2, p.m2)}{link_geom("link2", "        ")}
         <site name="tip2" pos="{_v(L, 0, 0)}" size="0.004"/>
         <!-- universal joint at the tip of link 2: Rz(q1 + beta1) Rx(phi) Ry(theta) -->
         <body name="pendulum" pos="{_v(L, 0, 0)}">
-          <joint name="phi" type="hinge" axis="1 0 0" ref="0"/>
-          <joint name="theta" type="hinge" axis="0 1 0" ref="0"/>
+          <joint name="phi" type="hinge" axis="1 0 0" ref="0"{_losses(p, "phi")}/>
+          <joint name="theta" type="hinge" axis="0 1 0" ref="0"{_losses(p, "theta")}/>
           <inertial pos="{_v(0, 0, p.lcp)}" mass="{_f(p.mp)}" diaginertia="{_v(p.Ipx, p.Ipx, p.Ipz)}"/>{pend_geom}
         </body>
       </body>
     </body>
     <!-- right leg: link 4 (actuated, q2 absolute) and link 3 (beta2 relative to link 4) -->
     <body name="link4" pos="{_v(2 * L, 0, 0)}" quat="{_quat_z(q2)}">
-      <joint name="q2" type="hinge" axis="0 0 1" ref="{_f(q2)}"/>
+      <joint name="q2" type="hinge" axis="0 0 1" ref="{_f(q2)}"{_losses(p, "q2")}/>
       {inertial("link4", p.lc4, p.m4)}{link_geom("link4", "      ")}
       <body name="link3" pos="{_v(L, 0, 0)}" quat="{_quat_z(beta2)}">
-        <joint name="beta2" type="hinge" axis="0 0 1" ref="{_f(beta2)}"/>
+        <joint name="beta2" type="hinge" axis="0 0 1" ref="{_f(beta2)}"{_losses(p, "beta2")}/>
         {inertial("link3", p.lc3, p.m3)}{link_geom("link3", "        ")}
         <site name="tip3" pos="{_v(L, 0, 0)}" size="0.004"/>
       </body>
@@ -303,6 +303,26 @@ def mjcf(
 </mujoco>
 """
     return xml
+
+
+def _listed(p: Parameters) -> tuple[str, ...]:
+    """The parameters named in the XML's comment: Table 1's, then the non-zero extensions."""
+    return PARAM_NAMES + p.extensions_set()
+
+
+def _losses(p: Parameters, joint: str) -> str:
+    """The joint's ``damping`` (viscous b), ``frictionloss`` (Coulomb Fc) and ``armature`` (rotor Jr)
+    attributes, only those that are non-zero (Table 1's XML is unchanged).
+
+    MuJoCo's ``frictionloss`` is dry friction solved as a constraint (no smoothing): it equals
+    sipfbm's ``Fc tanh(rhod / v_s)`` where ``|rhod| >> v_s`` (saturated), not near zero rate. The
+    actuator lag ``T_act`` has no MJCF counterpart here (a motor's ``dyntype="filter"`` would
+    need an actuator state): it is not exported.
+    """
+    b, fc = getattr(p, "b_" + joint), getattr(p, "Fc_" + joint)
+    jr = {"q1": p.Jr1, "q2": p.Jr2}.get(joint, 0.0)
+    return "".join(f' {key}="{_f(v)}"' for key, v in (("damping", b), ("frictionloss", fc), ("armature", jr))
+                   if v != 0.0)
 
 
 def _link_geom(name: str, L: float, indent: str) -> str:
