@@ -1,7 +1,8 @@
 """First run on a fresh machine: wall time and compilations with a clean numba cache.
 
 Each job runs in its own process with ``NUMBA_CACHE_DIR`` set to a new empty directory (so every
-kernel compiles, as on a fresh clone), then again with that cache warm. Printed per job: the wall
+kernel compiles, as on a fresh clone), then again with that cache warm; last, what
+``scripts/main.sh`` does on a fresh machine: ``sipfbm compile`` on a clean cache, then the main job. Printed per job: the wall
 time (process start to exit) cold and warm, and, from a second cold process that records numba's
 compile events, the number of compiled specialisations and the compile time of each function
 (inclusive: a function's time contains the compilation of the functions it calls first).
@@ -87,6 +88,20 @@ def _job(label: str, argv: list[str], src: str | None) -> dict:
     return {"label": label, "cold": cold, "warm": warm, "spans": spans}
 
 
+def _after_install(src: str | None) -> None:
+    """The README's main job on a fresh machine: the install's `sipfbm compile` on a clean cache, then the run."""
+    with tempfile.TemporaryDirectory() as tmp:
+        t_compile, proc = _run([SIPFBM, "compile"], tmp, src)
+        if proc.returncode != 0:
+            raise SystemExit(f"sipfbm compile failed: {proc.stderr.strip()[-500:]}")
+        first, proc = _run([SIPFBM, "simulate", "--out", f"{tmp}/out"], tmp, src)
+        if proc.returncode != 0:
+            raise SystemExit(f"sipfbm simulate failed: {proc.stderr.strip()[-500:]}")
+        second, _ = _run([SIPFBM, "simulate", "--out", f"{tmp}/out2"], tmp, src)
+    print(f"\nscripts/main.sh on a clean cache: `sipfbm compile` (the install's last step, both cores) "
+          f"{t_compile:.1f} s; then the first `sipfbm simulate` (with figures) {first:.2f} s, the second {second:.2f} s")
+
+
 def main() -> None:
     """Print the table; ``--src DIR`` runs the package found in DIR (e.g. an older commit's ``src``)."""
     src = sys.argv[sys.argv.index("--src") + 1] if "--src" in sys.argv else None
@@ -103,6 +118,7 @@ def main() -> None:
         total = sum(s[1] for s in spans if s[3])
         print(f"{label:32s} {r['cold']:8.2f} {r['warm']:8.2f} {len(spans):13d} {total:22.2f}")
         details.append(r)
+    _after_install(src)
     for r in details:
         print(f"\n{r['label']}: compiled specialisations (own seconds, inclusive seconds)")
         for name, total, own, _ in sorted(r["spans"], key=lambda s: -s[2]):
