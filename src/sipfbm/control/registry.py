@@ -21,7 +21,7 @@ from __future__ import annotations
 import importlib
 import os
 import sys
-from contextlib import contextmanager
+from contextlib import contextmanager, redirect_stdout
 from typing import Callable, Iterator
 
 from .controllers import LQRController
@@ -56,13 +56,16 @@ def _ppo(params: Parameters, dt: float):
 
 @contextmanager
 def _stdout_to_stderr() -> Iterator[None]:
-    """File descriptor 1 pointed at 2 for the block: a C library's banner stays off a command's JSON output."""
+    """Standard output (the descriptor and ``sys.stdout``) sent to standard error for the block, so that
+    a library's banner stays off a command's JSON output."""
     sys.stdout.flush()
     saved = os.dup(1)
     try:
         os.dup2(2, 1)
-        yield
+        with redirect_stdout(sys.stderr):  # and CasADi's own output, which goes through Python's sys.stdout
+            yield
     finally:
+        sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
 
