@@ -1,0 +1,109 @@
+"""The MJCF export of the model extensions against MuJoCo: armature, damping, frictionloss.
+
+* armature = the rotor inertia: MuJoCo's M(rho) equals sipfbm's ``M + Mr`` to round-off;
+* damping = the viscous friction: MuJoCo's passive force equals ``-b rhod`` to round-off;
+* frictionloss = the Coulomb friction. MuJoCo's is dry friction solved as a constraint (no
+  smoothing), sipfbm's ``-Fc tanh(rhod / v_s)``: they are compared in the saturated region,
+  at states where every ``|rhod_j| >= 20 v_s`` (there ``1 - tanh(20) = 8e-18``), as the
+  constraint forces of MuJoCo's friction rows;
+* a free motion of 1 s with rotors and viscous friction: the six angles agree to 1e-5 rad
+  (as the Table 1 free motion of test_mujoco.py).
+
+The actuator lag has no counterpart in the export (not compared).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+import sipfbm  # noqa: E402
+from sipfbm import state as S  # noqa: E402
+from sipfbm.export.mjcf import mjcf  # noqa: E402
+
+from .test_extensions import RIG, friction_closed_form, random_states  # noqa: E402
+from .test_mujoco import DT_FINE, Rig, wrapped  # noqa: E402
+
+VISCOUS_ROTORS = RIG.replace(**{"Fc_" + n: 0.0 for n in S.RHO_NAMES})
+
+
+def test_armature_and_damping_equal_the_model(rng):
+    model = sipfbm.SIPFBM(VISCOUS_ROTORS)
+    rig = Rig(mjcf(VISCOUS_ROTORS), model)
+    worst_M = worst_b = 0.0
+    for z in random_states(8, rng):
+        f = model.full_matrices(z)
+        rr = model.full_coordinates(z)
+        rig.set_rho(rr[:6], rr[6:])
+        M = f.M.copy()
+        M[S.RHO_Q1, S.RHO_Q1] += VISCOUS_ROTORS.Jr1
+        M[S.RHO_Q2, S.RHO_Q2] += VISCOUS_ROTORS.Jr2
+        worst_M = max(worst_M, np.abs(rig.mass_matrix() - M).max() / np.abs(M).max())
+        want = friction_closed_form(VISCOUS_ROTORS, rr[6:])
+        got = rig.d.qfrc_passive[rig.vadr]
+        worst_b = max(worst_b, np.abs(got - want).max() / np.abs(want).max())
+    print(f"\n[mujoco extensions] armature vs M + Mr: {worst_M:.1e}; damping vs -b rhod: {worst_b:.1e}")
+    assert worst_M < 1e-12 and worst_b < 1e-12
+
+
+def test_frictionloss_equals_the_saturated_coulomb_force(rng):
+    model = sipfbm.SIPFBM(RIG)
+    rig = Rig(mjcf(RIG), model)
+    rows = checked = 0
+    worst = 0.0
+    while checked < 8:
+        z = random_states(1, rng, rate=3.0)[0]
+        rr = model.full_coordinates(z)
+        rhod = rr[6:]
+        if np.abs(rhod).min() < 20 * RIG.v_s:
+            continue
+        checked += 1
+        rig.set_rho(rr[:6], rhod)
+        coulomb = friction_closed_form(RIG.replace(**{"b_" + n: 0.0 for n in S.RHO_NAMES}), rhod)
+        d = rig.d
+        for i in range(d.nefc):
+            if d.efc_type[i] != mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF:
+                continue
+            dof = int(d.efc_id[i])
+            j = int(np.flatnonzero(rig.vadr == dof)[0])
+            rows += 1
+            worst = max(worst, abs(d.efc_force[i] - coulomb[j]) / abs(coulomb[j]))
+    print(f"\n[mujoco extensions] frictionloss vs Fc tanh(rhod / v_s), {rows} rows at |rhod| >= 20 v_s: "
+          f"{worst:.1e} relative")
+    assert rows == 6 * checked
+    assert worst < 1e-9
+
+
+def test_free_motion_with_rotors_and_viscous_friction_agrees():
+    from scipy.integrate import solve_ivp
+
+    from sipfbm import _simloop
+
+    params = VISCOUS_ROTORS
+    model = sipfbm.SIPFBM(params)
+    z0 = np.array([0.0, math.radians(5), 0.0, math.pi / 2, 0.1, 0, 0, -0.1])
+    p, x, zd = params.as_array(), np.array(params.extensions()), np.empty(8)
+
+    def rhs(_t, w):
+        assert _simloop.forward_ext(np.ascontiguousarray(w), np.zeros(2), np.zeros(3), 0.0, p, x, 1, zd) == 0
+        return zd.copy()
+
+    t = np.arange(1001) * 1e-3
+    sol = solve_ivp(rhs, (0, 1.0), z0, method="DOP853", rtol=1e-11, atol=1e-12, t_eval=t)
+    ref = model.full_coordinates(sol.y.T)[:, :6]
+    rig = Rig(mjcf(params, timestep=DT_FINE), model)
+    rig.set_state(z0)
+    rho = np.empty((t.size, 6))
+    rho[0] = rig.rho()
+    for i in range(1, t.size):
+        mujoco.mj_step(rig.m, rig.d, 10)
+        rho[i] = rig.rho()
+    err = np.abs(wrapped(rho - ref)).max()
+    moved = np.abs(ref - ref[0]).max()
+    print(f"\n[mujoco extensions] free motion 1 s with rotors and viscous friction: {err:.1e} rad "
+          f"(motion {moved:.2f} rad)")
+    assert err < 1e-5
