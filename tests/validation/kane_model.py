@@ -43,6 +43,16 @@ in u: ``B_ind u_ind + B_dep u_dep = 0``; dependent speeds are
 Loads: gravity on each centre of mass; the motor torque ``tau1 N.z`` on link 1
 with its reaction ``-tau1 N.z`` on the ground, likewise ``tau2`` on link 4.
 
+With ``build(extensions=True)`` (the model extensions): a rotor of inertia ``Jr1``
+(``Jr2``) about the vertical, a massless rigid body turning with link 1 (link 4) at its
+base joint; and at each of the six joints a friction torque
+``T = -(b w + Fc tanh(w / v_s))`` of the joint's relative rate w about its own axis, on
+the outer body with the reaction on the inner one (q1: link 1 / ground about N.z;
+beta1: link 2 / link 1 about A1.z; phi: the intermediate frame P1 / link 2 about A2.x;
+theta: the pendulum / P1 about P1.y; likewise q2, beta2). Nothing of
+:mod:`sipfbm.symbolic.extensions` is used: joint torques between bodies, not
+generalized forces at rho.
+
 What KanesMethod returns (sympy 1.14)
 -------------------------------------
 With dependent speeds, ``kane.mass_matrix`` is 6 x 6 and ``kane.forcing``
@@ -86,6 +96,9 @@ PARAM_NAMES = ("L", "lc1", "lc2", "lc3", "lc4", "m1", "m2", "m3", "m4",
 
 #: Kane's coordinate order: independent q1, phi, theta, q2, then dependent beta1, beta2.
 KANE_Q_NAMES = ("q1", "phi", "theta", "q2", "beta1", "beta2")
+#: The extension parameters of ``build(extensions=True)``, read by name, after PARAM_NAMES.
+JOINTS = ("q1", "beta1", "phi", "theta", "q2", "beta2")
+EXT_NAMES = tuple("b_" + j for j in JOINTS) + tuple("Fc_" + j for j in JOINTS) + ("Jr1", "Jr2", "v_s")
 
 
 @dataclass
@@ -119,8 +132,27 @@ class KaneModel:
     constraints: Callable
 
 
-def build() -> KaneModel:
-    """Derive the equations of motion with KanesMethod and lambdify them (see the module docstring)."""
+def _extension_loads(ext, frames, speeds):
+    """Rotor bodies and the six joint friction torques (module docstring); ``(bodies, loads)``."""
+    N, A1, A2, A3, A4, P1, P, O, O4 = frames
+    u1, uphi, uth, u2, ub1, ub2 = speeds
+    X = dict(zip(EXT_NAMES, ext))
+    bodies = [RigidBody("rotor1", O, A1, 0, (inertia(A1, 0, 0, X["Jr1"]), O)),
+              RigidBody("rotor4", O4, A4, 0, (inertia(A4, 0, 0, X["Jr2"]), O4))]
+    joints = {"q1": (A1, N, N.z, u1), "beta1": (A2, A1, A1.z, ub1), "phi": (P1, A2, A2.x, uphi),
+              "theta": (P, P1, P1.y, uth), "q2": (A4, N, N.z, u2), "beta2": (A3, A4, A4.z, ub2)}
+    loads = []
+    for name, (outer, inner, axis, w) in joints.items():
+        T = -(X["b_" + name] * w + X["Fc_" + name] * sp.tanh(w / X["v_s"]))
+        loads += [(outer, T * axis), (inner, -T * axis)]
+    return bodies, loads
+
+
+def build(extensions: bool = False) -> KaneModel:
+    """Derive the equations of motion with KanesMethod and lambdify them (see the module docstring).
+
+    With ``extensions``, the parameters are PARAM_NAMES then EXT_NAMES (rotors and friction).
+    """
     q1, phi, theta, q2, b1, b2 = dynamicsymbols("q1 phi theta q2 beta1 beta2")
     u1, uphi, uth, u2, ub1, ub2 = dynamicsymbols("u_q1 u_phi u_theta u_q2 u_beta1 u_beta2")
     q_ind, q_dep = [q1, phi, theta, q2], [b1, b2]
@@ -129,6 +161,7 @@ def build() -> KaneModel:
     qd_u = {qi.diff(): ui for qi, ui in zip(q, u)}
 
     params = sp.symbols(" ".join(PARAM_NAMES), positive=True)
+    ext = sp.symbols(" ".join(EXT_NAMES), positive=True) if extensions else ()
     L, lc1, lc2, lc3, lc4, m1, m2, m3, m4, I1, I2, I3, I4, lcp, mp, Ipx, Ipz, g = params
     tau1, tau2 = sp.symbols("tau1 tau2")
 
@@ -169,6 +202,11 @@ def build() -> KaneModel:
     ]
     loads = [(b.masscenter, -b.mass * g * N.z) for b in bodies]
     loads += [(A1, tau1 * N.z), (N, -tau1 * N.z), (A4, tau2 * N.z), (N, -tau2 * N.z)]
+    if extensions:
+        more_bodies, more_loads = _extension_loads(ext, (N, A1, A2, A3, A4, P1, P, O, O4),
+                                                   (u1, uphi, uth, u2, ub1, ub2))
+        bodies += more_bodies
+        loads += more_loads
 
     # Loop closure E = F and its velocity form.
     gap = E.pos_from(O) - F.pos_from(O)
@@ -191,6 +229,7 @@ def build() -> KaneModel:
     MMs = MM.xreplace(rep)
     FFs = FF.xreplace(rep)
     CCs = sp.Matrix(config).xreplace(rep)
+    params = tuple(params) + tuple(ext)
     leftover = (MMs.free_symbols | FFs.free_symbols) - set(qs) - set(us) - set(params) - {tau1, tau2}
     if leftover or MMs.atoms(sp.Derivative) or FFs.atoms(sp.Derivative):
         raise RuntimeError(f"unexpected symbols in Kane's equations: {leftover}")
@@ -207,9 +246,11 @@ def build() -> KaneModel:
     )
 
 
-def param_values(params) -> np.ndarray:
-    """The values of ``params`` (a ``sipfbm.Parameters``), read by field name in ``PARAM_NAMES`` order."""
-    return np.array([getattr(params, name) for name in PARAM_NAMES], dtype=float)
+def param_values(params, extensions: bool = False) -> np.ndarray:
+    """The values of ``params`` (a ``sipfbm.Parameters``), read by field name in ``PARAM_NAMES`` order
+    (then ``EXT_NAMES`` with ``extensions``)."""
+    names = PARAM_NAMES + (EXT_NAMES if extensions else ())
+    return np.array([getattr(params, name) for name in names], dtype=float)
 
 
 def reduce(model: KaneModel, q6, u6, p, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
