@@ -36,7 +36,7 @@ def run_config(*, gains: str | None = None, controller: str | None = None, plan=
         A built-in name or ``module:factory`` (:mod:`sipfbm.control.registry`).
     plan : str, pathlib.Path or Plan, optional
         A plan written by ``sipfbm plan``.
-    **settings
+    **settings : object
         The other fields of :class:`~sipfbm.realtime.config.RunConfig` (``scenario`` among them).
 
     Returns
@@ -68,6 +68,11 @@ class ControlledRunConfig(RunConfig):
 
     Attributes
     ----------
+    scenario, plant, duration_s, period_s, gains, params, cutoff_hz, tau_limit, tilt_limit, tracking_limit : object
+        As in :class:`~sipfbm.realtime.config.RunConfig` (``gains`` is the LQR family's name, ``"paper"``
+        when another controller runs; ``scenario`` starts at a plan's start).
+    watchdog_s, latency_s, loss, seed, calibration, rt_priority, spin_s, lock_memory, log_path, overwrite : object
+        As in :class:`~sipfbm.realtime.config.RunConfig`.
     controller_spec : str or None
         A controller of :mod:`sipfbm.control.registry` other than the LQR family (None: :attr:`gains`).
     plan : Plan or str or None
