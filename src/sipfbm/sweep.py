@@ -29,8 +29,9 @@ from .stops import StopCode
 from .trajectory import SETTLING_BAND
 
 
-#: Runs per compiled call (between two calls of ``progress``).
-_CHUNK = 256
+#: Runs per compiled call (between two calls of ``progress``): two blocks of SIMD lanes, so that a
+#: thread that finishes early (or a core taken by another job) leaves little work to the others.
+_CHUNK = 64
 
 
 #: Most runs in one sweep (each keeps a few numbers; the runs' states are made up front).
