@@ -1,17 +1,20 @@
-"""Lanes with a rig of their own and knocks: the native vector env's physics when its copies differ.
+"""The native vector env's step: every environment advanced, judged, rewarded and observed in one compiled call.
 
-:func:`sipfbm._lockstep.step_lanes` advances every lane with one parameter
-vector and no external force; a vector env with domain randomization gives
-each copy its own :class:`~sipfbm.params.Parameters`, and knocks push some
-copies. :func:`step_lanes_p` is the same RK4 in blocks of :data:`LANES` lanes
-with the parameters of each lane in the block's work array, and with the knock
-force of each substep applied, as the generalized force ``J^T F`` of the point
-``arm`` along the pendulum, to the lanes marked ``pushed``.
+:func:`step_envs` runs, for each block of :data:`LANES` environments: the action
+(clipped to [-1, 1], scaled, held one period with ``delay``), the RK4 of each
+lane's own :class:`~sipfbm.params.Parameters` with the knock force of each substep
+applied, as the generalized force ``J^T F`` of the point ``arm`` along the
+pendulum, to the lanes marked ``pushed``; then the rules of
+:mod:`sipfbm.envs._rows` that the single environment applies too: the stop code,
+the reward, the sensor sample written clipped into the float32 observation; the
+step count and the time limit. Lanes marked ``fresh`` have just been reset (their
+new start written by the caller): they are not stepped, only observed (their
+first sample of the episode), with reward 0 and no end.
 
 The dynamics of one lane are :func:`sipfbm._scalar_dynamics.accelerations`, the
 one scalar implementation that every compiled path inlines (push included), so
 the lanes agree with :func:`sipfbm._kernels.dynamics_rows` to round-off.
-The statuses are those of :func:`~sipfbm._lockstep.step_lanes`: the first
+The physics statuses are those of :func:`~sipfbm._lockstep.step_lanes`: the first
 failure of a lane is kept and the lane keeps the state before the step that failed.
 """
 
@@ -25,12 +28,14 @@ import numpy as np
 from .. import _jitcache
 from .._scalar_dynamics import accelerations
 from ..stops import StopCode
+from ._rows import SOURCES, reward_of, row_measure, stop_code
 
 #: Lanes per block.
 LANES = 32
-_Z, _K, _ACC, _TAU, _ST, _P, _ARM, _PUSH = 0, 8, 16, 24, 26, 27, 45, 46
-#: Rows of a block's work array: state, stage derivative, accumulator, torque, status, 18 parameters, arm, pushed.
-ROWS = 47
+_Z, _K, _ACC, _TAU, _ST, _P, _ARM, _PUSH, _FRESH, _CODE, _REW = 0, 8, 16, 24, 26, 27, 45, 46, 47, 48, 49
+#: Rows of a block's work array: state, stage derivative, accumulator, torque, status, 18 parameters, arm, pushed,
+#: fresh, stop code, reward.
+ROWS = 50
 
 _OK = float(StopCode.OK)
 _NONFINITE = float(StopCode.NONFINITE)
@@ -38,8 +43,13 @@ _RK_C = (0.0, 0.5, 0.5, 1.0)
 _RK_W = (1.0 / 6.0, 2.0 / 6.0, 2.0 / 6.0, 1.0 / 6.0)
 
 _inl = numba.njit(inline="always", error_model="numpy", cache=False)
-_jit = _jitcache.njit(nogil=True, error_model="numpy")
-_par = _jitcache.njit(nogil=True, error_model="numpy", parallel=True)
+_jit = _jitcache.njit(sources=SOURCES, nogil=True, error_model="numpy")
+_par = _jitcache.njit(sources=SOURCES, nogil=True, error_model="numpy", parallel=True)
+
+#: Entries of :func:`step_envs`'s ``settings`` (float64 array of :data:`N_SETTINGS`), see :func:`settings`.
+TORQUE_LIMIT, DELAY, BRANCH, PHYSICS_DT, FALL_LIMIT, SINGULARITY_LIMIT, Q_BOUND, MAX_STEPS, FILTERED, ALPHA, \
+    CONTROL_DT, COST_REF = range(12)
+N_SETTINGS = 12
 
 
 @_inl
@@ -114,21 +124,45 @@ def _stage_pushed(wk, nl, branch, cs, wt, fx, fy, fz):
         _store(wk, l, st, z4, z5, z6, z7, x0, x1, x2, x3, wt)
 
 
-@_jit
-def _block(z, tau, P, force, arm, pushed, branch, h, out, status, lo, nl):
-    """Rows ``[lo, lo + nl)`` of :func:`step_lanes_p` in one work array (its shape known to the compiler)."""
-    wk = np.zeros((ROWS, LANES))
+@_inl
+def _load(wk, lo, nl, z, action, held, P, arm, pushed, fresh, s):
+    """Rows ``[lo, lo + nl)`` into the work array: state, applied torque, rig, arm, pushed, fresh."""
+    for l in range(nl):
+        n = lo + l
+        for i in range(8):
+            wk[i, l] = z[n, i]
+        for i in range(2):
+            a = min(max(action[n, i], -1.0), 1.0) * s[TORQUE_LIMIT]
+            if s[DELAY] != 0.0 and not fresh[n]:
+                a, held[n, i] = held[n, i], a
+            wk[_TAU + i, l] = a
+        for i in range(18):
+            wk[_P + i, l] = P[n, i]
+        wk[_ARM, l] = arm[n]
+        wk[_PUSH, l] = 1.0 if pushed[n] else 0.0
+        wk[_FRESH, l] = 1.0 if fresh[n] else 0.0
+
+
+@_inl
+def _judge(wk, nl, branch, s, z_eq, Q, G):
+    """Stop code and reward of lanes ``[0, nl)`` into rows 48, 49 (OK and 0 for fresh lanes), branch-free."""
+    for l in range(nl):
+        code = stop_code(wk[0, l], wk[1, l], wk[2, l], wk[3, l], wk[_ST, l], branch, s[FALL_LIMIT],
+                         s[SINGULARITY_LIMIT], s[Q_BOUND])
+        r = reward_of(wk[0, l] - z_eq[0], wk[1, l] - z_eq[1], wk[2, l] - z_eq[2], wk[3, l] - z_eq[3],
+                      wk[4, l] - z_eq[4], wk[5, l] - z_eq[5], wk[6, l] - z_eq[6], wk[7, l] - z_eq[7],
+                      wk[_TAU, l], wk[_TAU + 1, l], Q, G, s[COST_REF])
+        fresh = wk[_FRESH, l] != 0.0
+        wk[_CODE, l] = _OK if fresh else code
+        wk[_REW, l] = 0.0 if fresh else r
+
+
+@_inl
+def _integrate(wk, nl, force, branch, h):
+    """``force.shape[0]`` RK4 steps of ``h`` s of lanes ``[0, nl)``; the first failure kept in row 26."""
     any_push = False
     for l in range(nl):
-        for i in range(8):
-            wk[i, l] = z[lo + l, i]
-        wk[_TAU, l] = tau[lo + l, 0]
-        wk[_TAU + 1, l] = tau[lo + l, 1]
-        for i in range(18):
-            wk[_P + i, l] = P[lo + l, i]
-        wk[_ARM, l] = arm[lo + l]
-        wk[_PUSH, l] = 1.0 if pushed[lo + l] else 0.0
-        any_push = any_push or pushed[lo + l]
+        any_push = any_push or wk[_PUSH, l] != 0.0
     for sub in range(force.shape[0]):
         f = force[sub]
         push = any_push and (f[0] != 0.0 or f[1] != 0.0 or f[2] != 0.0)
@@ -147,43 +181,138 @@ def _block(z, tau, P, force, arm, pushed, branch, h, out, status, lo, nl):
                 wk[i, l] = wk[i, l] + h * wk[_ACC + i, l] if ok else wk[i, l]
                 t += 0.0 * wk[i, l]
             wk[_ST, l] = _NONFINITE if (ok and not math.isfinite(t)) else wk[_ST, l]
+
+
+@_jit
+def _env_block(lo, nl, z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, steps, s, consts, y,
+               obs, reward, terminated, truncated, codes):
+    """:func:`step_envs` for rows ``[lo, lo + nl)`` in one work array (its shape known to the compiler)."""
+    z_eq, Q, G, qsteps, low, high = consts
+    wk = np.zeros((ROWS, LANES))
+    branch = int(s[BRANCH])
+    _load(wk, lo, nl, z, action, held, P, arm, pushed, fresh, s)
+    _integrate(wk, nl, force, branch, s[PHYSICS_DT])
+    _judge(wk, nl, branch, s, z_eq, Q, G)
     for l in range(nl):
-        for i in range(8):
-            out[lo + l, i] = wk[i, l]
-        status[lo + l] = int(wk[_ST, l])
+        n = lo + l
+        if not fresh[n]:
+            for i in range(8):
+                z[n, i] = wk[i, l]
+            steps[n] += 1
+        row_measure(z, n, qsteps, noise, s[FILTERED] != 0.0, s[ALPHA], s[CONTROL_DT], fresh[n], y_prev, v, y,
+                    low, high, obs)
+        code = wk[_CODE, l]
+        reward[n] = wk[_REW, l]
+        codes[n] = int(code)
+        terminated[n] = code != _OK
+        truncated[n] = code == _OK and steps[n] >= s[MAX_STEPS]
 
 
 @_par
-def step_lanes_p(z, tau, P, force, arm, pushed, branch, h, out, status):
-    """Advance each row of ``z`` by ``force.shape[0]`` RK4 steps of ``h`` s under its torque, rig and push.
+def step_envs(z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, steps, s, consts, y,
+              obs, reward, terminated, truncated, codes):
+    """One control period of every environment of the native vector env (see the module docstring).
 
     Parameters
     ----------
     z : numpy.ndarray, shape (N, 8)
-        States, see :mod:`sipfbm.state`.
-    tau : numpy.ndarray, shape (N, 2)
-        Joint torques held during the steps, N m.
+        States, see :mod:`sipfbm.state` (updated in place; a lane whose step failed keeps the
+        state before the RK4 step that failed).
+    action : numpy.ndarray, shape (N, 2)
+        Finite actions (torques over the torque limit; clipped here to [-1, 1]), float64.
+    held : numpy.ndarray, shape (N, 2)
+        With ``delay``: the torque of the previous action, N m (swapped in place with this one's).
     P : numpy.ndarray, shape (N, 18)
-        Each row's parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
-    force : numpy.ndarray, shape (nsub, 3)
-        The knock force (Fx, Fy, Fz) in Sigma_0 held over each RK4 step, N (one row per step, >= 1 rows).
+        Each lane's parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
     arm : numpy.ndarray, shape (N,)
-        Each row's point of application, m from the universal joint along the pendulum.
+        Each lane's point of the knock force, m from the universal joint along the pendulum.
     pushed : numpy.ndarray of bool, shape (N,)
-        The rows that feel ``force`` (the others feel none).
-    branch : {1, -1}
-        Assembly branch.
-    h : float
-        RK4 step, s.
-    out : numpy.ndarray, shape (N, 8)
-        Receives the advanced states (may be ``z``); a row whose status is not OK holds
-        the state before the step that failed.
-    status : numpy.ndarray of int64, shape (N,)
-        Receives a ``StopCode`` per row: OK, or the first failure (as
-        :func:`sipfbm._lockstep.step_lanes`).
+        The lanes that feel ``force`` (the others feel none).
+    fresh : numpy.ndarray of bool, shape (N,)
+        Lanes reset before this call: not stepped, observed as an episode's first sample.
+    force : numpy.ndarray, shape (nsub, 3)
+        The knock force (Fx, Fy, Fz) in Sigma_0 over each of the period's RK4 steps, N.
+    noise : numpy.ndarray, shape (N, 4)
+        Angle noise of this sample, rad.
+    y_prev, v : numpy.ndarray, shape (N, 4)
+        The rate filter's memory (updated in place).
+    steps : numpy.ndarray of int64, shape (N,)
+        Control steps of each lane's episode (incremented in place, fresh lanes excepted).
+    s : numpy.ndarray, shape (N_SETTINGS,)
+        The settings (:func:`settings`).
+    consts : tuple of numpy.ndarray
+        ``(z_eq (8,), Q (8, 8), G (2, 2), quantization steps (4,) rad, low (8,), high (8,))``.
+    y : numpy.ndarray, shape (N, 8)
+        Receives the measurements (float64, unclipped).
+    obs : numpy.ndarray of float32, shape (N, 8)
+        Receives the observations.
+    reward : numpy.ndarray, shape (N,)
+        Receives the rewards.
+    terminated, truncated : numpy.ndarray of bool, shape (N,)
+        Receive the episode ends.
+    codes : numpy.ndarray of int64, shape (N,)
+        Receives each lane's ``StopCode`` (OK: the episode goes on).
     """
     n = z.shape[0]
     nblocks = (n + LANES - 1) // LANES
     for b in numba.prange(nblocks):
         lo = b * LANES
-        _block(z, tau, P, force, arm, pushed, branch, h, out, status, lo, min(LANES, n - lo))
+        _env_block(lo, min(LANES, n - lo), z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, steps,
+                   s, consts, y, obs, reward, terminated, truncated, codes)
+
+
+@_jit
+def observe_envs(z, rows, noise, y_prev, v, s, consts, y, obs):
+    """The first samples of episodes: :func:`sipfbm.envs._rows.row_measure` of ``rows`` into their rows of ``obs``.
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (N, 8)
+        True states.
+    rows : numpy.ndarray of int, shape (M,)
+        The rows to observe (each the first sample of its episode: rate estimates start at zero).
+    noise : numpy.ndarray, shape (N, 4)
+        Angle noise of this sample, rad.
+    y_prev, v : numpy.ndarray, shape (N, 4)
+        The rate filter's memory (updated in place).
+    s : numpy.ndarray, shape (N_SETTINGS,)
+        The settings (:func:`settings`).
+    consts : tuple of numpy.ndarray
+        As :func:`step_envs`.
+    y : numpy.ndarray, shape (N, 8)
+        Receives the measurements (float64, unclipped).
+    obs : numpy.ndarray of float32, shape (N, 8)
+        Receives the observations.
+    """
+    _, _, _, qsteps, low, high = consts
+    for n in rows:
+        row_measure(z, n, qsteps, noise, s[FILTERED] != 0.0, s[ALPHA], s[CONTROL_DT], True, y_prev, v, y, low, high,
+                    obs)
+
+
+def settings(config, branch: int, singularity_limit: float, q_bound: float) -> np.ndarray:
+    """The ``settings`` array of :func:`step_envs` for an environment's configuration.
+
+    Parameters
+    ----------
+    config : sipfbm.envs.EnvConfig
+        The environment's settings.
+    branch : {1, -1}
+        Assembly branch.
+    singularity_limit : float
+        Smallest |sin(psi2 - psi1)|.
+    q_bound : float
+        Bound on |q1|, |q2|, rad.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N_SETTINGS,)
+    """
+    s = np.zeros(N_SETTINGS)
+    sens = config.sensors
+    s[TORQUE_LIMIT], s[DELAY], s[BRANCH], s[PHYSICS_DT] = config.torque_limit, config.delay, branch, config.physics_dt
+    s[FALL_LIMIT], s[SINGULARITY_LIMIT], s[Q_BOUND], s[MAX_STEPS] = (config.fall_limit, singularity_limit, q_bound,
+                                                                     config.max_steps)
+    s[FILTERED], s[ALPHA], s[CONTROL_DT] = sens.velocity == "filtered", sens.alpha(config.control_dt), config.control_dt
+    s[COST_REF] = config.cost_ref
+    return s

@@ -41,6 +41,7 @@ MIN_CONTROL_DT, MAX_CONTROL_DT = 1e-3, 0.1
 Q_BOUND = 2.0 * math.pi
 #: Bound of the observed rates, rad/s (observations are clipped to it; Gymnasium wants finite bounds).
 RATE_BOUND = 100.0
+_EQUILIBRIUM = np.array(S.PAPER_EQUILIBRIUM, dtype=float)
 #: Keys of ``reset(options=...)``.
 RESET_OPTIONS = ("knocks", "randomize", "z0")
 
@@ -224,8 +225,8 @@ def initial_state(config: EnvConfig, rng: np.random.Generator) -> np.ndarray:
     -------
     numpy.ndarray, shape (8,)
     """
-    z = np.array(S.PAPER_EQUILIBRIUM, dtype=float)
-    z[[S.PHI, S.THETA]] = rng.uniform(-config.init_tilt, config.init_tilt, size=2)
+    z = _EQUILIBRIUM.copy()
+    z[S.PHI], z[S.THETA] = rng.uniform(-config.init_tilt, config.init_tilt, size=2)
     return z
 
 
@@ -276,7 +277,7 @@ def check_options(options: Any) -> dict[str, Any]:
     return dict(options)
 
 
-def check_action(action: Any, n: int | None = None) -> np.ndarray:
+def check_action(action: Any, n: int | None = None, *, clip: bool = True) -> np.ndarray:
     """The action(s) as float64 in [-1, 1]: shape (2,) (or (n, 2)), a floating dtype, finite.
 
     Finite values outside [-1, 1] are clipped (the torque saturates).
@@ -286,6 +287,8 @@ def check_action(action: Any, n: int | None = None) -> np.ndarray:
     action : array_like
     n : int, optional
         Number of environments of a vectorised action; None for one.
+    clip : bool
+        Clip to [-1, 1] here (False: the caller's compiled step clips; the values are returned as float64).
 
     Returns
     -------
@@ -304,9 +307,10 @@ def check_action(action: Any, n: int | None = None) -> np.ndarray:
         raise StateError(f"action must have shape {shape} (tau1, tau2 scaled to [-1, 1]), got shape {a.shape}")
     if not np.issubdtype(a.dtype, np.floating):
         raise StateError(f"action must be floating point (float32 or float64), got dtype {a.dtype}")
-    if not np.all(np.isfinite(a)):
+    a = np.asarray(a, dtype=np.float64)
+    if not np.isfinite(a).all():
         raise StateError(f"action must be finite, got {a.tolist()}")
-    return np.clip(a.astype(np.float64), -1.0, 1.0)
+    return np.clip(a, -1.0, 1.0) if clip else a
 
 
 def reward(config: EnvConfig, z: np.ndarray, tau: np.ndarray) -> np.ndarray:

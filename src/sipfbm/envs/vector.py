@@ -1,15 +1,15 @@
 """The native vectorised ``sipfbm/Balance-v0``: all environments advanced in one compiled call.
 
-The physics of every environment is one compiled call per step: with one rig
-and no knock, :func:`sipfbm._lockstep.step_lanes`; with domain randomization
-(a rig per copy) or knocks, :func:`sipfbm.envs._lanes.step_lanes_p` (the same RK4
-with each lane's parameters and the knock force). Both are the RK4 of
-:func:`sipfbm._kernels.dynamics_rows` in SIMD lanes, equal to round-off. The
-sensor sample and the events are the single environment's compiled rows
-(:mod:`sipfbm.envs._rows`). Each environment has its own generator, seeded
-``seed + i`` as :class:`gymnasium.vector.SyncVectorEnv` seeds its copies, and
-draws in the single environment's order (rig, start, sensor noise), so that the
-trajectories are those of N :class:`BalanceEnv` with those seeds.
+A step is one call of :func:`sipfbm.envs._lanes.step_envs`: the RK4 of every
+environment (each with its rig, the knock force on the knocked ones; the RK4 of
+:func:`sipfbm._kernels.dynamics_rows` in SIMD lanes, equal to round-off), then the
+single environment's rules of :mod:`sipfbm.envs._rows` (stop code, reward, sensor
+sample) written into the float32 observations. What stays in Python is what the
+generators draw: each environment has its own, seeded ``seed + i`` as
+:class:`gymnasium.vector.SyncVectorEnv` seeds its copies, and draws in the single
+environment's order (rig, start, sensor noise), so that the trajectories are those
+of N :class:`BalanceEnv` with those seeds; the actions are checked once per call,
+vectorised.
 """
 
 from __future__ import annotations
@@ -21,19 +21,20 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .. import _lockstep
 from .. import state as S
+from ..control.lqr import PAPER_G, PAPER_Q
 from ..disturbances import force_schedule, knock_arm
 from ..errors import SettingsError
+from ..params import PARAM_NAMES
 from ..stops import SINGULARITY_LIMIT, StopCode
-from ._lanes import step_lanes_p
-from ._rows import measure_rows, stop_rows
+from ._lanes import observe_envs, settings, step_envs
 from .balance import BRANCH, BalanceEnv, _start
 from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, initial_state,
-                     make_config, reward, sample_params)
+                     make_config, sample_params)
 
 #: The autoreset modes the native vector env offers.
 AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+_LCP = PARAM_NAMES.index("lcp")
 
 
 def _autoreset_mode(mode: Any) -> AutoresetMode:
@@ -104,13 +105,20 @@ class BalanceVectorEnv(VectorEnv):
         self._z = np.tile(np.asarray(S.PAPER_EQUILIBRIUM, dtype=float), (n, 1))
         self._y_prev, self._v = np.zeros((n, S.N_Q)), np.zeros((n, S.N_Q))
         self._y, self._noise = np.empty((n, S.N_STATE)), np.zeros((n, S.N_Q))
-        self._status, self._codes = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        self._codes = np.zeros(n, dtype=np.int64)
         self._steps = np.zeros(n, dtype=np.int64)
         self._held = np.zeros((n, S.N_INPUT))
         self._autoreset = np.zeros(n, dtype=bool)
+        self._none = np.zeros(n, dtype=bool)
         self._knocks: tuple = ()
         self._knocked, self._arm = np.zeros(n, dtype=bool), np.zeros(n)
         self._rngs: list[np.random.Generator] | None = None
+        self._settings = settings(self.config, BRANCH, SINGULARITY_LIMIT, Q_BOUND)
+        self._consts = (np.asarray(S.PAPER_EQUILIBRIUM, dtype=float), np.ascontiguousarray(PAPER_Q, dtype=float),
+                        np.ascontiguousarray(PAPER_G, dtype=float), np.asarray(self.config.sensors.steps, dtype=float),
+                        self._obs_low.astype(float), self._obs_high.astype(float))
+        self._std = np.asarray(self.config.sensors.noise_std, dtype=float)
+        self._no_force = np.zeros((self.config.substeps, 3))
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         """Start every environment's episode.
@@ -130,13 +138,20 @@ class BalanceVectorEnv(VectorEnv):
         opts = check_options(options)
         ranges = check_ranges(self.config.params, opts["randomize"]) if "randomize" in opts else self._ranges
         knocks = check_knocks(opts.get("knocks", ()))
+        if knocks:  # all knocks of an episode act at one point (raises before anything changes)
+            knock_arm(knocks, self.config.params.lcp)
         z0 = _start(opts["z0"]) if "z0" in opts else None
         self._seed(seed)
         self._ranges, self._knocks = ranges, knocks
+        if not ranges:
+            self._P[:] = self._p
         every = np.ones(self.num_envs, dtype=bool)
         self._start(every, z0=z0, knocks=knocks)
         self._autoreset[:] = False
-        return self._observe(every, every), self._info()
+        self._codes[:] = StopCode.OK
+        obs = np.empty((self.num_envs, S.N_STATE), dtype=np.float32)
+        self._observe(every, obs)
+        return obs, self._info()
 
     def _seed(self, seed) -> None:
         """Seed each environment's generator as SyncVectorEnv does."""
@@ -157,47 +172,40 @@ class BalanceVectorEnv(VectorEnv):
 
     def _start(self, rows: np.ndarray, *, z0: np.ndarray | None = None, knocks: tuple = ()) -> None:
         """New episodes for ``rows`` (a mask): rig, then start, drawn from their generators (BalanceEnv's order)."""
-        for i in np.flatnonzero(rows):
-            params = sample_params(self.config, self._ranges, self._rngs[i])
-            self._P[i] = params.as_array()
-            self._arm[i] = knock_arm(knocks, params.lcp)
-            self._z[i] = initial_state(self.config, self._rngs[i])
-            if z0 is not None:
-                self._z[i] = z0
-        self._knocked[rows] = bool(knocks)
-        self._steps[rows] = 0
-        self._held[rows] = 0.0
-
-    def _observe(self, rows: np.ndarray, first: np.ndarray) -> np.ndarray:
-        """Sample the sensors of ``rows`` (a mask; ``first``: first samples of episodes); all observations."""
-        sens, dt = self.config.sensors, self.config.control_dt
-        std = np.asarray(sens.noise_std)
+        cfg, ranges = self.config, self._ranges
         idx = np.flatnonzero(rows)
-        if np.any(std):
-            for i in idx:
-                self._noise[i] = self._rngs[i].standard_normal(S.N_Q) * std
-        if idx.size == self.num_envs:
-            measure_rows(self._z, sens.steps, self._noise, sens.velocity == "filtered", sens.alpha(dt), dt, first,
-                         self._y_prev, self._v, self._y)
-        else:
-            y_prev, v, y = self._y_prev[idx], self._v[idx], self._y[idx]
-            measure_rows(self._z[idx], sens.steps, self._noise[idx], sens.velocity == "filtered", sens.alpha(dt),
-                         dt, first[idx], y_prev, v, y)
-            self._y_prev[idx], self._v[idx], self._y[idx] = y_prev, v, y
-        return np.clip(self._y, self._obs_low, self._obs_high).astype(np.float32)
+        for i in idx:
+            rng = self._rngs[i]
+            if ranges:  # else every row holds the nominal rig since the last reset()
+                self._P[i] = sample_params(cfg, ranges, rng).as_array()
+            if knocks:
+                self._arm[i] = knock_arm(knocks, self._P[i, _LCP])
+            z = initial_state(cfg, rng)  # drawn under z0 too, as BalanceEnv draws it
+            self._z[i] = z if z0 is None else z0
+        self._knocked[idx] = bool(knocks)
+        self._steps[idx] = 0
+        self._held[idx] = 0.0
 
-    def _physics(self, tau: np.ndarray) -> None:
-        """One control period of every lane into ``_z`` and ``_status``."""
-        cfg = self.config
-        if not (self._ranges or self._knocked.any()):
-            _lockstep.step_lanes(self._z, tau, self._p, BRANCH, cfg.physics_dt, cfg.substeps, self._z, self._status)
+    def _draw_noise(self, rows: np.ndarray | None) -> None:
+        """This sample's angle noise of ``rows`` (a mask; None: every copy) from their generators."""
+        if not self._std.any():
             return
-        force = np.zeros((cfg.substeps, 3))
-        if self._knocked.any():  # knocked lanes are in the episode of the last reset: one clock
-            t = self._steps[np.flatnonzero(self._knocked)[0]] * cfg.control_dt
-            force = force_schedule(self._knocks, t + cfg.physics_dt * np.arange(cfg.substeps), cfg.physics_dt)
-        step_lanes_p(self._z, tau, self._P, force, self._arm, self._knocked, BRANCH, cfg.physics_dt, self._z,
-                     self._status)
+        for i in (range(self.num_envs) if rows is None else np.flatnonzero(rows)):
+            self._noise[i] = self._rngs[i].standard_normal(S.N_Q) * self._std
+
+    def _observe(self, rows: np.ndarray, obs: np.ndarray) -> None:
+        """The first samples of the episodes of ``rows`` (a mask) into their rows of ``obs``."""
+        self._draw_noise(rows)
+        observe_envs(self._z, np.flatnonzero(rows), self._noise, self._y_prev, self._v, self._settings,
+                     self._consts, self._y, obs)
+
+    def _force(self) -> np.ndarray:
+        """The knock force of each RK4 step of this period, N, shape (substeps, 3) (zeros: no knocked copy)."""
+        if not (self._knocks and self._knocked.any()):
+            return self._no_force
+        cfg = self.config  # knocked copies are in the episode of the last reset: one clock
+        t = self._steps[np.flatnonzero(self._knocked)[0]] * cfg.control_dt
+        return force_schedule(self._knocks, t + cfg.physics_dt * np.arange(cfg.substeps), cfg.physics_dt)
 
     def step(self, actions):
         """Step every environment (in ``"NextStep"`` mode, those that ended on the previous step restart instead).
@@ -212,43 +220,38 @@ class BalanceVectorEnv(VectorEnv):
         tuple
             ``(observations, rewards, terminations, truncations, info)``.
         """
-        cfg = self.config
-        tau = check_action(actions, self.num_envs) * cfg.torque_limit
+        a = check_action(actions, self.num_envs, clip=False)
         if self._rngs is None:
             raise SettingsError("step() before reset(): call reset()", ("reset",))
-        if cfg.delay:
-            tau, self._held = self._held, tau
-        self._physics(tau)
-        stop_rows(self._z, self._status, self._P, BRANCH, cfg.fall_limit, SINGULARITY_LIMIT, Q_BOUND, self._codes)
-        self._steps += 1
-        rewards = reward(cfg, self._z, tau)
-        terminated = self._codes != StopCode.OK
-        truncated = ~terminated & (self._steps >= cfg.max_steps)
+        fresh = self._none
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            fresh = self._autoreset
+            if fresh.any():
+                self._start(fresh)
+        self._draw_noise(None)
+        n = self.num_envs
+        obs, rewards = np.empty((n, S.N_STATE), dtype=np.float32), np.empty(n)
+        terminated, truncated, self._codes = np.empty(n, dtype=bool), np.empty(n, dtype=bool), np.empty(n, np.int64)
+        step_envs(self._z, a, self._held, self._P, self._arm, self._knocked, fresh, self._force(), self._noise,
+                  self._y_prev, self._v, self._steps, self._settings, self._consts, self._y, obs, rewards,
+                  terminated, truncated, self._codes)
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
-            return self._same_step(rewards, terminated, truncated)
-        reset = self._autoreset
-        if reset.any():
-            self._start(reset)
-            rewards[reset], terminated[reset], truncated[reset] = 0.0, False, False
-            self._codes[reset] = StopCode.OK
-        obs = self._observe(np.ones(self.num_envs, dtype=bool), reset)
+            return self._same_step(obs, rewards, terminated, truncated)
         self._autoreset = terminated | truncated
         return obs, rewards, terminated, truncated, self._info()
 
-    def _same_step(self, rewards, terminated, truncated):
+    def _same_step(self, obs, rewards, terminated, truncated):
         """The end of a ``"SameStep"`` step: ended copies restart now, their last observation in the info."""
-        every = np.ones(self.num_envs, dtype=bool)
-        obs = self._observe(every, ~every)
         ended = terminated | truncated
         if not ended.any():
             return obs, rewards, terminated, truncated, self._info()
         final_obs = np.full(self.num_envs, None, dtype=object)
         for i in np.flatnonzero(ended):
-            final_obs[i] = obs[i]
+            final_obs[i] = obs[i].copy()
         final_info = self._info(ended)
         self._start(ended)
         self._codes[ended] = StopCode.OK
-        obs = self._observe(ended, ended)
+        self._observe(ended, obs)
         info = {**self._info(), "final_obs": final_obs, "_final_obs": ended.copy(),
                 "final_info": final_info, "_final_info": ended.copy()}
         return obs, rewards, terminated, truncated, info
