@@ -335,12 +335,14 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
 @click.option("--live-host", default="127.0.0.1", show_default=True,
               help="--live: the address to listen on; any but loopback lets anyone on the network who has the "
                    "URL watch (no TLS, no authentication beyond the URL's token).")
+@click.option("--excite", default=None, help="Add an excitation torque for identification, as simulate --excite "
+              "(sipfbm.excitation); its spec goes into the log's summary (LOG.json).")
 @_params_option
 @_json_option
 def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff_hz, tau_limit, tilt_limit_deg,
             watchdog_ms, latency_us, loss, seed, calibration, rt_priority, as_json, overwrite=False,
             spin_us=300.0, lock_memory=False, params_file=None, tracking_limit_mm=10.0, live_port=None,
-            live_host="127.0.0.1", controller_spec=None, plan_file=None) -> None:
+            live_host="127.0.0.1", controller_spec=None, plan_file=None, excite=None) -> None:
     """Balance the pendulum in real time at 1 kHz (the paper's experiment, Sec. 4.3.2).
 
     Exit status: 0 when the run completed, 1 when the supervisor, the watchdog,
@@ -374,7 +376,15 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
                                                       host=live_host, branch=supervisor.branch,
                                                       knocks=config.description()["knocks"],
                                                       title=f"sipfbm run {scenario_name}"))
+            if excite is not None:
+                from .excitation import Excited, parse_spec
+
+                controller = Excited(controller, parse_spec(excite))
             log = SummaryLog(_open_log(config), config)
+            if excite is not None:
+                from .excitation import ExcitedLog
+
+                log = ExcitedLog(log, controller.spec)
         click.echo(f"running {duration:g} s at {1 / period:g} Hz on the {plant_kind} plant "
                    f"(controller: {config.name}, log: {log.path}); Ctrl-C stops cleanly", err=True)
         if view is not None:

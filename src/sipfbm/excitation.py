@@ -239,3 +239,38 @@ class Excited:
 
     def __repr__(self) -> str:
         return f"Excited({self.controller!r}, {self.spec.kind}, amplitude={self.spec.amplitude:g} N m)"
+
+
+class ExcitedLog:
+    """A run log (``sipfbm run``'s) whose summary also records the excitation: ``excitation`` in ``LOG.json``.
+
+    Every attribute but :meth:`finish` and :attr:`extra` is the wrapped log's.
+
+    Parameters
+    ----------
+    log : object
+        The run's log (a :class:`~sipfbm.realtime.controlled.SummaryLog` or a
+        :class:`~sipfbm.realtime.log.LogWriter`).
+    spec : ExcitationSpec
+        The excitation added to the controller's torque.
+    """
+
+    def __init__(self, log, spec: ExcitationSpec) -> None:
+        self._log, self.spec = log, spec
+
+    def __getattr__(self, name: str):
+        return getattr(self._log, name)
+
+    @property
+    def extra(self) -> dict:
+        """The wrapped log's ``extra`` (if any) with ``excitation``."""
+        return {**getattr(self._log, "extra", {}), "excitation": self.spec.to_dict()}
+
+    def finish(self, summary) -> None:
+        """Write ``summary`` with ``excitation`` (the spec's :meth:`ExcitationSpec.to_dict`).
+
+        Parameters
+        ----------
+        summary : mapping
+        """
+        self._log.finish({**summary, "excitation": self.spec.to_dict()})

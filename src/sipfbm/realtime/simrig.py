@@ -166,6 +166,11 @@ class RigPhysics:
         model = SIPFBM(params)
         self._kernels = kernels
         self._p, self._branch = params.as_array(), model.branch
+        # The model extensions (friction, rotors, actuator lag): sipfbm._simloop.advance_ext, the lag's state in
+        # self._applied; Table 1's rig keeps the kernel it always had.
+        self.extended = params.extended
+        self._x = np.array(params.extensions())
+        self._applied = np.zeros(2)
         self.tick_s = float(config.tick_s)
         self._z = np.asarray(config.z0, dtype=float).reshape(1, 8).copy()
         self._tau = np.zeros((1, 2))
@@ -183,8 +188,7 @@ class RigPhysics:
         self.started = False  # the pendulum is held at z0 until the drives are first enabled
         self.tick = 0  # ticks simulated since then
         self.status = "ok"
-        kernels.dynamics_rows(self._z, self._tau, self._F_zero, self.arm, self._p, self._branch, self.tick_s, 1,
-                              self._out, self._status, self._work)  # compile (or load) before the first request
+        self._advance(self._F_zero, commit=False)  # compile (or load) before the first request
 
     @property
     def z(self) -> np.ndarray:
@@ -214,8 +218,9 @@ class RigPhysics:
         return first
 
     def disable(self) -> None:
-        """Zero the torque, then disable the drives."""
+        """Zero the torque, then disable the drives (a disabled drive applies no torque: no lag)."""
         self._tau[:] = 0.0
+        self._applied[:] = 0.0
         self.enabled = False
 
     def command(self, tau1: float, tau2: float) -> bool:
@@ -280,14 +285,30 @@ class RigPhysics:
         if not self.started:
             return
         if self.status == "ok":
-            self._kernels.dynamics_rows(self._z, self._tau, self.force(self.tick), self.arm, self._p, self._branch,
-                                        self.tick_s, 1, self._out, self._status, self._work)
+            self._advance(self.force(self.tick))
             if self._status[0]:
                 code = int(self._status[0])
                 self.status = f"its model failed: {StopCode(code).message(self.t)} (kernel status {code})"
             else:
                 self._z[:] = self._out
         self.tick += 1
+
+    @property
+    def applied(self) -> np.ndarray:
+        """The torque the drives apply, [tau1, tau2], N m (a copy): :attr:`tau` after the actuator lag."""
+        return (self._applied if self.extended else self._tau[0]).copy()
+
+    def _advance(self, F: np.ndarray, commit: bool = True) -> None:
+        """One RK4 tick into ``self._out`` and ``self._status`` (the extended model's with its lag, if any)."""
+        if not self.extended:
+            self._kernels.dynamics_rows(self._z, self._tau, F, self.arm, self._p, self._branch, self.tick_s, 1,
+                                        self._out, self._status, self._work)
+            return
+        from .._simloop import advance_ext
+
+        a = self._applied if commit else self._applied.copy()
+        self._status[0] = advance_ext(self._z[0], self._tau[0], a, F[0], self.arm, self._p, self._x,
+                                      self._branch, self.tick_s, 1, self._out[0])
 
     def angles(self) -> tuple[float, float, float, float]:
         """What the encoders read: q1, phi, theta, q2, rad, quantized to the counts per revolution."""
