@@ -26,7 +26,7 @@ from .._checks import is_real
 from ..control.lqr import PAPER_G, PAPER_Q
 from ..disturbances import Knock
 from ..errors import ParameterError, SettingsError
-from ..params import Parameters
+from ..params import PARAM_NAMES, Parameters
 from ..sensors import Sensors
 from ..stops import FALL_LIMIT
 from ._rows import reward_rows
@@ -42,6 +42,7 @@ Q_BOUND = 2.0 * math.pi
 #: Bound of the observed rates, rad/s (observations are clipped to it; Gymnasium wants finite bounds).
 RATE_BOUND = 100.0
 _EQUILIBRIUM = np.array(S.PAPER_EQUILIBRIUM, dtype=float)
+_COLUMN = {name: j for j, name in enumerate(PARAM_NAMES)}
 #: Keys of ``reset(options=...)``.
 RESET_OPTIONS = ("knocks", "randomize", "z0")
 
@@ -209,6 +210,35 @@ def sample_params(config: EnvConfig, ranges: Mapping[str, tuple[float, float]], 
     if not ranges:
         return config.params
     return config.params.replace(**{k: float(rng.uniform(lo, hi)) for k, (lo, hi) in ranges.items()})
+
+
+def sample_param_array(ranges: Mapping[str, tuple[float, float]], rng: np.random.Generator,
+                       nominal: np.ndarray) -> np.ndarray:
+    """``sample_params(config, ranges, rng).as_array()`` without building a Parameters (the vector env's resets).
+
+    The same draws in the same order; no validation, which :func:`check_ranges` has done
+    for the whole box of the ranges. Randomized fields outside :data:`sipfbm.params.PARAM_NAMES`
+    are drawn (the generator moves as in :func:`sample_params`) but have no column.
+
+    Parameters
+    ----------
+    ranges : Mapping
+        Validated ranges (:func:`check_ranges`).
+    rng : numpy.random.Generator
+        The environment's generator.
+    nominal : numpy.ndarray, shape (18,)
+        ``config.params.as_array()``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (18,)
+    """
+    row = nominal.copy()
+    for name, (lo, hi) in ranges.items():
+        value = float(rng.uniform(lo, hi))
+        if name in _COLUMN:
+            row[_COLUMN[name]] = value
+    return row
 
 
 def initial_state(config: EnvConfig, rng: np.random.Generator) -> np.ndarray:

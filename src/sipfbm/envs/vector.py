@@ -30,7 +30,7 @@ from ..stops import SINGULARITY_LIMIT, StopCode
 from ._lanes import observe_envs, settings, step_envs
 from .balance import BRANCH, BalanceEnv, _start
 from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, initial_state,
-                     make_config, sample_params)
+                     make_config, sample_param_array)
 
 #: The autoreset modes the native vector env offers.
 AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
@@ -177,7 +177,7 @@ class BalanceVectorEnv(VectorEnv):
         for i in idx:
             rng = self._rngs[i]
             if ranges:  # else every row holds the nominal rig since the last reset()
-                self._P[i] = sample_params(cfg, ranges, rng).as_array()
+                self._P[i] = sample_param_array(ranges, rng, self._p)
             if knocks:
                 self._arm[i] = knock_arm(knocks, self._P[i, _LCP])
             z = initial_state(cfg, rng)  # drawn under z0 too, as BalanceEnv draws it
