@@ -12,7 +12,8 @@ import click
 def _friction_lines(result) -> list[str]:
     lines = []
     for name, (value, se) in result.friction().items():
-        lines.append(f"# {name} = {value!r}  # +- {se:.3g} (identified; no model field yet, issue 16 item 1)")
+        lines.append(f"# {name}: standard error {se:.3g} (the field above holds the estimate; a negative one "
+                     f"within 3 standard errors is written as 0)")
     return lines
 
 

@@ -85,7 +85,8 @@ def standard_parameters(params: Parameters, **extra: float) -> np.ndarray:
     ----------
     params : Parameters
     **extra : float
-        Rotor inertias and friction by standard name (``Jr1=...``, ``b_q1=...``); default 0.
+        Rotor inertias and friction by standard name (``Jr1=...``, ``b_q1=...``); default those of
+        ``params`` (its fields of the same names: zero in Table 1).
 
     Returns
     -------
@@ -99,6 +100,7 @@ def standard_parameters(params: Parameters, **extra: float) -> np.ndarray:
     unknown = sorted(set(extra) - set(_STANDARD))
     if unknown:
         raise IdentificationError(f"unknown standard parameter {unknown[0]!r}")
+    th.update({n: getattr(params, n) for n in _STANDARD if n not in th and hasattr(params, n)})
     th.update(extra)
     return np.array([float(th.get(n, 0.0)) for n in _STANDARD])
 
@@ -573,7 +575,9 @@ class Identification:
         Each base parameter's representative standard parameter takes what the others grouped with it
         (from the prior, ``self.params``) leave; the physical fields are then solved from the standard
         ones, the split between fields (e.g. I1 against m1 lc1^2, or a rotor against I1) kept from the
-        prior. Friction has no field yet (issue 16, item 1) and is not written.
+        prior. Each friction coefficient fitted is identified alone and written to its field (``b_*``,
+        ``Fc_*``, with ``v_s`` the fit's smoothing rate ``eps``); a negative estimate within three
+        standard errors of zero is written as 0, a more negative one is refused.
 
         Returns
         -------
@@ -595,11 +599,25 @@ class Identification:
         fields = {"I1": v["zz1"] - p.m1 * p.lc1 ** 2, "I4": v["zz4"] - p.m4 * p.lc4 ** 2,
                   "m2": v["m2"], "lc2": lc2, "I2": v["zz2"] - v["m2"] * lc2 ** 2,
                   "m3": v["m3"], "lc3": lc3, "I3": v["zz3"] - v["m3"] * lc3 ** 2,
-                  "mp": v["mp"], "lcp": lcp, "Ipx": v["xxp"] - v["mp"] * lcp ** 2, "Ipz": v["zzp"]}
+                  "mp": v["mp"], "lcp": lcp, "Ipx": v["xxp"] - v["mp"] * lcp ** 2, "Ipz": v["zzp"],
+                  **self._friction_fields()}
         try:
             return p.replace(**fields)
         except SipfbmError as exc:
             raise IdentificationError(f"the identified rig cannot be written as a parameter file: {exc}") from None
+
+    def _friction_fields(self) -> dict[str, float]:
+        """The fitted friction coefficients as parameter fields (module docstring of :meth:`to_parameters`)."""
+        out = {}
+        for name, (value, err) in self.friction().items():
+            if value < 0.0 and value < -3.0 * err:
+                raise IdentificationError(
+                    f"the identified friction {name} = {value:.3g} is negative beyond its standard error "
+                    f"{err:.2g}: the model does not fit the logs (try --friction none or viscous)")
+            out[name] = max(value, 0.0)
+        if any(n.startswith("Fc_") for n in out):
+            out["v_s"] = float(self.settings["eps"])
+        return out
 
     def friction(self) -> dict[str, tuple[float, float]]:
         """Identified friction coefficients: ``{name: (value, stderr)}``, N m s or N m."""
