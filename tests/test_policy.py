@@ -169,12 +169,12 @@ def test_bad_policies_and_inputs_are_refused(tmp_path):
         MLPPolicy.load(tmp_path / "other.npz")
 
 
-def test_a_tracking_env_is_refused():
-    pytest.importorskip("gymnasium")
-    from sipfbm.envs import TrackEnv
-
+def test_a_tracking_policy_needs_its_reference():
+    # A tracking env's 12-number observation is supported (tests/envs/test_track_policy.py); a 12-input
+    # policy without the reference to observe, or an object that is no sipfbm env, is refused.
+    net = MLPPolicy([(np.zeros((2, 12)), np.zeros(2))], "identity")
     with pytest.raises(SettingsError, match="reference"):
-        PolicyController.from_env(LinearPolicy(), TrackEnv())
+        PolicyController(net, torque_limit=1.0)
     with pytest.raises(SettingsError, match="env"):
         PolicyController.from_env(LinearPolicy(), object())
 

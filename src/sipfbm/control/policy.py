@@ -9,6 +9,11 @@ around any policy object::
     controller.reset()
     tau = controller(t, y)        # y (8,) measured state; tau (2,) N m
 
+A policy trained on ``sipfbm/Track-v0`` observes 12 numbers: the measured state, then
+the reference's position and velocity at the time of the observation. Given the
+``reference`` (or built ``from_env`` on a tracking env), the controller appends
+``reference.evaluate(t)``'s position and velocity to ``y`` as that env does.
+
 The policy is either an object with ``predict(obs, deterministic=True) -> (action, state)``
 (Stable-Baselines3's models and policies) or a plain callable ``obs -> action``.
 :class:`MLPPolicy` is such an object in NumPy alone: a multilayer perceptron read
@@ -31,16 +36,31 @@ from ..errors import SettingsError, StateError
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0), "identity": lambda x: x}
 #: Format version written by :func:`save_mlp`.
 MLP_FORMAT = 1
+#: Numbers of a tracking observation after the measured state: the reference's position (m) and velocity (m/s).
+N_REFERENCE = 4
+#: Observation sizes a policy may take: the measured state, or the state and the reference (``sipfbm/Track-v0``).
+OBSERVATION_SIZES = (S.N_STATE, S.N_STATE + N_REFERENCE)
 
 
-def _bounds(value: Any, name: str, default: float) -> np.ndarray:
-    """An observation bound: None (``default`` everywhere) or 8 numbers (inf allowed)."""
+def _bounds(value: Any, name: str, default: float, n: int = S.N_STATE) -> np.ndarray:
+    """An observation bound: None (``default`` everywhere) or ``n`` numbers (inf allowed)."""
     if value is None:
-        return np.full(S.N_STATE, default)
+        return np.full(n, default)
     arr = np.asarray(value, dtype=float) if np.ndim(value) == 1 else np.empty(0)
-    if arr.shape != (S.N_STATE,) or np.any(np.isnan(arr)):
-        raise SettingsError(f"{name} must be 8 numbers (the observation's bounds), got {value!r}", (name,))
+    if arr.shape != (n,) or np.any(np.isnan(arr)):
+        raise SettingsError(f"{name} must be {n} numbers (the observation's bounds), got {value!r}", (name,))
     return arr
+
+
+def _reference(reference: Any) -> Any:
+    """``reference`` if it is None or a :class:`sipfbm.references.Reference`, else a SettingsError."""
+    if reference is not None:
+        from ..references import Reference
+
+        if not isinstance(reference, Reference):
+            raise SettingsError(f"reference must be a sipfbm.references.Reference or None, got {reference!r}",
+                                ("reference",))
+    return reference
 
 
 class PolicyController:
@@ -58,8 +78,8 @@ class PolicyController:
         ``policy.predict(obs, deterministic=True) -> (action, state)`` or a callable ``obs -> action``.
     torque_limit : float
         N m per unit of action (the environment's ``torque_limit``).
-    obs_low, obs_high : array_like, shape (8,), optional
-        Observation bounds (default: none).
+    obs_low, obs_high : array_like, shape (8,) or (12,), optional
+        Observation bounds (default: none); 12 numbers with a ``reference``.
     period : float, optional
         Hold time of an action, s (None: a new action at every call).
     dtype : numpy dtype
@@ -67,15 +87,20 @@ class PolicyController:
         policy that wants the exact measurement).
     deterministic : bool
         Passed to ``predict``.
+    reference : sipfbm.references.Reference, optional
+        For a policy of ``sipfbm/Track-v0``: the observation is ``y`` then the reference's
+        position (m) and velocity (m/s) at the call's time ``t`` (12 numbers).
 
     Raises
     ------
     SettingsError
-        A policy that is neither, or bad limits, bounds or period.
+        A policy that is neither, bad limits, bounds, period or reference, or an
+        :class:`MLPPolicy` whose input size is not the observation's.
     """
 
     def __init__(self, policy: Any, *, torque_limit: float, obs_low=None, obs_high=None,
-                 period: float | None = None, dtype=np.float32, deterministic: bool = True) -> None:
+                 period: float | None = None, dtype=np.float32, deterministic: bool = True,
+                 reference: Any = None) -> None:
         if not (callable(getattr(policy, "predict", None)) or callable(policy)):
             raise SettingsError(f"policy must have predict(obs, deterministic=...) or be callable, got {policy!r}",
                                 ("policy",))
@@ -85,7 +110,14 @@ class PolicyController:
         if period is not None and not (isinstance(period, (int, float)) and 0 < period < math.inf):
             raise SettingsError(f"period must be a positive time in s or None, got {period!r}", ("period",))
         self.policy, self.torque_limit, self.period = policy, float(torque_limit), period
-        self.obs_low, self.obs_high = _bounds(obs_low, "obs_low", -np.inf), _bounds(obs_high, "obs_high", np.inf)
+        self.reference = _reference(reference)
+        n = S.N_STATE + (N_REFERENCE if reference is not None else 0)
+        inputs = getattr(policy, "n_inputs", n) if isinstance(policy, MLPPolicy) else n
+        if inputs != n:
+            raise SettingsError(f"the policy takes {inputs} numbers but the observation has {n} "
+                                + ("(pass reference= for a tracking policy)" if inputs > n else
+                                   "(a balance policy takes no reference)"), ("policy", "reference"))
+        self.obs_low, self.obs_high = _bounds(obs_low, "obs_low", -np.inf, n), _bounds(obs_high, "obs_high", np.inf, n)
         if np.any(self.obs_low > self.obs_high):
             raise SettingsError("obs_low must not exceed obs_high", ("obs_low", "obs_high"))
         self.dtype, self.deterministic = np.dtype(dtype), bool(deterministic)
@@ -108,17 +140,23 @@ class PolicyController:
         Raises
         ------
         SettingsError
-            An environment without a sipfbm config, or one whose observation is not the 8 measured numbers.
+            An environment without a sipfbm config, or one whose observation is neither the 8
+            measured numbers nor a tracking env's 12 (state and reference).
         """
-        config = getattr(getattr(env, "unwrapped", env), "config", None)
+        base = getattr(env, "unwrapped", env)
+        config = getattr(base, "config", None)
         space = getattr(env, "single_observation_space", None) or getattr(env, "observation_space", None)
         if config is None or not hasattr(config, "observation_bounds"):
             raise SettingsError(f"env must be a sipfbm.envs environment, got {env!r}", ("env",))
-        if getattr(space, "shape", None) != (S.N_STATE,):
-            raise SettingsError(f"the policy controller takes the 8 measured numbers; this env observes "
-                                f"{getattr(space, 'shape', None)} (a tracking env needs its reference)", ("env",))
-        low, high = config.observation_bounds()
+        shape = getattr(space, "shape", None)
+        tracking = shape == (OBSERVATION_SIZES[1],) and getattr(base, "reference", None) is not None
+        if shape != (S.N_STATE,) and not tracking:
+            raise SettingsError(f"the policy controller takes the 8 measured numbers, or 12 of a tracking env with "
+                                f"its reference; this env observes {shape}", ("env",))
+        low, high = (space.low, space.high) if tracking else config.observation_bounds()
         kwargs.setdefault("period", config.control_dt)
+        if tracking:
+            kwargs.setdefault("reference", base.reference)
         return cls(policy, torque_limit=config.torque_limit, obs_low=low, obs_high=high, **kwargs)
 
     @classmethod
@@ -129,7 +167,7 @@ class PolicyController:
         ----------
         path : str or Path
         **kwargs : dict
-            Override ``period``, ``dtype``, ``deterministic``.
+            Override ``period``, ``dtype``, ``deterministic``; ``reference`` for a tracking policy.
         """
         policy = MLPPolicy.load(path)
         kwargs.setdefault("period", policy.meta.get("period"))
@@ -143,13 +181,15 @@ class PolicyController:
         if callable(reset):
             reset()
 
-    def action(self, y: np.ndarray) -> np.ndarray:
+    def action(self, y: np.ndarray, t: float = 0.0) -> np.ndarray:
         """The policy's action for the measurement ``y`` (8,), clipped to [-1, 1], shape (2,).
 
         Parameters
         ----------
         y : numpy.ndarray, shape (8,)
             The measured state (:mod:`sipfbm.state`'s order), rad and rad/s.
+        t : float
+            Time of the measurement, s (read only with a ``reference``: the reference at ``t`` is observed).
 
         Returns
         -------
@@ -163,6 +203,9 @@ class PolicyController:
         y = np.asarray(y, dtype=float)
         if y.shape != (S.N_STATE,) or not np.all(np.isfinite(y)):
             raise StateError(f"the measured state y must be 8 finite numbers, got {y.tolist()}")
+        if self.reference is not None:
+            r = self.reference.evaluate(float(t))
+            y = np.concatenate([y, r.position, r.velocity])
         obs = np.clip(y, self.obs_low, self.obs_high).astype(self.dtype)
         if callable(getattr(self.policy, "predict", None)):
             out = self.policy.predict(obs, deterministic=self.deterministic)
@@ -173,12 +216,13 @@ class PolicyController:
 
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         if self.period is None or self._next is None or t >= self._next - 1e-9:
-            self._tau = self.torque_limit * self.action(y)
+            self._tau = self.torque_limit * self.action(y, t)
             self._next = t + self.period if self.period is not None else None
         return self._tau.copy()
 
     def __repr__(self) -> str:
-        return f"PolicyController({self.policy!r}, torque_limit={self.torque_limit:g}, period={self.period!r})"
+        ref = "" if self.reference is None else f", reference={self.reference!r}"
+        return f"PolicyController({self.policy!r}, torque_limit={self.torque_limit:g}, period={self.period!r}{ref})"
 
 
 def _as_action(a: Any, policy: Any) -> np.ndarray:
@@ -205,9 +249,10 @@ class MLPPolicy:
     Parameters
     ----------
     weights : sequence of (W, b)
-        Layer ``i`` maps ``W.shape[1]`` inputs to ``W.shape[0]`` outputs; the first takes 8, the last gives 2.
+        Layer ``i`` maps ``W.shape[1]`` inputs to ``W.shape[0]`` outputs; the first takes 8 (a balance
+        policy) or 12 (a tracking policy: state and reference), the last gives 2.
     activation : {"tanh", "relu", "identity"}
-    obs_mean, obs_scale : array_like, shape (8,), optional
+    obs_mean, obs_scale : array_like, shape (n_inputs,), optional
         Input normalization (default 0 and 1).
     obs_clip : float, optional
         Clip of the normalized input (default none).
@@ -222,15 +267,21 @@ class MLPPolicy:
                                 ("activation",))
         self.layers = _check_layers(weights)
         self.activation = activation
-        self.obs_mean = _bounds(obs_mean, "obs_mean", 0.0)
-        self.obs_scale = _bounds(obs_scale, "obs_scale", 1.0)
+        n = self.n_inputs
+        self.obs_mean = _bounds(obs_mean, "obs_mean", 0.0, n)
+        self.obs_scale = _bounds(obs_scale, "obs_scale", 1.0, n)
         if not (np.all(np.isfinite(self.obs_mean)) and np.all(np.isfinite(self.obs_scale))):
             raise SettingsError("obs_mean and obs_scale must be finite", ("obs_mean", "obs_scale"))
         self.obs_clip = math.inf if obs_clip is None else float(obs_clip)
         self.meta = dict(meta or {})
 
+    @property
+    def n_inputs(self) -> int:
+        """Numbers of an observation: 8, or 12 for a tracking policy."""
+        return int(self.layers[0][0].shape[1])
+
     def __call__(self, obs) -> np.ndarray:
-        """The action (2,) for one observation (8,), or actions (N, 2) for observations (N, 8)."""
+        """The action (2,) for one observation (n_inputs,), or actions (N, 2) for observations (N, n_inputs)."""
         x = np.clip((np.asarray(obs, dtype=float) - self.obs_mean) * self.obs_scale, -self.obs_clip, self.obs_clip)
         f = ACTIVATIONS[self.activation]
         for i, (W, b) in enumerate(self.layers):
@@ -244,7 +295,7 @@ class MLPPolicy:
 
         Parameters
         ----------
-        obs : array_like, shape (8,) or (N, 8)
+        obs : array_like, shape (n_inputs,) or (N, n_inputs)
             Observations.
         deterministic : bool
             Ignored (the MLP is the mean action).
@@ -301,12 +352,15 @@ class MLPPolicy:
 
 
 def _check_layers(weights) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The layers as float arrays, chained from 8 inputs to 2 outputs, finite."""
+    """The layers as float arrays, chained from 8 (or 12) inputs to 2 outputs, finite."""
     layers, width = [], S.N_STATE
     for i, (W, b) in enumerate(weights):
         W, b = np.asarray(W, dtype=float), np.asarray(b, dtype=float)
+        if i == 0 and W.ndim == 2 and W.shape[1] in OBSERVATION_SIZES:
+            width = W.shape[1]
         if W.ndim != 2 or W.shape[1] != width or b.shape != (W.shape[0],):
-            raise SettingsError(f"layer {i}: W must be (out, {width}) and b (out,), got {W.shape} and {b.shape}",
+            want = " or ".join(map(str, OBSERVATION_SIZES)) if i == 0 else width
+            raise SettingsError(f"layer {i}: W must be (out, {want}) and b (out,), got {W.shape} and {b.shape}",
                                 ("weights",))
         if not (np.all(np.isfinite(W)) and np.all(np.isfinite(b))):
             raise SettingsError(f"layer {i} has non-finite weights", ("weights",))
@@ -329,7 +383,7 @@ def save_mlp(path: str | Path, weights: Sequence[tuple[Any, Any]], *, activation
         As :class:`MLPPolicy`.
     torque_limit : float
         N m per unit of action.
-    obs_low, obs_high : array_like, shape (8,), optional
+    obs_low, obs_high : array_like, shape (n_inputs,), optional
         The observation bounds of the training environment.
     period : float, optional
         The training environment's control period, s.
@@ -350,7 +404,7 @@ def save_mlp(path: str | Path, weights: Sequence[tuple[Any, Any]], *, activation
         data["obs_clip"] = float(obs_clip)
     for key, value in (("obs_low", obs_low), ("obs_high", obs_high)):
         if value is not None:
-            data[key] = _bounds(value, key, 0.0)
+            data[key] = _bounds(value, key, 0.0, mlp.n_inputs)
     if period is not None:
         data["period"] = float(period)
     path = Path(path)
