@@ -370,6 +370,45 @@ def run_lqr_ext(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, f
     results are :func:`run_lqr`'s. The actuator lag (``x[14]``) is not modelled here: the caller refuses
     a rig with one (with continuous control, the lag would be a state of the integrator).
 
+    Parameters
+    ----------
+    z0 : numpy.ndarray, shape (8,)
+        Initial state (checked by the caller: no event at it).
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    branch : {1, -1}
+        Assembly branch.
+    K : numpy.ndarray, shape (2, 8)
+        State-feedback gain.
+    z_eq : numpy.ndarray, shape (8,)
+        Operating point of the feedback.
+    tau_limit : numpy.ndarray, shape (2,)
+        Torque saturation, N m.
+    edges : numpy.ndarray, shape (n_pieces + 1,)
+        The run's start, the knock edges, its end, s.
+    forces : numpy.ndarray, shape (n_pieces, 3)
+        The force on the pendulum during each piece, N.
+    arm : float
+        Where it acts along the pendulum's axis, m.
+    t_grid : numpy.ndarray, shape (n,)
+        Output times, s.
+    fall_limit : float
+        Tilt limit, rad.
+    singularity_limit : float
+        Smallest ``|sin(psi2 - psi1)|``.
+    rtol, atol : float
+        Tolerances of the local error.
+    max_evals : int
+        Budget of right-hand-side evaluations.
+    T : numpy.ndarray, shape (n + 1,)
+        Receives the output times.
+    Z : numpy.ndarray, shape (n + 1, 8)
+        Receives the states.
+    TAU : numpy.ndarray, shape (n + 1, 2)
+        Receives the controller's torque, N m.
+    x : numpy.ndarray, shape (16,)
+        The extensions, :meth:`sipfbm.Parameters.extensions`.
+
     Returns
     -------
     rows, code, nevals : int

@@ -306,9 +306,55 @@ def run_linear_ext(z0, p, x, branch, dt, nsub, K, z_eq, tau_limit, delay, steps,
                    force, arm, fall_limit, singularity_limit, Z, TAU, Y, A):
     """:func:`run_linear` for the extended model (``x = Parameters.extensions()``), :func:`advance_ext` per sample.
 
-    The arguments are :func:`run_linear`'s, with ``x`` (shape (16,)) after ``p`` and ``A``
-    (shape (n + 1, 2)) at the end: it receives the applied torque at each sample time (N m;
-    ``A[0] = 0``: the drives start at rest). ``TAU`` holds the commands, what a rig logs.
+    The arguments are :func:`run_linear`'s, with ``x`` after ``p`` and ``A`` at the end.
+    ``TAU`` holds the commands, what a rig logs.
+
+    Parameters
+    ----------
+    z0 : numpy.ndarray, shape (8,)
+        Initial state.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    x : numpy.ndarray, shape (16,)
+        The extensions, :meth:`sipfbm.Parameters.extensions`.
+    branch : {1, -1}
+        Assembly branch of the five-bar.
+    dt : float
+        Sampling period of the controller, s.
+    nsub : int
+        RK4 steps of the plant per sample, >= 1.
+    K : numpy.ndarray, shape (2, 8)
+        State-feedback gain.
+    z_eq : numpy.ndarray, shape (8,)
+        Operating point of the feedback.
+    tau_limit : numpy.ndarray, shape (2,)
+        Torque saturation of each joint, N m (``inf`` for none).
+    delay : bool
+        Apply each command one sample late (the first sample commands zero).
+    steps : numpy.ndarray, shape (4,)
+        Encoder quantization step of each angle, rad (0: exact).
+    noise : numpy.ndarray, shape (n, 4)
+        Angle noise of each sample, rad.
+    filtered : bool
+        Estimate the rates by a filtered difference (else measure them exactly).
+    alpha : float
+        Gain of that filter.
+    force : numpy.ndarray, shape (n, 3)
+        Force on the pendulum in Sigma_0 during each sample, N.
+    arm : float
+        Where it acts along the pendulum's axis, m.
+    fall_limit : float
+        Tilt limit, rad (``StopCode.FELL``).
+    singularity_limit : float
+        Smallest ``|sin(psi2 - psi1)|`` (``StopCode.NEAR_SINGULAR``).
+    Z : numpy.ndarray, shape (n + 1, 8)
+        Output: the state at each sample time.
+    TAU : numpy.ndarray, shape (n, 2)
+        Output: the torque commanded during each sample, N m.
+    Y : numpy.ndarray, shape (n, 8)
+        Output: the measurement at each sample.
+    A : numpy.ndarray, shape (n + 1, 2)
+        Output: the applied torque at each sample time, N m (``A[0] = 0``: the drives start at rest).
 
     Returns
     -------

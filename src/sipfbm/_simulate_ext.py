@@ -93,7 +93,7 @@ def _loop(model, controller, z0, dt, n, delay, steps, noise, filtered, alpha, fo
     from . import _simloop
     from ._events import check_events
     from ._sensing import measure
-    from .simulation import check_torque
+    from .control.controllers import check_torque
 
     z, znew = z0.copy(), np.empty(8)
     y, y_prev, v = np.empty(8), np.empty(4), np.empty(4)
