@@ -562,14 +562,9 @@ def with_controller(scenario: Scenario, *, gains: str | None = None, controller:
     """
     from .control import registry
 
-    spec = registry.choose(gains, controller)
-    if plan is not None and spec is not None:
-        raise SettingsError("a plan runs with TVLQR along it: give no gains or controller with it",
-                            ("plan", "gains" if gains is not None else "controller"))
+    spec = registry.choose(gains, controller, plan=plan)
+    check_tracking(scenario, spec, plan)
     if scenario.reference is not None:
-        if plan is not None or not (spec is None or registry.is_gains(spec)):
-            raise SettingsError(f"{scenario.name} is a tracking scenario ([reference]): it runs its tracking "
-                                "controller, with gains at most", ("plan" if plan is not None else "controller",))
         return Controlled(scenario, controller_for(scenario, spec), spec or scenario.gains)
     if plan is not None:
         return _with_plan(scenario, plan)
@@ -584,6 +579,29 @@ def with_controller(scenario: Scenario, *, gains: str | None = None, controller:
     if scenario.tau_limit is not None:
         built = _Clipped(built, scenario.tau_limit)
     return Controlled(scenario, built, spec, note=note)
+
+
+def check_tracking(scenario: Scenario, spec: str | None, plan=None) -> None:
+    """Refuse a controller other than the LQR family, or a plan, for a tracking scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    spec : str or None
+        The controller asked for.
+    plan : object, optional
+        A plan asked for.
+
+    Raises
+    ------
+    SettingsError
+        Naming ``plan`` or ``controller``: a scenario with a ``[reference]`` runs its tracking controller.
+    """
+    from .control.registry import is_gains
+
+    if scenario.reference is not None and (plan is not None or not (spec is None or is_gains(spec))):
+        raise SettingsError(f"{scenario.name} is a tracking scenario ([reference]): it runs its tracking "
+                            "controller, with gains at most", ("plan" if plan is not None else "controller",))
 
 
 def _replace(scenario: Scenario, **changes) -> Scenario:

@@ -59,7 +59,8 @@ def test_run_executes_the_plan_on_the_simulated_rig(tmp_path, capsys, plan_file)
     """The real-time loop on a loaded machine misses deadlines: the goal is checked to a few mm, the move exactly."""
     plan, path = plan_file
     log = tmp_path / "run.csv"
-    code = main(["run", "--plan", str(path), "--duration", "2.5", "--log", str(log), "--rt-priority", "0", "--json"])
+    code = main(["run", "--plan", str(path), "--duration", "2.5", "--log", str(log), "--rt-priority", "0",
+                 "--watchdog-ms", "200", "--json"])  # a loaded machine can start a cycle 20 ms late
     summary = json.loads(capsys.readouterr().out)
     assert code == 0 and summary["balanced"] and summary["controller"] == "plan + TVLQR"
     report = summary["plan"]

@@ -1,8 +1,9 @@
 """``sipfbm run --plant sim --controller SPEC``: the learned policy, a module's factory and the NMPC on the
 simulated rig (a separate process on UDP loopback), and bad input refused before anything is touched.
 
-The loop runs with ordinary scheduling (``--rt-priority 0``) on a shared machine: the physical checks are
-on the pendulum (balanced, final tilt), never on timing.
+The loop runs with ordinary scheduling (``--rt-priority 0``) on a shared machine, where a cycle can start
+20 ms late (the default watchdog trips on that): the runs here give the watchdog 200 ms, and the physical
+checks are on the pendulum (balanced, final tilt), never on timing.
 """
 
 from __future__ import annotations
@@ -19,8 +20,11 @@ FACTORY = "tests.control.factories:python_dlqr"
 
 def _run(tmp_path, capsys, *args, duration="2"):
     log = tmp_path / "run.csv"
-    code = main(["run", "--duration", duration, "--log", str(log), "--rt-priority", "0", "--json", *args])
-    return code, json.loads(capsys.readouterr().out), log
+    code = main(["run", "--duration", duration, "--log", str(log), "--rt-priority", "0", "--watchdog-ms", "200",
+                 "--json", *args])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0, f"the run stopped: {summary['stop_reason']} ({summary.get('timing_warning')})"
+    return code, summary, log
 
 
 def _tilts_deg(log):
@@ -50,8 +54,8 @@ def test_a_module_factory_balances_the_simulated_rig_and_reports_its_summary(tmp
 def test_the_nmpc_on_the_simulated_rig_reports_its_solve_times(tmp_path, capsys):
     pytest.importorskip("casadi", reason="the NMPC needs CasADi (the [optimal] extra)")
     # Each solve runs inside the 1 kHz cycle (2-15 ms here): the first after the reset rolls the LQR out over the
-    # horizon (8-25 ms on a loaded machine), more than the default 20 ms watchdog; the test gives it 200 ms.
-    code, summary, log = _run(tmp_path, capsys, "--controller", "nmpc", "--watchdog-ms", "200", duration="1")
+    # horizon (8-25 ms on a loaded machine), more than the default 20 ms watchdog (_run gives it 200 ms).
+    code, summary, log = _run(tmp_path, capsys, "--controller", "nmpc", duration="1")
     assert code == 0 and summary["balanced"]
     own = summary["controller_summary"]
     assert own["variant"] == "rti" and own["solves"] >= 20  # one a 10 ms period, whatever cycles were skipped

@@ -183,11 +183,13 @@ def is_linear(controller) -> bool:
     return isinstance(controller, LQRController) and type(controller).__call__ is LQRController.__call__
 
 
-def choose(gains: str | None = None, controller: str | None = None, default: str | None = None) -> str | None:
-    """The one controller spec of a command that takes both ``--gains`` and ``--controller``.
+def choose(gains: str | None = None, controller: str | None = None, default: str | None = None, *,
+           plan=None) -> str | None:
+    """The one controller spec of a command that takes ``--gains``, ``--controller`` and ``--plan``.
 
     ``--gains NAME`` is the older spelling of ``--controller NAME`` for the LQR family; naming both is
-    refused (even when they agree), so that a command line never carries two answers.
+    refused (even when they agree), so that a command line never carries two answers; a plan runs with
+    its own TVLQR, so it is refused with either.
 
     Parameters
     ----------
@@ -197,6 +199,8 @@ def choose(gains: str | None = None, controller: str | None = None, default: str
         A built-in name or ``module:factory`` (:func:`factory_of`).
     default : str, optional
         The spec when neither is given (e.g. the scenario's).
+    plan : object, optional
+        A plan (file or object) given too: then neither ``gains`` nor ``controller`` may be.
 
     Returns
     -------
@@ -205,11 +209,14 @@ def choose(gains: str | None = None, controller: str | None = None, default: str
     Raises
     ------
     ControllerError
-        Both given (naming ``gains`` and ``controller``).
+        Both given (naming ``gains`` and ``controller``), or a plan with either (naming ``plan`` and it).
     """
     if gains is not None and controller is not None:
         raise ControllerError(f"give the gains or the controller, not both (got gains {gains!r} and controller "
                               f"{controller!r}; gains NAME is the same as controller NAME)", ("gains", "controller"))
+    if plan is not None and (gains is not None or controller is not None):
+        raise ControllerError("a plan runs with TVLQR along it: give no gains or controller with it",
+                              ("plan", "gains" if gains is not None else "controller"))
     return controller if controller is not None else (gains if gains is not None else default)
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..control.registry import choose, factory_of, is_gains
 from ..errors import SettingsError
-from ..scenario import Controlled, with_controller
+from ..scenario import Controlled, check_tracking, with_controller
 from .config import RunConfig
 
 
@@ -50,10 +50,7 @@ def run_config(*, gains: str | None = None, controller: str | None = None, plan=
         plan or a plan for another rig (settings ``gains``, ``controller``, ``plan``), or any setting of
         :class:`~sipfbm.realtime.config.RunConfig`.
     """
-    spec = choose(gains, controller)
-    if plan is not None and spec is not None:
-        raise SettingsError("a plan runs with TVLQR along it: give no gains or controller with it",
-                            ("plan", "gains" if gains is not None else "controller"))
+    spec = choose(gains, controller, plan=plan)
     scenario = settings.get("scenario")
     if spec is None and plan is None:
         spec = getattr(scenario, "controller", None)
@@ -87,9 +84,7 @@ class ControlledRunConfig(RunConfig):
         super().__post_init__()
         if self.controller_spec is not None:
             factory_of(self.controller_spec)  # an unknown name fails now, before the plant is touched
-        if self.scenario.reference is not None and (self.controller_spec is not None or self.plan is not None):
-            raise SettingsError(f"{self.scenario.name} is a tracking scenario ([reference]): it runs its tracking "
-                                "controller, with gains at most", ("plan" if self.plan is not None else "controller",))
+        check_tracking(self.scenario, self.controller_spec, self.plan)
         if self.plan is not None:
             from ..optimal.execute import check_plan, load_plan
 
