@@ -170,3 +170,25 @@ def test_a_plan_for_other_parameters_is_refused_naming_the_parameter(tmp_path, c
     err = _refused(capsys, tmp_path, out, code)
     assert "other parameters" in err and "mp" in err
     assert math.isclose(p.mp * 1.1, heavier.mp)
+
+
+def test_without_casadi_a_plan_says_what_to_install_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    import sys
+
+    from sipfbm.params import Parameters
+
+    path = _rest_plan(Parameters()).save(tmp_path / "rest.npz")
+    monkeypatch.setitem(sys.modules, "casadi", None)  # `import casadi` now raises ImportError
+    code, out = _simulate(tmp_path, "nocasadi", "paper-experiment", "--plan", str(path))
+    assert "pip install 'sipfbm[optimal]'" in _refused(capsys, tmp_path, out, code)
+    log = tmp_path / "run.csv"
+    assert main(["run", "--plan", str(path), "--duration", "1", "--log", str(log), "--rt-priority", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "pip install 'sipfbm[optimal]'" in err and not log.exists()
+
+
+def test_the_benchmark_and_the_commands_share_one_registry():
+    from sipfbm.benchmark import controllers as old
+    from sipfbm.control import registry
+
+    assert old.CONTROLLERS is registry.CONTROLLERS and old.build is registry.build
