@@ -19,7 +19,8 @@ controller_option = click.option(
     "--controller", "controller_spec", default=None, metavar="SPEC",
     help="The controller: paper, lqr, dlqr, zero, ppo (the shipped learned policy), nmpc (RTI NMPC, needs "
          "[optimal]) or package.module:factory (factory(params, dt) -> controller); overrides the scenario's "
-         "choice. --gains NAME is the same as --controller NAME; not both.")
+         "choice (a continuous scenario runs it at 1 ms ZOH). --gains NAME is the same as --controller NAME; "
+         "not both.")
 plan_option = click.option(
     "--plan", "plan_file", type=click.Path(dir_okay=False), default=None, metavar="PLAN.npz",
     help="Run a plan of `sipfbm plan` with TVLQR (needs [optimal]) from the plan's start state, holding its "
