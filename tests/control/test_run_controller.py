@@ -88,3 +88,16 @@ def test_bad_controller_options_are_one_line_and_touch_nothing(tmp_path, capsys,
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and words in err and "Traceback" not in err
     assert not log.exists() and not log.with_name(log.name + ".json").exists()
+
+
+def test_run_takes_the_scenario_files_controller_and_the_command_line_overrides_it(tmp_path, capsys):
+    path = tmp_path / "mine.toml"
+    path.write_text(f't_final = 2.0\ndt = 0.001\ncontroller = "{FACTORY}"\n'
+                    'z0_deg = [0.0, 1.0, 0.0, 90.0, 0.0, 0.0, 0.0, 0.0]\n')
+    _, summary, log = _run(tmp_path, capsys, "--scenario", str(path), duration="1")
+    assert summary["controller"] == FACTORY and summary["controller_summary"]["calls"] == summary["cycles"]
+    assert _tilts_deg(log)[0] == pytest.approx(1.0, abs=0.1)  # the rig started at the file's 1 deg
+    log.unlink()
+    log.with_name(log.name + ".json").unlink()
+    _, summary, _ = _run(tmp_path, capsys, "--scenario", str(path), "--gains", "lqr", duration="1")
+    assert summary["controller"] == "lqr" and "controller_summary" not in summary
