@@ -148,3 +148,12 @@ def test_observations_are_new_arrays_each_step():
     vec.step(np.full((4, 2), -0.5, np.float32))
     np.testing.assert_array_equal(first, kept)  # a later step never writes into an observation handed out
     assert obs is not first and not np.shares_memory(obs, first)
+
+
+def test_any_float_action_layout_reuses_the_one_compiled_step():
+    vec = BalanceVectorEnv(num_envs=3)
+    vec.reset(seed=0)
+    for a in (np.zeros((3, 2), np.float32), np.zeros((2, 3)).T, np.broadcast_to(np.zeros(2), (3, 2)),
+              np.zeros((3, 4))[:, ::2]):
+        vec.step(a)
+    assert len(step_envs.signatures) == 1  # a compile takes a minute: no second specialisation for a layout

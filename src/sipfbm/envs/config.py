@@ -337,7 +337,7 @@ def check_action(action: Any, n: int | None = None, *, clip: bool = True) -> np.
         raise StateError(f"action must have shape {shape} (tau1, tau2 scaled to [-1, 1]), got shape {a.shape}")
     if not np.issubdtype(a.dtype, np.floating):
         raise StateError(f"action must be floating point (float32 or float64), got dtype {a.dtype}")
-    a = np.asarray(a, dtype=np.float64)
+    a = a.astype(np.float64, order="C")  # a writable C-ordered copy: one type for the compiled step
     if not np.isfinite(a).all():
         raise StateError(f"action must be finite, got {a.tolist()}")
     return np.clip(a, -1.0, 1.0) if clip else a

@@ -114,9 +114,8 @@ class BalanceVectorEnv(VectorEnv):
         self._knocked, self._arm = np.zeros(n, dtype=bool), np.zeros(n)
         self._rngs: list[np.random.Generator] | None = None
         self._settings = settings(self.config, BRANCH, SINGULARITY_LIMIT, Q_BOUND)
-        self._consts = (np.asarray(S.PAPER_EQUILIBRIUM, dtype=float), np.ascontiguousarray(PAPER_Q, dtype=float),
-                        np.ascontiguousarray(PAPER_G, dtype=float), np.asarray(self.config.sensors.steps, dtype=float),
-                        self._obs_low.astype(float), self._obs_high.astype(float))
+        self._consts = tuple(np.array(c, dtype=float, order="C") for c in (  # writable copies: one compiled type
+            S.PAPER_EQUILIBRIUM, PAPER_Q, PAPER_G, self.config.sensors.steps, self._obs_low, self._obs_high))
         self._std = np.asarray(self.config.sensors.noise_std, dtype=float)
         self._no_force = np.zeros((self.config.substeps, 3))
 
