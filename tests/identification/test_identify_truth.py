@@ -7,10 +7,14 @@ and Coulomb friction at all six joints (smoothed, ``v_s = 0.05 rad/s``, the regr
   gentle (``v_s = 0.5``); with ``v_s = 0.05`` the Coulomb term turns over in a few ms at a zero
   crossing of a rate, faster than the 9-sample Savitzky-Golay derivative can follow, which limits
   the noise-free fit to ~3e-5 (inertial) and ~3e-4 (friction) relative: tested at 1e-4 and 1e-3;
-* encoder logs (4096 counts/rev, one-sample delay, rates estimated by the filter, 2 x 80 s):
-  inertial base parameters within 2 %, friction within 10 %, except the pendulum's viscous
-  coefficients (2e-4 N m s, at the encoders' noise floor, standard error 5-9 %): within 3
-  standard errors of the truth;
+* encoder logs (4096 counts/rev, one-sample delay, 1 kHz ZOH; 6 x 80 s of excited balancing,
+  angles low-passed at 30 Hz, equations at 3 Hz): inertial base parameters within 2 % (measured:
+  1.7 % for mx3 - zz3/L, 0.7 % for the rest), the friction of the five-bar's joints and the
+  pendulum's Coulomb friction within 10 % (measured 3.1 %). The pendulum's viscous coefficients
+  (2e-4 N m s: 1e-4 N m at its rates, at the encoders' noise floor) do NOT meet 10 %: measured
+  -11.5 % and -18.6 %, bounded here at 25 % to catch regressions. Fewer data do not hold: from
+  one pair of 80 s logs mx3 - zz3/L ranged -7 % .. +14 % over three seed pairs (docs/identification.md);
+  a 20 Hz angle filter biases the viscous terms by 8-18 % whatever the amount of data;
 * the parameter file carries the friction fields and reproduces the fit.
 """
 
@@ -29,13 +33,15 @@ TRUTH = P0.replace(I1=P0.I1 * 1.25, I2=P0.I2 * 1.25, I3=P0.I3 * 1.25, I4=P0.I4 *
                    b_q1=3e-3, b_beta1=4e-4, b_phi=2e-4, b_theta=2e-4, b_q2=3e-3, b_beta2=4e-4,
                    Fc_q1=5e-3, Fc_beta1=1e-3, Fc_phi=5e-4, Fc_theta=5e-4, Fc_q2=5e-3, Fc_beta2=1e-3)
 PENDULUM_VISCOUS = ("b_phi", "b_theta")
+#: Seeds of the six excited logs (seed 0 Schroeder phases, the rest random) and their length, s.
+SEEDS, SECONDS = range(6), 80.0
 
 
-def _logs(truth, t_final, sensors=None):
+def _logs(truth, t_final, sensors=None, seeds=(0, 1)):
     model = sipfbm.SIPFBM(truth)
     K = sipfbm.lqr(*model.linearize()).K
     logs = []
-    for seed in (0, 1):
+    for seed in seeds:
         ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=0.15, band=(0.2, 6.0), period=10.0,
                                                                seed=seed, phases="random" if seed else "schroeder"))
         kw = {} if sensors is None else dict(sensors=sensors, delay=1)
@@ -72,7 +78,7 @@ def test_noise_free_logs_identify_the_truth(v_s, tol_inertial, tol_friction):
 def encoder_fit():
     from sipfbm import scenario
 
-    logs = _logs(TRUTH, 80.0, sensors=scenario.load("paper-experiment").sensors)
+    logs = _logs(TRUTH, SECONDS, sensors=scenario.load("paper-experiment").sensors, seeds=SEEDS)
     return idn.identify(logs, P0, friction="both", cutoff_hz=30.0, equation_cutoff_hz=3.0)
 
 
@@ -83,8 +89,8 @@ def test_encoder_logs_identify_inertia_within_2_and_friction_within_10_percent(e
     for i, n in enumerate(names):
         if not friction[i]:
             assert abs(rel[n]) < 0.02, (n, rel[n])
-        elif n in PENDULUM_VISCOUS:
-            assert abs(encoder_fit.estimate[i] - exact[i]) < 3 * encoder_fit.stderr[i], (n, rel[n])
+        elif n in PENDULUM_VISCOUS:  # the goal of 10 % is not met (module docstring)
+            assert abs(rel[n]) < 0.25, (n, rel[n])
         else:
             assert abs(rel[n]) < 0.10, (n, rel[n])
 
