@@ -104,3 +104,68 @@ def test_the_model_refuses_params_of_a_wrong_type_with_a_parameter_error(bad):
 
     with pytest.raises(ParameterError, match=rf"'params' must be a sipfbm.Parameters, got {type(bad).__name__}"):
         SIPFBM(params=bad)
+
+
+# ------------------------------------------------------------------ the model extensions
+def test_extensions_default_to_zero_and_table_1_files_are_unchanged():
+    from sipfbm.params import EXTENSION_NAMES
+
+    p = Parameters()
+    assert all(getattr(p, n) == 0.0 for n in EXTENSION_NAMES) and p.v_s == 0.05
+    assert not p.extended and p.extensions_set() == ()
+    assert p.extensions() == (0.0,) * len(EXTENSION_NAMES) + (0.05,)
+    names = [line.split(" = ")[0] for line in p.to_toml().splitlines()[1:]]
+    assert names == list(PARAM_NAMES)  # a Table-1 file holds Table 1's fields only
+
+
+def test_extension_names_follow_the_state_and_the_regressor():
+    from sipfbm import state as S
+    from sipfbm.identification import standard_names
+    from sipfbm.params import COULOMB_NAMES, ROTOR_NAMES, VISCOUS_NAMES
+
+    assert VISCOUS_NAMES == tuple("b_" + n for n in S.RHO_NAMES)
+    assert COULOMB_NAMES == tuple("Fc_" + n for n in S.RHO_NAMES)
+    assert set(VISCOUS_NAMES + COULOMB_NAMES + ROTOR_NAMES) <= set(standard_names())
+
+
+def test_extensions_round_trip_through_toml(tmp_path):
+    p = Parameters(b_q1=3e-3, Fc_phi=5e-4, Jr2=3e-4, T_act=0.002, v_s=0.1)
+    assert p.extended and p.extensions_set() == ("b_q1", "Fc_phi", "Jr2", "T_act")
+    path = tmp_path / "rig.toml"
+    p.save_toml(path)
+    assert Parameters.from_toml(path) == p
+    x = p.extensions()
+    assert len(x) == 16 and x[0] == 3e-3 and x[8] == 5e-4 and x[13] == 3e-4 and x[14] == 0.002 and x[15] == 0.1
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("b_q1", -1e-3, "must be >= 0"), ("Fc_beta2", math.nan, "finite"), ("Jr1", -1.0, "must be >= 0"),
+    ("T_act", math.inf, "finite"), ("v_s", 0.0, "positive"), ("b_phi", 1e9, "implausibly large"),
+])
+def test_invalid_extensions_are_named(field, value, words, tmp_path):
+    with pytest.raises(ParameterError, match=words) as info:
+        Parameters(**{field: value})
+    assert field in str(info.value)
+    path = tmp_path / "rig.toml"
+    path.write_text(f"{field} = {value!r}\n".replace("nan", "nan").replace("inf", "inf"))
+    with pytest.raises(ParameterError, match=field):
+        Parameters.from_toml(path)
+
+
+def test_a_path_without_the_extensions_refuses_them_by_name():
+    p = Parameters(Jr1=1e-4)
+    p.require_table_model("the lockstep lanes", allow=("Jr1",))
+    with pytest.raises(ParameterError, match="'Jr1'.*the lockstep lanes do not model rotor inertia") as info:
+        p.require_table_model("the lockstep lanes")
+    assert info.value.names == ("Jr1",)
+
+
+def test_cli_refuses_a_bad_extension_in_a_parameter_file(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "rig.toml"
+    path.write_text("b_q2 = -0.01\n")
+    r = subprocess.run([sys.executable, "-m", "sipfbm.cli", "gains", "--params", str(path)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 2 and "b_q2" in r.stderr and len(r.stderr.strip().splitlines()) == 1
