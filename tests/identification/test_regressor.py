@@ -85,3 +85,26 @@ def test_base_parameters_group_rotors_and_point_masses():
     th2[names.index("zz1")] -= 1e-3
     assert np.abs(Y @ th2 - Y @ th).max() < 1e-12
     assert np.allclose(b.K @ th2, b.K @ th, rtol=0, atol=1e-15)
+
+
+def test_regressor_with_rotors_and_friction_is_the_extended_simulators_inverse_dynamics():
+    # The regressor's friction and rotor columns (sipfbm.symbolic.regressor) against the simulator's
+    # extensions (sipfbm.symbolic.extensions, compiled): two derivations of the same terms.
+    from sipfbm import _simloop
+
+    P = Parameters(Jr1=4e-4, Jr2=3e-4, b_q1=3e-3, b_beta1=4e-4, b_phi=2e-4, b_theta=2.5e-4, b_q2=3.5e-3,
+                   b_beta2=5e-4, Fc_q1=5e-3, Fc_beta1=1e-3, Fc_phi=5e-4, Fc_theta=6e-4, Fc_q2=4e-3,
+                   Fc_beta2=1.5e-3, v_s=0.08)
+    q, qd, _ = _states(P, 40, 5)
+    tau = np.random.default_rng(6).normal(size=(40, 2)) * 0.3
+    out, qdd = np.empty(8), np.empty((40, 4))
+    for i in range(40):
+        assert _simloop.forward_ext(np.r_[q[i], qd[i]], tau[i], np.zeros(3), 0.0, P.as_array(),
+                                    np.array(P.extensions()), 1, out) == 0
+        qdd[i] = out[4:]
+    lhs = idn.regressor(q, qd, qdd, P, eps=P.v_s) @ idn.standard_parameters(P)
+    rhs = np.column_stack([tau[:, 0], np.zeros(40), np.zeros(40), tau[:, 1]])
+    assert np.abs(lhs - rhs).max() < 1e-10
+    # and the extensions matter: Table 1's theta misses by far more
+    lhs0 = idn.regressor(q, qd, qdd, P, eps=P.v_s) @ idn.standard_parameters(Parameters())
+    assert np.abs(lhs0 - rhs).max() > 1e-4
