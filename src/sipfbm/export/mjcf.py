@@ -254,7 +254,7 @@ def mjcf(
 
     xml = f"""<mujoco model="sipfbm">
   <!-- Spherical inverted pendulum on a five-bar mechanism (Soto & Campa 2015), written by sipfbm.
-       Parameters (SI): {", ".join(f"{k}={_f(getattr(p, k))}" for k in _listed(p))} -->
+       Parameters (SI): {", ".join(f"{k}={_f(getattr(p, k))}" for k in _listed(p))} -->{_lag_note(p)}
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>{_scene_assets() if visual else ""}
   <option timestep="{_f(timestep)}" integrator="RK4" gravity="0 0 {_f(-p.g)}" solver="Newton"
           iterations="20" tolerance="1e-12" jacobian="dense">
@@ -323,6 +323,14 @@ def _losses(p: Parameters, joint: str) -> str:
     jr = {"q1": p.Jr1, "q2": p.Jr2}.get(joint, 0.0)
     return "".join(f' {key}="{_f(v)}"' for key, v in (("damping", b), ("frictionloss", fc), ("armature", jr))
                    if v != 0.0)
+
+
+def _lag_note(p: Parameters) -> str:
+    """A comment saying the actuator lag is not exported (empty without one)."""
+    if p.T_act == 0.0:
+        return ""
+    return (f"\n  <!-- NOT EXPORTED: the actuator lag T_act = {_f(p.T_act)} s (the motors here apply their "
+            "control at once) -->")
 
 
 def _link_geom(name: str, L: float, indent: str) -> str:
