@@ -1,6 +1,6 @@
 """The native vector env's step: every environment advanced, judged, rewarded and observed in one compiled call.
 
-:func:`step_envs` runs, for each block of :data:`LANES` environments: the action
+:func:`step_envs` (and :func:`step_envs_pushed`, the same with a knock force) runs, for each block of :data:`LANES` environments: the action
 (clipped to [-1, 1], scaled, held one period with ``delay``), the RK4 of each
 lane's own :class:`~sipfbm.params.Parameters` with the knock force of each substep
 applied, as the generalized force ``J^T F`` of the point ``arm`` along the
@@ -158,41 +158,58 @@ def _judge(wk, nl, branch, s, z_eq, Q, G):
 
 
 @_inl
+def _advance(wk, nl, h):
+    """The end of an RK4 step of lanes ``[0, nl)``: z += h acc where row 26 is OK; NONFINITE for an overflow."""
+    for l in range(nl):
+        ok = wk[_ST, l] == _OK
+        t = 0.0
+        for i in range(8):
+            wk[i, l] = wk[i, l] + h * wk[_ACC + i, l] if ok else wk[i, l]
+            t += 0.0 * wk[i, l]
+        wk[_ST, l] = _NONFINITE if (ok and not math.isfinite(t)) else wk[_ST, l]
+
+
+@_inl
+def _zero_stages(wk, nl):
+    for l in range(nl):
+        for i in range(16):
+            wk[_K + i, l] = 0.0
+
+
+@_inl
+def _integrate_free(wk, nl, nsub, branch, h):
+    """``nsub`` RK4 steps of ``h`` s of lanes ``[0, nl)`` without force; the first failure kept in row 26."""
+    for _ in range(nsub):
+        _zero_stages(wk, nl)
+        for stage in range(4):
+            _stage_free(wk, nl, branch, _RK_C[stage] * h, _RK_W[stage])
+        _advance(wk, nl, h)
+
+
+@_inl
 def _integrate(wk, nl, force, branch, h):
-    """``force.shape[0]`` RK4 steps of ``h`` s of lanes ``[0, nl)``; the first failure kept in row 26."""
+    """As :func:`_integrate_free`, one step per row of ``force``, that force on the lanes marked pushed."""
     any_push = False
     for l in range(nl):
         any_push = any_push or wk[_PUSH, l] != 0.0
     for sub in range(force.shape[0]):
         f = force[sub]
         push = any_push and (f[0] != 0.0 or f[1] != 0.0 or f[2] != 0.0)
-        for l in range(nl):
-            for i in range(16):
-                wk[_K + i, l] = 0.0
+        _zero_stages(wk, nl)
         for stage in range(4):
             if push:
                 _stage_pushed(wk, nl, branch, _RK_C[stage] * h, _RK_W[stage], f[0], f[1], f[2])
             else:
                 _stage_free(wk, nl, branch, _RK_C[stage] * h, _RK_W[stage])
-        for l in range(nl):
-            ok = wk[_ST, l] == _OK
-            t = 0.0
-            for i in range(8):
-                wk[i, l] = wk[i, l] + h * wk[_ACC + i, l] if ok else wk[i, l]
-                t += 0.0 * wk[i, l]
-            wk[_ST, l] = _NONFINITE if (ok and not math.isfinite(t)) else wk[_ST, l]
+        _advance(wk, nl, h)
 
 
-@_jit
-def _env_block(lo, nl, z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, steps, s, consts, y,
-               obs, reward, terminated, truncated, codes):
-    """:func:`step_envs` for rows ``[lo, lo + nl)`` in one work array (its shape known to the compiler)."""
+@_inl
+def _finish(wk, lo, nl, z, fresh, noise, y_prev, v, steps, s, consts, y, obs, reward, terminated, truncated,
+            codes):
+    """After the physics: stop codes and rewards, then each row's state, step count, observation and outputs."""
     z_eq, Q, G, qsteps, low, high = consts
-    wk = np.zeros((ROWS, LANES))
-    branch = int(s[BRANCH])
-    _load(wk, lo, nl, z, action, held, P, arm, pushed, fresh, s)
-    _integrate(wk, nl, force, branch, s[PHYSICS_DT])
-    _judge(wk, nl, branch, s, z_eq, Q, G)
+    _judge(wk, nl, int(s[BRANCH]), s, z_eq, Q, G)
     for l in range(nl):
         n = lo + l
         if not fresh[n]:
@@ -206,6 +223,41 @@ def _env_block(lo, nl, z, action, held, P, arm, pushed, fresh, force, noise, y_p
         codes[n] = int(code)
         terminated[n] = code != _OK
         truncated[n] = code == _OK and steps[n] >= s[MAX_STEPS]
+
+
+@_jit
+def _env_block(lo, nl, z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, steps, s, consts, y,
+               obs, reward, terminated, truncated, codes):
+    """:func:`step_envs` for rows ``[lo, lo + nl)`` in one work array (its shape known to the compiler)."""
+    wk = np.zeros((ROWS, LANES))
+    _load(wk, lo, nl, z, action, held, P, arm, pushed, fresh, s)
+    _integrate_free(wk, nl, force.shape[0], int(s[BRANCH]), s[PHYSICS_DT])
+    _finish(wk, lo, nl, z, fresh, noise, y_prev, v, steps, s, consts, y, obs, reward, terminated, truncated, codes)
+
+
+@_jit
+def _env_block_pushed(lo, nl, z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, steps, s, consts, y,
+                      obs, reward, terminated, truncated, codes):
+    """:func:`step_envs_pushed` for rows ``[lo, lo + nl)``."""
+    wk = np.zeros((ROWS, LANES))
+    _load(wk, lo, nl, z, action, held, P, arm, pushed, fresh, s)
+    _integrate(wk, nl, force, int(s[BRANCH]), s[PHYSICS_DT])
+    _finish(wk, lo, nl, z, fresh, noise, y_prev, v, steps, s, consts, y, obs, reward, terminated, truncated, codes)
+
+
+@_par
+def step_envs_pushed(z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, steps, s, consts, y,
+                     obs, reward, terminated, truncated, codes):
+    """:func:`step_envs` with the knock force ``force`` on the lanes marked ``pushed`` (same arguments).
+
+    A second kernel so that the dynamics with a push are compiled only when a knock is asked for.
+    """
+    n = z.shape[0]
+    nblocks = (n + LANES - 1) // LANES
+    for b in numba.prange(nblocks):
+        lo = b * LANES
+        _env_block_pushed(lo, min(LANES, n - lo), z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v,
+                          steps, s, consts, y, obs, reward, terminated, truncated, codes)
 
 
 @_par
@@ -227,11 +279,12 @@ def step_envs(z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, s
     arm : numpy.ndarray, shape (N,)
         Each lane's point of the knock force, m from the universal joint along the pendulum.
     pushed : numpy.ndarray of bool, shape (N,)
-        The lanes that feel ``force`` (the others feel none).
+        The lanes that feel ``force`` in :func:`step_envs_pushed` (the others feel none).
     fresh : numpy.ndarray of bool, shape (N,)
         Lanes reset before this call: not stepped, observed as an episode's first sample.
     force : numpy.ndarray, shape (nsub, 3)
-        The knock force (Fx, Fy, Fz) in Sigma_0 over each of the period's RK4 steps, N.
+        The knock force (Fx, Fy, Fz) in Sigma_0 over each of the period's RK4 steps, N: here only its
+        number of rows (RK4 steps per period) is read; :func:`step_envs_pushed` applies it.
     noise : numpy.ndarray, shape (N, 4)
         Angle noise of this sample, rad.
     y_prev, v : numpy.ndarray, shape (N, 4)

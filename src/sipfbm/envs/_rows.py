@@ -21,7 +21,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numba
-import numpy as np
 
 from .. import _jitcache
 from .._scalar_dynamics import links, sincos

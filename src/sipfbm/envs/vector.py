@@ -1,6 +1,6 @@
 """The native vectorised ``sipfbm/Balance-v0``: all environments advanced in one compiled call.
 
-A step is one call of :func:`sipfbm.envs._lanes.step_envs`: the RK4 of every
+A step is one call of :func:`sipfbm.envs._lanes.step_envs` (``step_envs_pushed`` while a knock pushes): the RK4 of every
 environment (each with its rig, the knock force on the knocked ones; the RK4 of
 :func:`sipfbm._kernels.dynamics_rows` in SIMD lanes, equal to round-off), then the
 single environment's rules of :mod:`sipfbm.envs._rows` (stop code, reward, sensor
@@ -27,7 +27,7 @@ from ..disturbances import force_schedule, knock_arm
 from ..errors import SettingsError
 from ..params import PARAM_NAMES
 from ..stops import SINGULARITY_LIMIT, StopCode
-from ._lanes import observe_envs, settings, step_envs
+from ._lanes import observe_envs, settings, step_envs, step_envs_pushed
 from .balance import BRANCH, BalanceEnv, _start
 from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, initial_state,
                      make_config, sample_param_array)
@@ -204,7 +204,8 @@ class BalanceVectorEnv(VectorEnv):
             return self._no_force
         cfg = self.config  # knocked copies are in the episode of the last reset: one clock
         t = self._steps[np.flatnonzero(self._knocked)[0]] * cfg.control_dt
-        return force_schedule(self._knocks, t + cfg.physics_dt * np.arange(cfg.substeps), cfg.physics_dt)
+        force = force_schedule(self._knocks, t + cfg.physics_dt * np.arange(cfg.substeps), cfg.physics_dt)
+        return force if force.any() else self._no_force
 
     def step(self, actions):
         """Step every environment (in ``"NextStep"`` mode, those that ended on the previous step restart instead).
@@ -231,7 +232,9 @@ class BalanceVectorEnv(VectorEnv):
         n = self.num_envs
         obs, rewards = np.empty((n, S.N_STATE), dtype=np.float32), np.empty(n)
         terminated, truncated, self._codes = np.empty(n, dtype=bool), np.empty(n, dtype=bool), np.empty(n, np.int64)
-        step_envs(self._z, a, self._held, self._P, self._arm, self._knocked, fresh, self._force(), self._noise,
+        force = self._force()
+        kernel = step_envs if force is self._no_force else step_envs_pushed
+        kernel(self._z, a, self._held, self._P, self._arm, self._knocked, fresh, force, self._noise,
                   self._y_prev, self._v, self._steps, self._settings, self._consts, self._y, obs, rewards,
                   terminated, truncated, self._codes)
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
