@@ -64,7 +64,8 @@ def _figure(result, log, path: str) -> None:
               help="Zero-phase low-pass on angles and torques, Hz (default: none, for clean logs).")
 @click.option("--equation-cutoff-hz", "equation_cutoff_hz", type=float, default=None,
               help="Zero-phase low-pass on the equations (Y and torques) then decimation, Hz; with "
-                   "--cutoff-hz 20, 3 did well on 4096-count encoders at 1 kHz.")
+                   "--cutoff-hz 30, 3 did best on 4096-count encoders at 1 kHz (20 biases viscous friction; "
+                   "docs/identification.md).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equation_cutoff_hz,
              as_json) -> None:
