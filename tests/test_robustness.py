@@ -10,7 +10,7 @@ import string
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import sipfbm
@@ -333,6 +333,7 @@ RUN_OPTION_RULES = {  # option: is this value acceptable?
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.sampled_from(sorted(RUN_OPTION_RULES)), st.floats(allow_nan=True, allow_infinity=True))
+@example("--period", 0.000194)  # under the default 300 us spin: the error names --period too
 def test_cli_run_options_with_random_values_are_checked_before_anything_starts(capsys, option, value):
     # --plant comedi without --calibration fails after the option checks and before any loop or
     # log: a bad value must be named, a good one must reach the --calibration error.

@@ -460,7 +460,7 @@ def test_spinning_the_whole_period_under_a_throttled_fifo_is_refused_before_the_
     plant = FakePlant(FakeClock(step_ns=1000))
     with pytest.raises(sipfbm.SettingsError, match="RT throttling would stop the loop for 50 ms") as err:
         run(plant, duration_s=0.1, spin_s=1e-3, rt_priority=50)
-    assert err.value.settings == ("spin_s", "rt_priority") and plant.calls == []
+    assert err.value.settings == ("spin_s", "period_s", "rt_priority") and plant.calls == []
     assert run(plant, duration_s=0.01, spin_s=1e-3, rt_priority=None).stop_reason == "completed"  # allowed
     monkeypatch.setattr(scheduling, "rt_throttling", lambda: None)  # throttling off: allowed
     scheduling.check_spin(1e-3, 1e-3, 50)

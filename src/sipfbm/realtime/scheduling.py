@@ -126,7 +126,7 @@ def check_spin(spin_s: float, period_s: float, rt_priority: int | None) -> None:
             f"a spin of {spin_s * 1e6:g} us fills the whole period of {period_s * 1e6:g} us: under SCHED_FIFO the "
             f"kernel's RT throttling would stop the loop for {(1 - share) * 1e3:.0f} ms of every second; "
             "spin under ordinary scheduling (rt_priority 0), or spin less than the period",
-            ("spin_s", "rt_priority"))
+            ("spin_s", "period_s", "rt_priority"))
 
 
 # ------------------------------------------------------------------ memory
