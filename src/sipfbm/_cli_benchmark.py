@@ -21,7 +21,11 @@ _SCHEDULER_HELP = "Run on the Dask scheduler at this address (tcp://HOST:PORT)."
 @click.option("--runs-per-criterion", type=int, default=640, show_default=True,
               help="Runs of each criterion for each controller.")
 @click.option("--criteria", default=None, help="Comma-separated subset of the criteria (default: all).")
-@click.option("--t-final", "t_final", type=float, default=5.0, show_default=True, help="Duration of a run, s.")
+@click.option("--t-final", "t_final", type=float, default=None,
+              help="Duration of a run, s (default 5; with --plan, the plan's duration + 3).")
+@click.option("--plan", "plan_file", type=click.Path(dir_okay=False), default=None,
+              help="A plan.npz of 'sipfbm plan': runs start at its start and must end within 1 mm of its goal; "
+                   "controller 'tvlqr' (the default) follows it.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--workers", type=int, default=None, help="Local threads (default: all CPUs).")
 @click.option("--scheduler", default=None, help=_SCHEDULER_HELP)
@@ -35,11 +39,11 @@ _SCHEDULER_HELP = "Run on the Dask scheduler at this address (tcp://HOST:PORT)."
               help="TOML file of the nominal rig (controllers are designed on it).")
 @click.option("--no-figure", is_flag=True, help="Do not draw comparison.png.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def benchmark(controllers, runs_per_criterion, criteria, t_final, seed, workers, scheduler, dask_local, resume,
-              out_dir, params_file, no_figure, as_json) -> None:
-    """Score CONTROLLER ... (built-in names, or module:factory; default: lqr dlqr) on the robustness
-    criteria: model mismatch, encoder resolution, measurement noise, torque noise, actuator lag, delay,
-    knocks, initial tilt."""
+def benchmark(controllers, runs_per_criterion, criteria, t_final, plan_file, seed, workers, scheduler, dask_local,
+              resume, out_dir, params_file, no_figure, as_json) -> None:
+    """Score CONTROLLER ... (built-in names, or module:factory; default: lqr dlqr; with --plan: tvlqr) on
+    the robustness criteria: model mismatch, encoder resolution, measurement noise, torque noise, actuator
+    lag, delay, knocks, initial tilt."""
     from dataclasses import asdict
 
     from .benchmark import Plan, run_benchmark
@@ -49,14 +53,16 @@ def benchmark(controllers, runs_per_criterion, criteria, t_final, seed, workers,
     directory = _directory(out_dir, resume)
     params = Parameters() if params_file is None else Parameters.from_toml(params_file)
     names = tuple(criteria.split(",")) if criteria else None
-    plan = Plan(controllers=tuple(controllers) or ("lqr", "dlqr"),
+    move, t_final = _move(plan_file, params, t_final)
+    default = ("lqr", "dlqr") if move is None else ("tvlqr",)
+    plan = Plan(controllers=tuple(controllers) or default,
                 **({"criteria": names} if names else {}), runs_per_criterion=runs_per_criterion, seed=seed,
-                t_final=t_final, params=asdict(params))
+                t_final=t_final, params=asdict(params), move=move)
     executor = _executor(workers, scheduler, dask_local)
-    from .benchmark.controllers import build
+    from .benchmark.move import controller_of
 
     for spec in plan.controllers:  # before any directory is touched
-        build(spec, plan.parameters(), plan.dt)
+        controller_of(spec, plan.parameters(), plan.dt, plan.move)
     store = None
     if directory is not None:
         from .benchmark.store import ChunkStore
@@ -76,6 +82,16 @@ def benchmark(controllers, runs_per_criterion, criteria, t_final, seed, workers,
     click.echo(f"{plan.total_runs} runs in {result.wall_time_s:.1f} s ({result.executor})")
     for f in files:
         click.echo(f"wrote {f}")
+
+
+def _move(plan_file, params, t_final):
+    """The benchmark's move (None without --plan) and the duration of a run, s."""
+    if plan_file is None:
+        return None, 5.0 if t_final is None else t_final
+    from .benchmark.move import SETTLE_S, decode, move_data
+
+    move = move_data(plan_file, params)
+    return move, decode(move).duration + SETTLE_S if t_final is None else t_final
 
 
 def _directory(out_dir, resume):

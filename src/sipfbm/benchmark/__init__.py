@@ -3,7 +3,7 @@
 * :mod:`.criteria` -- what each criterion varies, over which grid;
 * :mod:`.controllers` -- the registry of built-in controllers and ``module:factory``;
 * :mod:`.plan`, :mod:`.runs`, :mod:`.engine`, :mod:`.store` -- the plan, one chunk's runs,
-  the executors (threads, Dask), the resume files;
+  the executors (threads, Dask), the resume files; :mod:`.move` -- a planned move run by its TVLQR;
 * :mod:`.score` -- success fractions and the leaderboard; :mod:`.roa` -- region of attraction;
 * :mod:`.plots` -- figures.
 
@@ -45,12 +45,12 @@ def run_benchmark(plan: Plan, executor=None, store=None, progress=None) -> Bench
     ControllerError
         A controller that cannot be built (checked before any run).
     """
-    from .controllers import build
     from .engine import LocalExecutor, run_plan
+    from .move import controller_of
     from .score import assemble
 
     for spec in plan.controllers:
-        build(spec, plan.parameters(), plan.dt)
+        controller_of(spec, plan.parameters(), plan.dt, plan.move)
     executor = executor or LocalExecutor()
     t0 = time.perf_counter()
     with executor:

@@ -70,6 +70,9 @@ class Plan:
         ... and unless every commanded ``|tau_i|`` is within this, N m.
     params : dict
         The nominal rig (the controllers' design), :class:`sipfbm.Parameters` fields.
+    move : dict or None
+        A planned move (:func:`sipfbm.benchmark.move.move_data`): every run starts at its start and must end
+        at its goal; ``t_final`` must outlast it. None: runs balance at the paper's equilibrium.
     """
 
     controllers: tuple[str, ...] = ("lqr", "dlqr")
@@ -82,6 +85,7 @@ class Plan:
     end_band: float = math.radians(2.0)
     tau_max: float = 1.0
     params: dict = field(default_factory=lambda: asdict(Parameters()))
+    move: dict | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "controllers", tuple(self.controllers))
@@ -104,6 +108,14 @@ class Plan:
         _check(is_real(self.tau_max) and self.tau_max > 0 or self.tau_max == math.inf, "tau_max",
                "a positive torque (N m) or inf", self.tau_max)
         Parameters.from_dict(self.params, source="benchmark parameters")
+        if self.move is not None:
+            self._check_move()
+
+    def _check_move(self) -> None:
+        from .move import decode
+
+        duration = decode(self.move).duration
+        _check(self.t_final > duration, "t_final", f"longer than the plan's {duration:g} s", self.t_final)
 
     @property
     def samples(self) -> int:
@@ -129,6 +141,8 @@ class Plan:
         """JSON-ready form (lists for tuples)."""
         d = asdict(self)
         d["controllers"], d["criteria"] = list(self.controllers), list(self.criteria)
+        if d["move"] is None:  # a benchmark without a plan keeps the form it had before plans existed
+            del d["move"]
         return d
 
     @classmethod

@@ -21,11 +21,14 @@ from ..sensors import Sensors, filter_gain
 from ..stops import SINGULARITY_LIMIT, StopCode
 from .controllers import build, is_linear
 from .criteria import CRITERIA, CUTOFF_HZ, KNOCK_DURATION, KNOCK_T, Setting, condition_of, run_draws
+from .move import GOAL_TOLERANCE, controller_of, goal_distance
+from .move import start_state as move_start
 from .plan import Chunk, Plan
 
 #: The records of every run: StopCode, samples done, peak tilt (rad), peak commanded ``|tau_i|`` (N m),
-#: last sample whose tilt is outside the plan's end band (-1: none).
-RECORDS = ("code", "done", "peak_tilt", "peak_tau", "last_out")
+#: last sample whose tilt is outside the plan's end band (-1: none), the base's distance from a planned
+#: move's goal at the end (m; NaN without a move, or where the compiled paths ran).
+RECORDS = ("code", "done", "peak_tilt", "peak_tau", "last_out", "goal_distance")
 _CODE_OF_WORD = {"completed": StopCode.OK, "fell": StopCode.FELL, "singular": StopCode.SINGULAR,
                  "unreachable": StopCode.UNREACHABLE, "non-finite": StopCode.NONFINITE, "stiff": StopCode.STIFF}
 
@@ -42,16 +45,19 @@ def chunk_runs(plan: Plan, chunk: Chunk) -> tuple[list[Setting], np.ndarray, np.
     -------
     settings : list of Setting
     z0 : numpy.ndarray, shape (runs, 8)
-        The paper's equilibrium with phi, theta uniform in ``[-tilt, tilt]``, rad.
+        The paper's equilibrium (or a planned move's start) with phi, theta uniform in ``[-tilt, tilt]``
+        added, rad.
     seeds : numpy.ndarray of int64, shape (runs, 2)
         Sensor-noise and torque-noise seeds.
     """
     crit = CRITERIA[plan.criteria[chunk.criterion]]
-    settings, z0, seeds = [], np.tile(S.PAPER_EQUILIBRIUM, (chunk.hi - chunk.lo, 1)), []
+    start = S.PAPER_EQUILIBRIUM if plan.move is None else move_start(plan.move)
+    settings, z0, seeds = [], np.tile(start, (chunk.hi - chunk.lo, 1)), []
     for i, j in enumerate(range(chunk.lo, chunk.hi)):
         s = crit.setting(crit.conditions[condition_of(j, plan.runs_per_criterion, len(crit.conditions))])
         up, ut, s1, s2 = run_draws(plan.seed, crit.name, j)
-        z0[i, S.PHI], z0[i, S.THETA] = up * s.tilt, ut * s.tilt
+        z0[i, S.PHI] += up * s.tilt
+        z0[i, S.THETA] += ut * s.tilt
         settings.append(s)
         seeds.append((s1, s2))
     return settings, z0, np.array(seeds, dtype=np.int64)
@@ -104,7 +110,10 @@ def run_chunk(plan_data: dict, chunk: tuple[int, int, int, int]) -> dict[str, np
     """Run one chunk of a plan; its records (:data:`RECORDS`), arrays of the chunk's length.
 
     A pure function of its arguments (plain data, so that a Dask worker can run it): the same
-    plan and chunk give the same numbers on any machine and in any order.
+    plan and chunk give the same numbers on any machine and in any order. With a planned move every
+    controller runs on the Python path (the compiled ones record no end position). Where the Python
+    path ran a controller with a ``summary()``, the chunk's records carry ``"summary"``: the summaries
+    of its runs merged (:func:`merge_summaries`), as JSON text.
 
     Parameters
     ----------
@@ -121,21 +130,62 @@ def run_chunk(plan_data: dict, chunk: tuple[int, int, int, int]) -> dict[str, np
     chunk = Chunk(*chunk)
     settings, z0, seeds = chunk_runs(plan, chunk)
     nominal = plan.parameters()
-    controller = build(plan.controllers[chunk.controller], nominal, plan.dt)
+    controller = controller_of(plan.controllers[chunk.controller], nominal, plan.dt, plan.move)
     rec = {name: np.zeros(len(settings), dtype=np.int64 if name in ("code", "done", "last_out") else float)
            for name in RECORDS}
+    summaries = []
     groups: dict[tuple, list[int]] = {}
     for i, s in enumerate(settings):
         groups.setdefault(s.scale, []).append(i)
     for idx in groups.values():
         plant = settings[idx[0]].plant(nominal)
-        if is_linear(controller):
+        if is_linear(controller) and plan.move is None:
             out = _linear_group(plan, plant, controller, [settings[i] for i in idx], z0[idx], seeds[idx])
         else:
             out = _python_group(plan, plant, controller, [settings[i] for i in idx], z0[idx], seeds[idx])
+            summaries.extend(out.pop("summaries"))
         for name in RECORDS:
             rec[name][idx] = out[name]
+    if any(s is not None for s in summaries):
+        from ..outputs import dumps
+
+        rec["summary"] = np.array(dumps(merge_summaries([s for s in summaries if s is not None])))
     return rec
+
+
+def merge_summaries(summaries: list[dict]) -> dict:
+    """Controllers' summaries of several runs as one: counts summed, other numbers their largest (worst case).
+
+    An integer (not bool) entry is summed over the runs; any other number (e.g. ``p99_ms``) is the largest
+    over the runs; an entry that is not a number is kept where every run agrees on it, else dropped.
+    ``runs`` counts the runs merged (summed again when merged summaries are merged).
+
+    Parameters
+    ----------
+    summaries : list of dict
+        JSON-ready dicts (:func:`sipfbm.control.registry.summary_of`).
+
+    Returns
+    -------
+    dict
+    """
+    out: dict = {"runs": sum(int(s.get("runs", 1)) for s in summaries)}
+    keys = [k for s in summaries for k in s if k != "runs"]
+    for k in dict.fromkeys(keys):
+        vals = [s.get(k) for s in summaries]
+        nums = [v for v in vals if _is_number(v)]
+        if len(nums) == len(vals) and all(isinstance(v, int) for v in nums):
+            out[k] = int(sum(nums))
+        elif nums and all(v is None or _is_number(v) for v in vals):
+            finite = [float(v) for v in nums if math.isfinite(float(v))]
+            out[k] = max(finite) if finite else None
+        elif all(v == vals[0] for v in vals):
+            out[k] = vals[0]
+    return out
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.ndarray]:
@@ -147,7 +197,7 @@ def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
     n, N = plan.samples, len(settings)
     if all(s.ideal_loop for s in settings):
         rec = {"code": np.zeros(N, np.int64), "done": np.zeros(N, np.int64), "peak_tilt": np.zeros(N),
-               "peak_tau": np.zeros(N), "last_out": np.zeros(N, np.int64)}
+               "peak_tau": np.zeros(N), "last_out": np.zeros(N, np.int64), "goal_distance": np.full(N, np.nan)}
         _lockstep.sweep_linear(np.ascontiguousarray(z0), model._p, model.branch, plan.dt, n, controller.K,
                                controller.z_eq, controller.tau_limit, plan.tilt_limit, SINGULARITY_LIMIT,
                                plan.end_band, rec["code"], rec["done"], rec["peak_tilt"], rec["peak_tau"],
@@ -160,13 +210,15 @@ def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
     tnoise = (np.stack([np.zeros((n, 2)) if t is None else t for t in tn], axis=1) if any(t is not None for t in tn)
               else np.zeros((1, N, 2)))
     force, rows = _forces(settings, plan)
-    return run_lanes(
+    rec = run_lanes(
         np.ascontiguousarray(z0), model._p, model.branch, plan.dt, n, controller.K, controller.z_eq,
         controller.tau_limit, steps=np.stack([se.steps for se in sensors]), noise=noise,
         filtered=np.array([se.velocity == "filtered" for se in sensors]),
         alpha=np.array([filter_gain(CUTOFF_HZ, plan.dt)] * N), delay=np.array([s.delay for s in settings], np.int64),
         lag=np.array([s.lag for s in settings]), torque_noise=tnoise, force=force, force_rows=rows,
         arm=2.0 * plant.lcp, fall_limit=plan.tilt_limit, singularity_limit=SINGULARITY_LIMIT, band=plan.end_band)
+    rec["goal_distance"] = np.full(N, np.nan)
+    return rec
 
 
 def _forces(settings, plan) -> tuple[np.ndarray, np.ndarray]:
@@ -183,12 +235,13 @@ def _forces(settings, plan) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _python_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.ndarray]:
+    from ..control.registry import summary_of
     from ..dynamics import SIPFBM
     from ..simulation import simulate
     from .actuator import Actuator
 
     model = SIPFBM(plant)
-    rows = []
+    rows, summaries = [], []
     for s, z, (s1, s2) in zip(settings, z0, seeds):
         act = Actuator(controller, plan.dt, delay=s.delay, lag=s.lag,
                        torque_noise=torque_noise_of(s, s2, plan.samples))
@@ -198,14 +251,17 @@ def _python_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
         out = np.flatnonzero(tilt > plan.end_band)
         code = _CODE_OF_WORD[traj.status]
         peak = act.peak_before_last if code != StopCode.OK and not code.is_event else act.peak_command
-        rows.append((int(code), len(traj.t) - 1, float(tilt.max()), peak, int(out[-1]) if out.size else -1))
+        end = math.nan if plan.move is None else goal_distance(traj.z[-1], plan.move, plant)
+        rows.append((int(code), len(traj.t) - 1, float(tilt.max()), peak, int(out[-1]) if out.size else -1, end))
+        summaries.append(summary_of(controller))
     cols = list(zip(*rows))
-    return {name: np.array(col) for name, col in zip(RECORDS, cols)}
+    return {**{name: np.array(col) for name, col in zip(RECORDS, cols)}, "summaries": summaries}
 
 
 def success(plan: Plan, rec: dict[str, np.ndarray]) -> np.ndarray:
     """Which runs succeeded: ran to the end (no fall past the tilt limit, no workspace or singularity stop),
-    ended within the end band, and never commanded more than ``tau_max``.
+    ended within the end band, and never commanded more than ``tau_max``; with a planned move, also
+    ended with the base within :data:`~sipfbm.benchmark.move.GOAL_TOLERANCE` of the move's goal.
 
     Parameters
     ----------
@@ -217,7 +273,10 @@ def success(plan: Plan, rec: dict[str, np.ndarray]) -> np.ndarray:
     -------
     numpy.ndarray of bool
     """
-    return (rec["code"] == StopCode.OK) & (rec["last_out"] < rec["done"]) & (rec["peak_tau"] <= plan.tau_max)
+    ok = (rec["code"] == StopCode.OK) & (rec["last_out"] < rec["done"]) & (rec["peak_tau"] <= plan.tau_max)
+    if plan.move is not None:
+        ok &= np.nan_to_num(rec["goal_distance"], nan=np.inf) <= GOAL_TOLERANCE
+    return ok
 
 
 

@@ -9,13 +9,14 @@ criteria's scores.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .criteria import CRITERIA, condition_of
 from .plan import Plan
-from .runs import RECORDS, success
+from .runs import RECORDS, merge_summaries, success
 
 
 @dataclass(frozen=True)
@@ -31,12 +32,16 @@ class BenchmarkResult:
         Wall-clock time of the runs (those read back on a resume cost nothing), s.
     executor : str
         Where the runs ran.
+    summaries : dict
+        ``{(controller, criterion): summary}`` where the controller has a ``summary()`` and ran on the
+        Python path: its runs' summaries merged (:func:`sipfbm.benchmark.runs.merge_summaries`).
     """
 
     plan: Plan
     records: dict
     wall_time_s: float
     executor: str
+    summaries: dict = field(default_factory=dict)
 
     def success(self, controller: str, criterion: str) -> np.ndarray:
         """Per-run success, shape (runs_per_criterion,).
@@ -78,7 +83,12 @@ class BenchmarkResult:
 
     def to_dict(self) -> dict:
         """JSON-ready: the plan, each controller's scores (overall, per criterion, per condition), timing."""
-        out = {"plan": self.plan.to_dict(), "runs": self.plan.total_runs, "wall_time_s": self.wall_time_s,
+        plan = self.plan.to_dict()
+        if self.plan.move is not None:
+            from .move import describe
+
+            plan["move"] = describe(self.plan.move)  # its file, hash, start, goal and duration; not its bytes
+        out = {"plan": plan, "runs": self.plan.total_runs, "wall_time_s": self.wall_time_s,
                "executor": self.executor, "controllers": {}}
         for c in self.plan.controllers:
             crit = {}
@@ -87,6 +97,8 @@ class BenchmarkResult:
                 crit[k] = {"label": C.label, "unit": C.unit, "score": self.score(c, k),
                            "conditions": [C.condition_label(i) for i in range(len(C.conditions))],
                            "condition_scores": self.condition_scores(c, k)}
+                if (c, k) in self.summaries:
+                    crit[k]["summary"] = self.summaries[(c, k)]
             out["controllers"][c] = {"overall": self.score(c), "criteria": crit}
         return out
 
@@ -117,9 +129,12 @@ def assemble(plan: Plan, chunks: dict, wall_time_s: float, executor: str) -> Ben
     -------
     BenchmarkResult
     """
-    records = {}
+    records, summaries = {}, {}
     for ci, c in enumerate(plan.controllers):
         for ki, k in enumerate(plan.criteria):
             mine = [ch for ch in plan.chunks() if ch.controller == ci and ch.criterion == ki]
             records[(c, k)] = {name: np.concatenate([chunks[ch.key][name] for ch in mine]) for name in RECORDS}
-    return BenchmarkResult(plan, records, wall_time_s, executor)
+            own = [json.loads(str(chunks[ch.key]["summary"])) for ch in mine if "summary" in chunks[ch.key]]
+            if own:
+                summaries[(c, k)] = merge_summaries(own)
+    return BenchmarkResult(plan, records, wall_time_s, executor, summaries)

@@ -77,9 +77,9 @@ class ChunkStore:
         if theirs != ours:
             keys = sorted(set(theirs) | set(ours)) if isinstance(theirs, dict) else ["plan"]
             diff = next((k for k in keys if not isinstance(theirs, dict) or theirs.get(k) != ours.get(k)), "plan")
+            there = theirs.get(diff) if isinstance(theirs, dict) else theirs
             raise ResumeError(f"{str(self.directory)!r} holds another benchmark ({diff}: "
-                              f"{(theirs.get(diff) if isinstance(theirs, dict) else theirs)!r} there, "
-                              f"{ours.get(diff)!r} here)", ("resume",))
+                              f"{_short(there, diff)} there, {_short(ours.get(diff), diff)} here)", ("resume",))
 
     def _path(self, chunk: Chunk) -> Path:
         return self.directory / "chunks" / f"{chunk.key}.npz"
@@ -91,12 +91,17 @@ class ChunkStore:
         ----------
         chunk : Chunk
         """
+        n = chunk.hi - chunk.lo
         try:
             with np.load(self._path(chunk)) as data:
-                rec = {name: data[name] for name in RECORDS}
+                old = "goal_distance" not in data.files and self.plan.move is None  # written before moves existed
+                rec = {name: np.full(n, np.nan) if old and name == "goal_distance" else data[name]
+                       for name in RECORDS}
+                if "summary" in data.files:
+                    rec["summary"] = data["summary"]
         except (OSError, KeyError, ValueError):
             return None
-        return rec if all(len(v) == chunk.hi - chunk.lo for v in rec.values()) else None
+        return rec if all(len(rec[name]) == n for name in RECORDS) else None
 
     def save(self, chunk: Chunk, rec: dict[str, np.ndarray]) -> None:
         """Write a chunk's records (atomically).
@@ -107,7 +112,16 @@ class ChunkStore:
         rec : dict of numpy.ndarray
         """
         buf = io.BytesIO()
-        np.savez(buf, **{name: rec[name] for name in RECORDS})
+        np.savez(buf, **{name: rec[name] for name in RECORDS if name in rec},
+                 **({"summary": rec["summary"]} if "summary" in rec else {}))
         with Staged(self.directory / "chunks") as staged:
             staged.write(f"{chunk.key}.npz", lambda fh: fh.write(buf.getvalue()), binary=True)
             staged.commit()
+
+
+def _short(value, key: str) -> str:
+    """A setting for a one-line message: a plan by its file and hash, anything else by its repr (cut)."""
+    if key == "move" and isinstance(value, dict):
+        return f"plan {value.get('file')!r} sha256 {str(value.get('sha256'))[:12]}"
+    text = repr(value)
+    return text if len(text) <= 120 else text[:117] + "..."
