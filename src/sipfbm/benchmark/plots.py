@@ -43,8 +43,16 @@ def plot_comparison(result, ax=None):
     ax.set_xticks(x, names, rotation=20, ha="right")
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("success fraction")
+    move = ""
+    if result.plan.move is not None:
+        from .move import describe
+
+        m = describe(result.plan.move)
+        move = (f"\nplan {m['file']}: base ({m['start_mm'][0]:.0f}, {m['start_mm'][1]:.0f}) -> "
+                f"({m['goal_mm'][0]:.0f}, {m['goal_mm'][1]:.0f}) mm in {m['duration_s']:g} s, "
+                "success within 1 mm of the goal")
     ax.set_title(f"robustness benchmark: {result.plan.runs_per_criterion} runs per criterion and controller, "
-                 f"{result.plan.t_final:g} s each", fontsize="medium")
+                 f"{result.plan.t_final:g} s each{move}", fontsize="medium")
     ax.legend(fontsize="small", ncols=min(4, len(ctrls)))
     ax.grid(axis="y", alpha=0.3)
     return ax
