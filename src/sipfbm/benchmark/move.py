@@ -116,7 +116,13 @@ def describe(move: dict) -> dict:
 
 
 def start_state(move: dict) -> np.ndarray:
-    """The plan's start state, shape (8,)."""
+    """The plan's start state, shape (8,).
+
+    Parameters
+    ----------
+    move : dict
+        :func:`move_data`'s form.
+    """
     return np.array(decode(move).z[0], dtype=float)
 
 
