@@ -41,6 +41,9 @@ DEFAULT_EPS = 0.05
 MIN_SAMPLES = 500
 #: A scaled regressor with a larger condition number is "not identifiable".
 MAX_CONDITION = 1e5
+#: Friction estimates this close to zero (N m s or N m) are zero, whatever their standard error: a
+#: frictionless rig's noise-free fit gives -1e-12 with a standard error of 2e-13.
+_FRICTION_FLOOR = 1e-9
 #: Order in which standard parameters are preferred as the representative of a base parameter.
 _PRIORITY = ("zz1", "zz4", "mx2", "zz2", "mx3", "zz3", "mzp", "xxp", "zzp", "m2", "m3", "mp", "Jr1", "Jr2")
 
@@ -577,7 +580,7 @@ class Identification:
         ones, the split between fields (e.g. I1 against m1 lc1^2, or a rotor against I1) kept from the
         prior. Each friction coefficient fitted is identified alone and written to its field (``b_*``,
         ``Fc_*``, with ``v_s`` the fit's smoothing rate ``eps``); a negative estimate within three
-        standard errors of zero is written as 0, a more negative one is refused.
+        standard errors (plus 1e-9) of zero is written as 0, a more negative one is refused.
 
         Returns
         -------
@@ -610,7 +613,7 @@ class Identification:
         """The fitted friction coefficients as parameter fields (module docstring of :meth:`to_parameters`)."""
         out = {}
         for name, (value, err) in self.friction().items():
-            if value < 0.0 and value < -3.0 * err:
+            if value < -3.0 * err - _FRICTION_FLOOR:
                 raise IdentificationError(
                     f"the identified friction {name} = {value:.3g} is negative beyond its standard error "
                     f"{err:.2g}: the model does not fit the logs (try --friction none or viscous)")
