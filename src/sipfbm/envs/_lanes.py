@@ -248,9 +248,17 @@ def _env_block_pushed(lo, nl, z, action, held, P, arm, pushed, fresh, force, noi
 @_par
 def step_envs_pushed(z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, steps, s, consts, y,
                      obs, reward, terminated, truncated, codes):
-    """:func:`step_envs` with the knock force ``force`` on the lanes marked ``pushed`` (same arguments).
+    """:func:`step_envs` with the knock force ``force`` on the lanes marked ``pushed``.
 
     A second kernel so that the dynamics with a push are compiled only when a knock is asked for.
+
+    Parameters
+    ----------
+    z, action, held, P, arm, pushed, fresh, noise, y_prev, v, steps, s, consts, y, obs, reward, terminated, \
+truncated, codes :
+        As :func:`step_envs`.
+    force : numpy.ndarray, shape (nsub, 3)
+        The knock force (Fx, Fy, Fz) in Sigma_0 held over each of the period's RK4 steps, N.
     """
     n = z.shape[0]
     nblocks = (n + LANES - 1) // LANES
