@@ -1,7 +1,7 @@
 """The native vector env's step: every environment advanced, judged, rewarded and observed in one compiled call.
 
-:func:`step_envs` (and :func:`step_envs_pushed`, the same with a knock force) runs, for each block of :data:`LANES` environments: the action
-(clipped to [-1, 1], scaled, held one period with ``delay``), the RK4 of each
+:func:`step_envs` (and :func:`step_envs_pushed`, the same with a knock force) runs,
+for each block of :data:`LANES` environments: the action (clipped to [-1, 1], scaled, held one period with ``delay``), the RK4 of each
 lane's own :class:`~sipfbm.params.Parameters` with the knock force of each substep
 applied, as the generalized force ``J^T F`` of the point ``arm`` along the
 pendulum, to the lanes marked ``pushed``; then the rules of
