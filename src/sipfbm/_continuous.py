@@ -36,6 +36,7 @@ import math
 
 import numba
 import numpy as np
+from numba.extending import overload
 
 from . import _jitcache
 from ._events import check_events
@@ -89,18 +90,41 @@ def _torque(y, K, z_eq, lim):
     return min(max(s0, -lim[0]), lim[0]), min(max(s1, -lim[1]), lim[1])
 
 
+def _accelerations(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm, p, x, branch):
+    """The accelerations of Table 1's model (``x == ()``) or of the extended one (``x`` 16 floats).
+
+    Only compiled code calls it: the choice is made at compile time from ``x``'s type
+    (:func:`_accelerations_overload`).
+    """
+    raise NotImplementedError("compiled code only")  # pragma: no cover
+
+
+@overload(_accelerations, jit_options={"error_model": "numpy"})
+def _accelerations_overload(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm, p, x, branch):
+    """Numba's typing of :func:`_accelerations`: ``accelerations_call`` for an empty ``x``, else the extended."""
+    if isinstance(x, numba.types.BaseTuple) and len(x) == 0:
+        def table_1(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm, p, x, branch):
+            return accelerations_call(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm, p, branch)
+        return table_1
+
+    def extended(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm, p, x, branch):
+        return accelerations_ext_call(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy, fz, arm, p, x, branch)
+    return extended
+
+
 @_jit
 def _rhs(y, kr, m):
     """kr = f(y) under the LQR torque and the piece's force; returns a StopCode (int).
 
-    ``m`` is the model's tuple ``(p, branch, K, z_eq, tau_limit, force, x, extended)``, ``force = (fx, fy, fz,
-    arm)``, ``x`` the 16 extensions (``Parameters.extensions()``, a tuple) and ``extended`` whether to use
-    them (:func:`~sipfbm._scalar_dynamics.accelerations_ext`; else Table 1's model as it was).
+    ``m`` is the model's tuple ``(p, branch, K, z_eq, tau_limit, force, x)``, ``force = (fx, fy, fz, arm)``,
+    ``x`` the 16 extensions (``Parameters.extensions()``, a tuple) or ``()`` for Table 1's model: the
+    choice is made by ``x``'s type at compile time (:func:`_accelerations`), so that Table 1's path
+    never compiles the extended dynamics.
     Compiled as a function of its own, called by the stages (inlined at each of them, Numba's type
     inference of the loop took minutes). The dynamics are
     :func:`sipfbm._scalar_dynamics.accelerations`, those of every compiled path.
     """
-    p, branch, K, z_eq, lim, force, x, extended = m
+    p, branch, K, z_eq, lim, force, x = m
     t0, t1 = _torque(y, K, z_eq, lim)
     fin = 0.0 * t0 + 0.0 * t1
     for i in range(8):
@@ -108,12 +132,8 @@ def _rhs(y, kr, m):
     if not math.isfinite(fin):
         return _NONFINITE
     fx, fy, fz, arm = force
-    if extended:
-        x0, x1, x2, x3, st = accelerations_ext_call(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx,
-                                                    fy, fz, arm, params_tuple(p), x, branch)
-    else:
-        x0, x1, x2, x3, st = accelerations_call(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx, fy,
-                                                fz, arm, params_tuple(p), branch)
+    x0, x1, x2, x3, st = _accelerations(y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], t0, t1, fx, fy, fz, arm,
+                                        params_tuple(p), x, branch)
     if st != 0.0:
         return int(st)
     for i in range(4):
@@ -358,7 +378,7 @@ def run_lqr(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_
         Right-hand-side evaluations used.
     """
     return _run(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_limit, singularity_limit,
-                rtol, atol, max_evals, T, Z, TAU, (0.0,) * 16, False)
+                rtol, atol, max_evals, T, Z, TAU, ())
 
 
 @_jit
@@ -415,23 +435,22 @@ def run_lqr_ext(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, f
         As :func:`run_lqr`.
     """
     return _run(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_limit, singularity_limit,
-                rtol, atol, max_evals, T, Z, TAU, extensions_tuple(x), True)
+                rtol, atol, max_evals, T, Z, TAU, extensions_tuple(x))
 
 
 @_jit
 def _run(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_limit, singularity_limit,
-         rtol, atol, max_evals, T, Z, TAU, x, extended):
+         rtol, atol, max_evals, T, Z, TAU, x):
     """The body of :func:`run_lqr` and :func:`run_lqr_ext`."""
     y, ys, ynew, yd, beta = z0.copy(), np.empty(8), np.empty(8), np.empty(8), np.empty(2)
     k, rc = np.zeros((7, 8)), np.zeros((5, 8))
     out = (T, Z, TAU)
     opts = (rtol, atol, max_evals, fall_limit, singularity_limit)
-    m0 = (p, branch, K, z_eq, tau_limit, (0.0, 0.0, 0.0, arm), x, extended)
+    m0 = (p, branch, K, z_eq, tau_limit, (0.0, 0.0, 0.0, arm), x)
     rows = _record(t_grid[0], y, out, 0, m0)
     t, h, gi, nevals, facold = edges[0], 0.0, 1, 0, 1e-4
     for piece in range(edges.shape[0] - 1):
-        m = (p, branch, K, z_eq, tau_limit, (forces[piece, 0], forces[piece, 1], forces[piece, 2], arm), x,
-             extended)
+        m = (p, branch, K, z_eq, tau_limit, (forces[piece, 0], forces[piece, 1], forces[piece, 2], arm), x)
         st = _rhs(y, k[0], m)
         nevals += 1
         if st != _OK:
