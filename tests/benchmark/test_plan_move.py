@@ -172,3 +172,17 @@ def test_a_controllers_summary_is_read_back_on_a_resume(tmp_path):
     first = run_benchmark(plan, LocalExecutor(1), ChunkStore(tmp_path, plan, resume=False))
     again = run_benchmark(plan, LocalExecutor(1), ChunkStore(tmp_path, plan, resume=True))
     assert json.dumps(again.to_dict()["controllers"]) == json.dumps(first.to_dict()["controllers"])
+
+
+def test_a_chunk_file_from_before_plans_is_read_back_without_a_goal_distance(tmp_path):
+    from sipfbm.benchmark.plan import Chunk
+    from sipfbm.benchmark.store import ChunkStore
+
+    plan = Plan(controllers=("paper",), criteria=("tilt",), runs_per_criterion=2, t_final=0.2)
+    store = ChunkStore(tmp_path, plan, resume=False)
+    old = {"code": np.zeros(2, np.int64), "done": np.full(2, 200), "peak_tilt": np.full(2, 0.01),
+           "peak_tau": np.full(2, 0.1), "last_out": np.full(2, -1)}
+    np.savez(tmp_path / "chunks" / "c0-k0-0000000.npz", **old)
+    rec = store.load(Chunk(0, 0, 0, 2))
+    assert np.isnan(rec["goal_distance"]).all() and rec["done"].tolist() == [200, 200]
+    assert success(plan, rec).all()

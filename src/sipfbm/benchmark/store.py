@@ -112,7 +112,7 @@ class ChunkStore:
         rec : dict of numpy.ndarray
         """
         buf = io.BytesIO()
-        np.savez(buf, **{name: rec[name] for name in RECORDS if name in rec},
+        np.savez(buf, **{name: rec[name] for name in RECORDS},
                  **({"summary": rec["summary"]} if "summary" in rec else {}))
         with Staged(self.directory / "chunks") as staged:
             staged.write(f"{chunk.key}.npz", lambda fh: fh.write(buf.getvalue()), binary=True)
