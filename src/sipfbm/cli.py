@@ -71,6 +71,8 @@ def gains(params_file: str | None, dt: float, as_json: bool, schedule: bool = Fa
         _gains_schedule(params_file, dt, grid, discrete, output, as_json)
         return
 
+    from .linearization import design_notes
+
     model = SIPFBM(_load_params(params_file))
     A, B = model.linearize()
     cont = lqr(A, B)
@@ -93,9 +95,12 @@ def gains(params_file: str | None, dt: float, as_json: bool, schedule: bool = Fa
             "eigenvalues_discrete": [[float(e.real), float(e.imag)] for e in disc.poles],
             "paper_K": PAPER_K.tolist(),
             "comparison": comparison,
+            "design_notes": list(design_notes(model.params)),
         }
         click.echo(dumps(out, indent=2))
         return
+    for note in design_notes(model.params):
+        click.echo(f"note: {note}")
     click.echo("Linearization at z_e = [0, 0, 0, pi/2, 0, 0, 0, 0]  (state: " + ", ".join(S.STATE_NAMES) + ")")
     click.echo("A =\n" + _fmt_matrix(A))
     click.echo("B =\n" + _fmt_matrix(B))
@@ -585,7 +590,7 @@ def codegen(check: bool) -> None:
 
 @cli.command("compile", short_help="Compile the numba kernels now, into numba's disk cache.")
 @click.option("--jobs", type=click.IntRange(1, 64), default=2, show_default=True, help="Processes to compile in.")
-@click.option("--only", "only", multiple=True, type=click.Choice(["lockstep", "continuous", "sampled", "batch"]),
+@click.option("--only", "only", multiple=True, type=click.Choice(["lockstep", "continuous", "envs", "sampled", "batch"]),
               help="Only these groups (repeatable); default all.")
 @_json_option
 def compile_cmd(jobs: int, only: tuple[str, ...], as_json: bool) -> None:

@@ -209,6 +209,7 @@ class SIPFBM:
         self.branch = int(branch)
         self._p = params.as_array()
         self._p.setflags(write=False)
+        self._extended = params.extended
         self._fast = None  # the single-state evaluator (compiled entry and work area), on first use
 
     def __repr__(self) -> str:
@@ -291,10 +292,28 @@ class SIPFBM:
             return self._forward_one(np.ascontiguousarray(z), np.ascontiguousarray(tau), out)
         return self._forward_batch(z, tau, tau_single, out)
 
+    def _check_assembly(self, z: np.ndarray) -> None:
+        """Raise as :meth:`forward_dynamics` where the rig cannot assemble at ``z`` (C-contiguous (8,)), for any rig.
+
+        Table 1's kernel decides for a rig with extensions too: the closure, the singularities and the
+        inertia's definiteness do not depend on friction, rotors (positive) or a lag.
+        """
+        fast = self._fast or functools.partial(_k().forward_one_entry(), self._p, self.branch)
+        tau = np.zeros(S.N_INPUT)
+        status = fast(z, tau, np.empty(S.N_STATE))
+        if status:
+            _raise_status(int(status), z, tau)
+
+    def _table_model_only(self) -> None:
+        """Refuse a rig with model extensions: these kernels are Table 1's terms (the simulator has the others)."""
+        if self._extended:
+            self.params.require_table_model("SIPFBM.forward_dynamics's kernels (Table 1's terms)")
+
     def _forward_one(self, z: np.ndarray, tau: np.ndarray, out: np.ndarray | None) -> np.ndarray:
         """z, tau: C-contiguous float64 (8,) and (2,) arrays."""
         fast = self._fast
         if fast is None:
+            self._table_model_only()
             fast = self._fast = functools.partial(_k().forward_one_entry(), self._p, self.branch)
         if out is None:
             out = np.empty(S.N_STATE)
@@ -307,6 +326,7 @@ class SIPFBM:
         return out
 
     def _forward_batch(self, z, tau, tau_single, out) -> np.ndarray:
+        self._table_model_only()
         if tau_single:
             tau = np.broadcast_to(tau, (z.shape[0], S.N_INPUT))
         if tau.shape[0] != z.shape[0]:
@@ -522,5 +542,5 @@ def check_start(model: SIPFBM, z0) -> np.ndarray:
         z = np.full(1, np.nan)
     if z.shape != (S.N_STATE,) or not np.all(np.isfinite(z)):
         raise StateError(f"z0 must be a finite state of shape (8,), got {np.array2string(np.asarray(z))[:200]}")
-    model.forward_dynamics(z, np.zeros(2))  # raises UnreachableError / SingularityError on a bad start
+    model._check_assembly(z)  # raises UnreachableError / SingularityError on a bad start
     return z

@@ -56,6 +56,16 @@ def linearize(model, z_eq=None) -> tuple[np.ndarray, np.ndarray]:
     B : numpy.ndarray, shape (8, 2)
         ``d(z - z_eq)/dt = A (z - z_eq) + B tau`` to first order, tau in N m.
 
+    Notes
+    -----
+    Of the model extensions of :class:`sipfbm.Parameters`, the rotor inertias
+    (``Jr1``, ``Jr2``, added to the full-coordinate inertia at q1 and q2) and
+    the viscous friction (``b_*``: the velocity block ``-Mbar^-1 R^T D R``) are
+    linear at rest and enter A exactly. Coulomb friction (``Fc_*``) has no
+    linearization at rest (its smoothing's slope ``Fc / v_s`` is an artefact of
+    the smoothing) and the actuator lag (``T_act``) would add states: both are
+    left out of A, B (``design_notes`` says so for a rig that has them).
+
     Raises
     ------
     StateError
@@ -70,7 +80,7 @@ def linearize(model, z_eq=None) -> tuple[np.ndarray, np.ndarray]:
     rho[list(S.RHO_OF_Q)] = z_eq[S.POS]
     rho[list(S.RHO_OF_BETA)] = [beta1, beta2]
     p = model.params.as_array()
-    M = evaluate(gen.mass_matrix, (6, 6), rho, p)
+    M = evaluate(gen.mass_matrix, (6, 6), rho, p) + _rotor_inertia(model.params)
     R = evaluate(gen.projection, (6, 4), rho, p)
     G = evaluate(gen.gravity_jacobian, (6, 6), rho, p)
     Mbar = R.T @ M @ R
@@ -78,9 +88,43 @@ def linearize(model, z_eq=None) -> tuple[np.ndarray, np.ndarray]:
     A = np.zeros((S.N_STATE, S.N_STATE))
     A[S.POS, S.VEL] = np.eye(S.N_Q)
     A[S.VEL, S.POS] = -np.linalg.solve(Mbar, stiffness)
+    A[S.VEL, S.VEL] = -np.linalg.solve(Mbar, R.T @ _viscous_friction(model.params) @ R)
     B = np.zeros((S.N_STATE, S.N_INPUT))
     B[S.VEL, :] = np.linalg.solve(Mbar, model.input_matrix())
     return A, B
+
+
+def _rotor_inertia(params: Parameters) -> np.ndarray:
+    """The rotors' inertia at the full coordinates rho: ``Jr1``, ``Jr2`` at q1, q2, kg m^2, shape (6, 6)."""
+    M = np.zeros((S.N_RHO, S.N_RHO))
+    M[S.RHO_Q1, S.RHO_Q1] = params.Jr1
+    M[S.RHO_Q2, S.RHO_Q2] = params.Jr2
+    return M
+
+
+def _viscous_friction(params: Parameters) -> np.ndarray:
+    """``D`` of the viscous generalized forces ``-D rhod`` at rho, N m s/rad, shape (6, 6)."""
+    return np.diag([getattr(params, f"b_{name}") for name in S.RHO_NAMES])
+
+
+def design_notes(params: Parameters) -> tuple[str, ...]:
+    """What :func:`linearize` leaves out for this rig, one sentence each (empty for Table 1's model).
+
+    Parameters
+    ----------
+    params : Parameters
+
+    Returns
+    -------
+    tuple of str
+    """
+    notes = []
+    coulomb = [n for n in params.extensions_set() if n.startswith("Fc_")]
+    if coulomb:
+        notes.append(f"Coulomb friction ({', '.join(coulomb)}) is not in the linearization (no slope at rest)")
+    if params.T_act:
+        notes.append(f"the actuator lag (T_act = {params.T_act:g} s) is not in the linearization (8 states)")
+    return tuple(notes)
 
 
 def paper_closed_form(params: Parameters | None = None) -> tuple[np.ndarray, np.ndarray]:

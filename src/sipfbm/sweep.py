@@ -180,6 +180,7 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
         raise SettingsError(f"model must be a sipfbm.SIPFBM, got {type(model).__name__}", ("model",))
     if not isinstance(controller, LQRController):
         raise SettingsError("sweep takes an LQRController (a linear state feedback)", ("controller",))
+    model.params.require_table_model("the sweep's lockstep lanes")
     try:
         z0s = np.ascontiguousarray(z0s, dtype=float)
     except (TypeError, ValueError, OverflowError):

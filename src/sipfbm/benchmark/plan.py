@@ -107,7 +107,8 @@ class Plan:
                "a tilt in (0, tilt_limit] rad", self.end_band)
         _check(is_real(self.tau_max) and self.tau_max > 0 or self.tau_max == math.inf, "tau_max",
                "a positive torque (N m) or inf", self.tau_max)
-        Parameters.from_dict(self.params, source="benchmark parameters")
+        Parameters.from_dict(self.params, source="benchmark parameters").require_table_model(
+            "the benchmark's plants (its compiled lanes and its Python path)")
         if self.move is not None:
             self._check_move()
 

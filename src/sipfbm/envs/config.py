@@ -96,6 +96,11 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.params, Parameters):
             raise SettingsError(f"params must be a Parameters, got {self.params!r}", ("params",))
+        if self.params.extended:
+            try:
+                self.params.require_table_model("the Gymnasium environments")
+            except ParameterError as exc:
+                raise SettingsError(str(exc), ("params",)) from None
         if not isinstance(self.sensors, Sensors):
             raise SettingsError(f"sensors must be a Sensors, got {self.sensors!r}", ("sensors",))
         cdt = _positive(self.control_dt, "control_dt", MIN_CONTROL_DT, MAX_CONTROL_DT)
@@ -170,6 +175,9 @@ def check_ranges(params: Parameters, ranges: Any) -> dict[str, tuple[float, floa
     for name, rng in ranges.items():
         if name not in names:
             raise SettingsError(f"randomize: unknown Parameters field {name!r}", ("randomize",))
+        if name not in PARAM_NAMES:  # friction, rotors, lag, v_s: the environments' lanes model Table 1's terms
+            raise SettingsError(f"randomize: {name!r} is a model extension, which the environments do not "
+                                f"model; randomize the fields of Table 1 ({', '.join(PARAM_NAMES)})", ("randomize",))
         try:
             lo, hi = rng
         except (TypeError, ValueError):
