@@ -69,8 +69,29 @@ def _batch() -> None:
     model.observables(np.tile(z, (3, 1)))
 
 
+def _envs() -> None:
+    """The Gymnasium environments' compiled steps, single and vectorised (with the ``[rl]`` extra; else nothing)."""
+    import importlib.util
+
+    if importlib.util.find_spec("gymnasium") is None:
+        return
+    import gymnasium as gym
+    import numpy as np
+
+    import sipfbm.envs  # noqa: F401  (registers the environments)
+
+    env = gym.make("sipfbm/Balance-v0")
+    env.reset(seed=0)
+    env.step(np.zeros(2, dtype=np.float32))
+    env.close()
+    vec = gym.make_vec("sipfbm/Balance-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    vec.step(np.zeros((2, 2), dtype=np.float32))
+    vec.close()
+
+
 #: What ``sipfbm compile`` compiles, by name, the longest first.
-TASKS = {"lockstep": _lockstep, "continuous": _continuous, "sampled": _sampled, "batch": _batch}
+TASKS = {"lockstep": _lockstep, "continuous": _continuous, "envs": _envs, "sampled": _sampled, "batch": _batch}
 
 
 def _timed(name: str) -> tuple[str, float]:
