@@ -45,10 +45,20 @@ def _lines(stream, out: queue.Queue) -> None:
     out.put(None)
 
 
+def _upright(tmp_path: Path) -> Path:
+    """A scenario that starts upright at rest with no knock: it stays up even on a loop that misses a
+    quarter of its deadlines (a loaded machine with a software-WebGL browser; the default scenario's
+    knocks then make it fall, and the run ends before the page's window). The view is what is tested."""
+    path = tmp_path / "upright.toml"
+    path.write_text('description = "upright, at rest, no knock"\nt_final = 30.0\ndt = 0.001\ngains = "paper"\n'
+                    'z0_deg = [0.0, 0.0, 0.0, 90.0, 0.0, 0.0, 0.0, 0.0]\n')
+    return path
+
+
 def _start_run(tmp_path: Path) -> tuple[subprocess.Popen, str, queue.Queue]:
     """``sipfbm run --live`` in a child; its page's URL (read from its stderr) and the rest of its stderr."""
     proc = subprocess.Popen([sys.executable, "-m", "sipfbm.cli", "run", "--plant", "sim", "--duration",
-                             str(DURATION_S), "--rt-priority", "0", "--watchdog-ms", "200", "--log",
+                             str(DURATION_S), "--rt-priority", "0", "--watchdog-ms", "2000", "--scenario", str(_upright(tmp_path)), "--log",
                              str(tmp_path / "run.csv"), "--live"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     lines: queue.Queue = queue.Queue()
@@ -70,7 +80,7 @@ def _start_run(tmp_path: Path) -> tuple[subprocess.Popen, str, queue.Queue]:
 
 def test_the_live_page_follows_a_run_at_20_hz_or_more(tmp_path):
     with Browser(800, 600) as browser:  # started first: on a loaded machine it can take seconds
-        proc, url, _ = _start_run(tmp_path)
+        proc, url, lines = _start_run(tmp_path)
         try:
             t_start = time.monotonic()
             # the first pose comes when the loop starts: after the rig's start-up (which compiles its kernels
@@ -99,7 +109,11 @@ def test_the_live_page_follows_a_run_at_20_hz_or_more(tmp_path):
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-    assert running, f"the run ended before the window closed (the page opened after {opened_after:.1f} s)"
+    said = []
+    while not lines.empty():
+        said.append(lines.get_nowait() or "")
+    assert running, (f"the run ended before the window closed (the page opened after {opened_after:.1f} s); "
+                     f"rc {proc.returncode}, its stderr: {''.join(said)[-1500:]}")
     arrivals = np.array(state["arrivals"])  # ms, the page's clock
     inside = arrivals[(arrivals > page_t0) & (arrivals <= page_t1)]
     rate = len(inside) / ((page_t1 - page_t0) / 1e3)
