@@ -36,6 +36,16 @@ _OKF = float(StopCode.OK)
 _NONFINITEF = float(StopCode.NONFINITE)
 
 
+@_leaf
+def lqr_torque(y, K, z_eq, tau_limit, u):
+    """``u = clip(-K (y - z_eq), -tau_limit, tau_limit)``, N m, into ``u`` (2,): the sampled loops' control law."""
+    for r in range(2):
+        s = 0.0
+        for j in range(8):
+            s -= K[r, j] * (y[j] - z_eq[j])
+        u[r] = min(max(s, -tau_limit[r]), tau_limit[r])
+
+
 @_jit
 def run_linear(z0, p, branch, dt, nsub, K, z_eq, tau_limit, delay, steps, noise, filtered, alpha,
                force, arm, fall_limit, singularity_limit, Z, TAU, Y):
@@ -119,11 +129,7 @@ def run_linear(z0, p, branch, dt, nsub, K, z_eq, tau_limit, delay, steps, noise,
         measure(z, steps, noise[k], filtered, alpha, dt, k == 0, y_prev, v, y)
         for i in range(8):
             Y[k, i] = y[i]
-        for r in range(2):
-            s = 0.0
-            for j in range(8):
-                s -= K[r, j] * (y[j] - z_eq[j])
-            u[r] = min(max(s, -tau_limit[r]), tau_limit[r])
+        lqr_torque(y, K, z_eq, tau_limit, u)
         for r in range(2):
             if delay:
                 trow[0, r] = tau_prev[r]
@@ -376,11 +382,7 @@ def run_linear_ext(z0, p, x, branch, dt, nsub, K, z_eq, tau_limit, delay, steps,
         measure(z, steps, noise[k], filtered, alpha, dt, k == 0, y_prev, v, y)
         for i in range(8):
             Y[k, i] = y[i]
-        for r in range(2):
-            s = 0.0
-            for j in range(8):
-                s -= K[r, j] * (y[j] - z_eq[j])
-            u[r] = min(max(s, -tau_limit[r]), tau_limit[r])
+        lqr_torque(y, K, z_eq, tau_limit, u)
         for r in range(2):
             if delay:
                 cmd[r] = tau_prev[r]
