@@ -38,3 +38,10 @@ def test_the_command_refuses_a_bad_job_count_in_one_line(capsys):
     assert main(["compile", "--jobs", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--jobs" in err[0]
+
+
+def test_the_command_offers_every_task():
+    from sipfbm.cli import cli
+
+    only = next(p for p in cli.commands["compile"].params if p.name == "only")
+    assert tuple(only.type.choices) == tuple(TASKS)
