@@ -38,7 +38,21 @@ _NONFINITEF = float(StopCode.NONFINITE)
 
 @_leaf
 def lqr_torque(y, K, z_eq, tau_limit, u):
-    """``u = clip(-K (y - z_eq), -tau_limit, tau_limit)``, N m, into ``u`` (2,): the sampled loops' control law."""
+    """``u = clip(-K (y - z_eq), -tau_limit, tau_limit)``: the sampled loops' control law.
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (8,)
+        Measured state, see :mod:`sipfbm.state`.
+    K : numpy.ndarray, shape (2, 8)
+        State-feedback gain.
+    z_eq : numpy.ndarray, shape (8,)
+        Operating point of the feedback.
+    tau_limit : numpy.ndarray, shape (2,)
+        Torque saturation, N m.
+    u : numpy.ndarray, shape (2,)
+        Receives the commanded torques, N m.
+    """
     for r in range(2):
         s = 0.0
         for j in range(8):
