@@ -2,11 +2,12 @@
 
 The truth (tests/identification/test_identify_truth.py): Table 1 with five-bar inertias x 1.25,
 rotors at q1, q2, viscous and Coulomb friction at all six joints. Logs: excited balancing at 1 kHz,
-one-sample delay, the paper-experiment encoders (4096 counts/rev). For each set of logs (pairs of
-seeds, then all of them pooled) and each angle low-pass (the equations at 3 Hz), prints the relative
-error of every base parameter, %.
+one-sample delay, the paper-experiment encoders (4096 counts/rev), the test's excitation unless
+given. For each set of logs (pairs of seeds, then all of them pooled) and each angle low-pass (the
+equations at 3 Hz), prints the relative error of every base parameter, %.
 
-Run: ``.venv/bin/python benchmarks/identify_truth.py [--seconds 80] [--seeds 6]``.
+Run: ``.venv/bin/python benchmarks/identify_truth.py [--seconds 80] [--seeds 6] [--amplitude 0.25]
+[--band 0.5-4] [--design nominal|true]``.
 """
 
 from __future__ import annotations
@@ -23,18 +24,18 @@ from sipfbm import scenario
 from sipfbm.excitation import ExcitationSpec, Excited
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "identification"))
-from test_identify_truth import P0, TRUTH  # noqa: E402
+from test_identify_truth import AMPLITUDE, BAND, P0, TRUTH  # noqa: E402
 
 
-def logs_of(seeds, seconds: float) -> list:
-    """Excited encoder logs of the truth, one per seed."""
+def logs_of(seeds, seconds: float, amplitude: float, band: tuple[float, float], design: str) -> list:
+    """Excited encoder logs of the truth, one per seed, balanced by the LQR designed on ``design``."""
     model = sipfbm.SIPFBM(TRUTH)
-    K = sipfbm.lqr(*model.linearize()).K
+    K = sipfbm.lqr(*sipfbm.SIPFBM({"nominal": P0, "true": TRUTH}[design]).linearize()).K
     sensors = scenario.load("paper-experiment").sensors
     out = []
     for seed in seeds:
-        ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=0.15, band=(0.2, 6.0), period=10.0,
-                                                               seed=seed, phases="random" if seed else "schroeder"))
+        ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=amplitude, band=band, period=10.0,
+                                                               seed=seed, phases="random"))
         traj = sipfbm.simulate(model, ctrl, sipfbm.state.PAPER_EQUILIBRIUM.copy(), seconds, 1e-3,
                                sensors=sensors, delay=1)
         out.append(idn.Log(f"seed {seed}", traj.t, traj.y[:, :4], traj.tau))
@@ -52,9 +53,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=80.0)
     ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--first-seed", type=int, default=1)
+    ap.add_argument("--amplitude", type=float, default=AMPLITUDE, help="N m (default: the test's)")
+    ap.add_argument("--band", default=f"{BAND[0]:g}-{BAND[1]:g}", help="Hz, LO-HI (default: the test's)")
+    ap.add_argument("--design", choices=("nominal", "true"), default="nominal",
+                    help="the rig the balancing LQR is designed on (default: nominal, as the test)")
     args = ap.parse_args()
-    logs = logs_of(range(args.seeds), args.seconds)
-    sets = [(f"seeds {a},{a + 1}", logs[a:a + 2]) for a in range(0, args.seeds - 1, 2)]
+    band = tuple(float(v) for v in args.band.split("-"))
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    logs = logs_of(seeds, args.seconds, args.amplitude, band, args.design)
+    print(f"excitation {args.amplitude:g} N m, {band[0]:g}-{band[1]:g} Hz; LQR designed on the {args.design} rig")
+    sets = [(f"seeds {seeds[a]},{seeds[a + 1]}", logs[a:a + 2]) for a in range(0, args.seeds - 1, 2)]
     sets.append((f"all {args.seeds}", logs))
     header = None
     for label, chosen in sets:

@@ -12,8 +12,9 @@ import click
 def _friction_lines(result) -> list[str]:
     lines = []
     for name, (value, se) in result.friction().items():
-        lines.append(f"# {name}: standard error {se:.3g} (the field above holds the estimate; a negative one "
-                     f"within 3 standard errors is written as 0)")
+        held = "written as 0: a negative estimate within 3 standard errors or under 1 % of the torques" \
+            if value < 0 else "the field above holds the estimate"
+        lines.append(f"# {name}: estimate {value:.3g}, standard error {se:.3g} ({held})")
     return lines
 
 

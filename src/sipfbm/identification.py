@@ -44,6 +44,10 @@ MAX_CONDITION = 1e5
 #: Friction estimates this close to zero (N m s or N m) are zero, whatever their standard error: a
 #: frictionless rig's noise-free fit gives -1e-12 with a standard error of 2e-13.
 _FRICTION_FLOOR = 1e-9
+#: A negative friction whose term is below this fraction of the torques is written as zero.
+NEGLIGIBLE_SHARE = 0.01
+#: Samples kept per period of the equation filter's cut-off (the decimation after it).
+_DECIMATION = 8
 #: Order in which standard parameters are preferred as the representative of a base parameter.
 _PRIORITY = ("zz1", "zz4", "mx2", "zz2", "mx3", "zz3", "mzp", "xxp", "zzp", "m2", "m3", "mp", "Jr1", "Jr2")
 
@@ -532,6 +536,10 @@ class Identification:
         Geometry used (L, g) and the prior for what the data cannot split.
     settings : dict
         eps, cutoff_hz, friction, window, order.
+    share : numpy.ndarray, shape (r,)
+        Size of each base parameter's term in the fitted equations: ``|estimate|`` times its column's
+        RMS (the norm over the four equations of a sample), over the RMS of the measured torques'
+        norm. A friction estimate below zero matters only where its share does.
     """
 
     base: BaseParameters
@@ -542,6 +550,7 @@ class Identification:
     n_samples: int
     params: Parameters
     settings: dict = field(default_factory=dict)
+    share: np.ndarray | None = None
 
     def table(self) -> list[dict]:
         """One row per base parameter: name, what it is, value, standard error, relative error."""
@@ -579,8 +588,9 @@ class Identification:
         (from the prior, ``self.params``) leave; the physical fields are then solved from the standard
         ones, the split between fields (e.g. I1 against m1 lc1^2, or a rotor against I1) kept from the
         prior. Each friction coefficient fitted is identified alone and written to its field (``b_*``,
-        ``Fc_*``, with ``v_s`` the fit's smoothing rate ``eps``); a negative estimate within three
-        standard errors (plus 1e-9) of zero is written as 0, a more negative one is refused.
+        ``Fc_*``, with ``v_s`` the fit's smoothing rate ``eps``). A negative estimate is written as 0
+        when it is within three standard errors (plus 1e-9) of zero or when its term is under 1 % of
+        the torques (:attr:`share`: zero friction within what the data can tell); otherwise it is refused.
 
         Returns
         -------
@@ -612,11 +622,13 @@ class Identification:
     def _friction_fields(self) -> dict[str, float]:
         """The fitted friction coefficients as parameter fields (module docstring of :meth:`to_parameters`)."""
         out = {}
+        share = dict(zip(self.base.names, self.share if self.share is not None else np.full(len(self.base.names), np.inf)))
         for name, (value, err) in self.friction().items():
-            if value < -3.0 * err - _FRICTION_FLOOR:
+            if value < -3.0 * err - _FRICTION_FLOOR and share[name] > NEGLIGIBLE_SHARE:
                 raise IdentificationError(
                     f"the identified friction {name} = {value:.3g} is negative beyond its standard error "
-                    f"{err:.2g}: the model does not fit the logs (try --friction none or viscous)")
+                    f"{err:.2g} and {100 * share[name]:.2g} % of the torques: the model does not fit the logs "
+                    f"(try --friction none or viscous)")
             out[name] = max(value, 0.0)
         if any(n.startswith("Fc_") for n in out):
             out["v_s"] = float(self.settings["eps"])
@@ -649,7 +661,7 @@ def _stack(logs: Sequence[Log], params: Parameters, base: BaseParameters, settin
         Y, rhs = _equation_filter(Y, rhs, settings["equation_cutoff_hz"], float(np.median(np.diff(log.t))))
         A.append(Y)
         b.append(rhs)
-    return np.concatenate(A), np.concatenate(b)
+    return np.concatenate(A), np.concatenate(b), [len(a) for a in A]
 
 
 def _equation_filter(Y: np.ndarray, rhs: np.ndarray, cutoff_hz: float | None, dt: float):
@@ -664,7 +676,7 @@ def _equation_filter(Y: np.ndarray, rhs: np.ndarray, cutoff_hz: float | None, dt
         return Y, rhs
     Yf, rf = _filtered(Y, cutoff_hz, dt), _filtered(rhs, cutoff_hz, dt)
     cut = int(3.0 / (cutoff_hz * dt))
-    step = max(1, int(1.0 / (8.0 * cutoff_hz * dt)))
+    step = max(1, int(1.0 / (_DECIMATION * cutoff_hz * dt)))
     if len(Yf) <= 2 * cut + 10 * step:
         raise StateError(f"a log of {len(Y)} samples is too short for equation_cutoff_hz = {cutoff_hz:g} Hz "
                          f"(it trims {cut} samples at each end)")
@@ -751,17 +763,66 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
         raise IdentificationError(f"cannot fix {unknown[0]!r}: not a standard parameter ({', '.join(_STANDARD)})")
     include = tuple(n for n in _include(friction, rotors) if n not in fixed)
     base = base_parameters(params, eps=eps, include=include)
-    A, b = _stack(logs, params, base, settings)
+    A, b, lengths = _stack(logs, params, base, settings)
     x, As, scale, bw, rms = _weighted_fit(A, b)
     s = np.linalg.svd(As, compute_uv=False)
     condition = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
     if not condition <= max_condition:
         raise IdentificationError(_not_identifiable(As, base, condition, max_condition))
-    dof = max(As.shape[0] - As.shape[1], 1)
-    sigma2 = float(((As @ (x * scale) - bw) ** 2).sum() / dof)
-    cov = sigma2 * np.linalg.inv(As.T @ As)
-    stderr = np.sqrt(np.diag(cov)) / scale
-    return Identification(base, x, stderr, condition, rms, A.shape[0], params, settings)
+    lags = _correlation_lags(settings, float(np.median(np.diff(logs[0].t))))
+    stderr = hac_stderr(As, bw - As @ (x * scale), A.shape[1], lengths, lags) / scale
+    share = np.abs(x) * np.sqrt((A ** 2).sum(axis=1).mean(axis=0)) / max(math.sqrt((b ** 2).sum(axis=1).mean()), 1e-300)
+    return Identification(base, x, stderr, condition, rms, A.shape[0], params, settings, share)
+
+
+def _correlation_lags(settings: dict, dt: float) -> int:
+    """Samples over which the fit's residuals are correlated: two periods of the last filter's cut-off."""
+    if settings["equation_cutoff_hz"] is not None:
+        return 2 * _DECIMATION
+    angle = 0 if settings["cutoff_hz"] is None else int(2.0 / (settings["cutoff_hz"] * dt))
+    return settings["window"] + angle
+
+
+def hac_stderr(X: np.ndarray, e: np.ndarray, rows: int, lengths: Sequence[int], lags: int) -> np.ndarray:
+    """Standard errors of a least-squares fit whose residuals are correlated in time (Newey-West).
+
+    ``cov = (X^T X)^-1 S (X^T X)^-1`` with ``S`` the sum over each log of the products of the
+    per-sample scores ``s_t = X_t^T e_t`` (the ``rows`` equations of one sample together) at lags up to
+    ``lags``, Bartlett-weighted ``1 - l / (lags + 1)`` (Newey & West 1987): after the equation filter
+    neighbouring samples are not independent, and the usual ``sigma^2 (X^T X)^-1`` understates the
+    errors. With ``lags = 0`` it is the heteroskedasticity-consistent (White) estimate.
+
+    Parameters
+    ----------
+    X : numpy.ndarray, shape (n rows, p)
+        The (weighted, scaled) regressor, samples' equations consecutive.
+    e : numpy.ndarray, shape (n rows,)
+        Residuals of the fit.
+    rows : int
+        Equations per sample.
+    lengths : sequence of int
+        Samples per log (lags do not cross logs).
+    lags : int
+        Largest lag, samples.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p,)
+    """
+    p = X.shape[1]
+    scores = (X * e[:, None]).reshape(-1, rows, p).sum(axis=1)
+    S = np.zeros((p, p))
+    start = 0
+    for n in lengths:
+        g = scores[start:start + n]
+        start += n
+        S += g.T @ g
+        for lag in range(1, min(lags, n - 1) + 1):
+            c = g[lag:].T @ g[:-lag]
+            S += (1.0 - lag / (lags + 1.0)) * (c + c.T)
+    inv = np.linalg.inv(X.T @ X)
+    dof = X.shape[0] / max(X.shape[0] - p, 1)
+    return np.sqrt(np.clip(np.diag(inv @ S @ inv) * dof, 0.0, None))
 
 
 def _not_identifiable(As: np.ndarray, base: BaseParameters, condition: float, limit: float) -> str:
