@@ -18,6 +18,24 @@ def _friction_lines(result) -> list[str]:
     return lines
 
 
+def _lag_lines(result) -> list[str]:
+    if result.lag is None:
+        return [f"# T_act: given ({result.settings['T_act']:.6g} s), not fitted"]
+    return [f"# T_act: fitted {result.lag[0]:.6g} s, standard error {result.lag[1]:.3g} s"]
+
+
+def _lag_option(text: str | None):
+    """``--lag``: None, "fit" or a time constant in s (checked by ``identify``)."""
+    if text is None or text == "fit":
+        return text
+    from .identification import IdentificationError
+
+    try:
+        return float(text)
+    except ValueError:
+        raise IdentificationError(f"--lag must be 'fit' or a time constant in s, got {text!r}") from None
+
+
 def _figure(result, log, path: str) -> None:
     import matplotlib
 
@@ -31,15 +49,21 @@ def _figure(result, log, path: str) -> None:
 
     t, tau, hat = result.predict(log)
     r2 = result.r2(log)
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
-    for i, ax in enumerate(axes):
-        ax.plot(t, tau[:, i], lw=1.0, label="measured (filtered)")
-        ax.plot(t, hat[:, i], lw=0.8, ls="--", label="predicted by the identified model")
-        ax.set_ylabel(f"tau{i + 1} [N m]")
+    fig, axes = plt.subplots(2, 2, figsize=(11, 5.5), sharex="col", gridspec_kw={"width_ratios": [2, 1]})
+    # the right column: 3 s from the middle of the log, where the two curves can be told apart
+    mid = t[0] + 0.5 * (t[-1] - t[0])
+    zoom = (t >= mid) & (t <= mid + 3.0)
+    for i in range(2):
         rms = float(np.sqrt(np.mean((tau[:, i] - hat[:, i]) ** 2)))
-        ax.set_title(f"tau{i + 1}: R^2 = {r2[i]:.5f}, residual RMS {rms:.3g} N m", fontsize=9)
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[-1].set_xlabel("t [s]")
+        for ax, sel in ((axes[i, 0], slice(None)), (axes[i, 1], zoom)):
+            ax.plot(t[sel], tau[sel, i], lw=1.0, label="measured (filtered)")
+            ax.plot(t[sel], hat[sel, i], lw=0.8, ls="--", label="predicted by the identified model")
+        axes[i, 0].set_ylabel(f"tau{i + 1} [N m]")
+        axes[i, 0].set_title(f"tau{i + 1}: R^2 = {r2[i]:.5f}, residual RMS {rms:.3g} N m", fontsize=9)
+        axes[i, 1].set_title("3 s of it", fontsize=9)
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
     fig.suptitle(f"validation on {log.name}", fontsize=10)
     fig.tight_layout()
     target = Path(path)
@@ -58,7 +82,8 @@ def _figure(result, log, path: str) -> None:
 @click.option("--figure", "figure", type=click.Path(dir_okay=False), default=None,
               help="PNG of measured vs predicted torques on the validation log.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
-              help="The rig's geometry and prior (TOML); default Table 1.")
+              help="The rig's geometry and prior (TOML); default Table 1. Its v_s is the Coulomb terms' "
+                   "smoothing rate in the fit.")
 @click.option("--friction", type=click.Choice(["both", "viscous", "coulomb", "none"]), default="both",
               show_default=True, help="Friction terms to fit at the six joints.")
 @click.option("--cutoff-hz", "cutoff_hz", type=float, default=None,
@@ -67,9 +92,12 @@ def _figure(result, log, path: str) -> None:
               help="Zero-phase low-pass on the equations (Y and torques) then decimation, Hz; with "
                    "--cutoff-hz 30, 3 did best on 4096-count encoders at 1 kHz (20 biases viscous friction; "
                    "docs/identification.md).")
+@click.option("--lag", "lag", default=None, metavar="fit|SECONDS",
+              help="Actuator lag between the logged commands and the applied torques: 'fit' estimates it, "
+                   "a number gives it in s (default: T_act of --params, 0 in Table 1).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equation_cutoff_hz,
-             as_json) -> None:
+             lag, as_json) -> None:
     """Fit the base inertial and friction parameters to LOG ... (trajectory.csv or run logs).
 
     Prints each base parameter with its standard error, the condition number and
@@ -91,13 +119,15 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
         first, val = fit_logs[0].split(0.75)
         fit_logs = [first]
     result = idn.identify(fit_logs, params, friction=friction, cutoff_hz=cutoff_hz,
-                          equation_cutoff_hz=equation_cutoff_hz)
+                          equation_cutoff_hz=equation_cutoff_hz, lag=_lag_option(lag), eps=params.v_s)
     rig = result.to_parameters() if out else None
     r2 = result.r2(val)
     report = {"base_parameters": result.table(), "condition_number": result.condition,
               "identifiable_alone": list(result.base.alone()), "fields_alone": list(result.base.physical_alone()),
               "fixed": list(result.settings["fixed"]), "samples": result.n_samples,
-              "row_rms_Nm": result.row_rms.tolist(), "validation": {"log": val.name, "r2": r2.tolist()}}
+              "row_rms_Nm": result.row_rms.tolist(), "validation": {"log": val.name, "r2": r2.tolist()},
+              "actuator_lag_s": {"value": result.settings["T_act"], "fitted": result.lag is not None,
+                                 "stderr": None if result.lag is None else result.lag[1]}}
     if figure:
         _figure(result, val, figure)
         report["figure"] = figure
@@ -105,7 +135,7 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
         from .outputs import write_text
 
         text = rig.to_toml() + "# identified by sipfbm identify from: " + ", ".join(lg.name for lg in fit_logs) \
-            + "\n" + "\n".join(_friction_lines(result)) + "\n"
+            + "\n" + "\n".join(_friction_lines(result) + _lag_lines(result)) + "\n"
         write_text(out, text)
         report["parameter_file"] = out
     if as_json:
@@ -117,6 +147,10 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
     click.echo(f"alone             {', '.join(report['identifiable_alone']) or 'none'}; "
                f"Table-1 fields alone: {', '.join(report['fields_alone']) or 'none'}; fixed: "
                f"{', '.join(report['fixed']) or 'none'}")
+    if result.lag is not None:
+        click.echo(f"actuator lag      {result.lag[0]: .6e} +- {result.lag[1]:.2e} s (fitted)")
+    elif result.settings["T_act"]:
+        click.echo(f"actuator lag      {result.settings['T_act']:.6g} s (given)")
     click.echo(f"validation        {val.name}: R^2 tau1 {r2[0]:.5f}, tau2 {r2[1]:.5f}")
     if out:
         click.echo(f"parameter file    {out}")

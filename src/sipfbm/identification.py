@@ -11,15 +11,15 @@ Pipeline (:func:`identify`): read the logs (``trajectory.csv`` of ``sipfbm
 simulate`` or run logs of ``sipfbm run``), check them (uniform sampling, finite,
 long enough, same columns), zero-phase filter the angles and torques
 (Butterworth by ``scipy.signal.filtfilt``, optional), differentiate the angles
-twice (Savitzky-Golay, symmetric: no lag), build Y on every sample, solve a
-weighted least-squares problem (each row weighted by the inverse of its
-residual's spread after an unweighted first pass), and report each base
-parameter with its standard error and the condition number. Logs recorded with a
-zero-order hold (a torque held from each sample to the next) have their torque
-taken at mid-interval, ``(tau[k-1] + tau[k]) / 2``, to match the sampled angles.
-
-Standard errors assume independent residuals; filtered data are correlated, so
-they are optimistic (by about the square root of samples per filter time).
+twice (Savitzky-Golay, symmetric: no lag), build Y on every sample, optionally
+filter and decimate the equations, solve a weighted least-squares problem (each
+actuated row weighted by the inverse of its residual's spread after an
+unweighted first pass), and report each base parameter with its standard error
+(Newey-West: the filtered residuals are correlated, :func:`hac_stderr`) and the
+condition number. Logs recorded with a zero-order hold (a torque held from each
+sample to the next) have their torque weighted by the derivative filter's own
+kernel (:func:`zoh_kernels`), behind the actuator lag if there is one (given, or
+estimated by :func:`fit_lag`).
 """
 
 from __future__ import annotations
@@ -402,7 +402,7 @@ def read_logs(paths: Sequence[str | Path], params: Parameters | None = None) -> 
     return logs
 
 
-def _filtered(x: np.ndarray, cutoff_hz: float | None, dt: float) -> np.ndarray:
+def _filtered(x: np.ndarray, dt: float, cutoff_hz: float | None) -> np.ndarray:
     if cutoff_hz is None:
         return x
     from scipy.signal import butter, filtfilt
@@ -413,16 +413,49 @@ def _filtered(x: np.ndarray, cutoff_hz: float | None, dt: float) -> np.ndarray:
     return filtfilt(b, a, x, axis=0)
 
 
-def zoh_weights(window: int, order: int) -> np.ndarray:
-    """Weights on the held torques that match a Savitzky-Golay second derivative of the angles.
+def zoh_kernels(window: int, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Weights on the intervals' torque moments that match a Savitzky-Golay second derivative.
 
-    With the torque held constant over each sample interval, the acceleration jumps at every
-    sample. The filter's second derivative at sample k is exactly ``sum_a W_a qdd_a`` over the
-    window's intervals ``a = -m .. m-1`` (``qdd_a`` the acceleration over ``[t_k+a, t_k+a+1)``,
-    for accelerations constant per interval), with ``W_a = sum_j c_j w(j, a)``, ``c_j`` the
-    filter's coefficients and ``w`` the hinge ``j - a - 1/2`` (j > a >= 0) or ``a + 1/2 - j``
-    (j <= a < 0) from Taylor's formula with integral remainder. The same weights on the torques
-    give the torque that this acceleration estimate belongs to.
+    The filter's second derivative at sample k is ``sum_j c_j q_{k+j}`` (``c_j`` its coefficients).
+    By Taylor's formula with integral remainder it is exactly ``sum_a int W_a(s) qdd(t_k + s) ds``
+    over the window's intervals ``a = -m .. m-1``, where on ``[a, a+1)`` (in samples) the kernel is
+    linear: ``sum_j c_j (j - s)`` over ``j > a >= 0`` and ``sum_j c_j (s - j)`` over ``j <= a < 0``.
+    So it takes two numbers per interval: its mean ``M0_a = int qdd`` and first moment
+    ``M1_a = int (s - a) qdd``, with weights ``P_a`` and ``Q_a``:
+    ``sum_a P_a M0_a + Q_a M1_a``. The same weights on the applied torque's moments give the
+    torque that this acceleration estimate belongs to.
+
+    Parameters
+    ----------
+    window, order : int
+        The Savitzky-Golay window (odd) and order.
+
+    Returns
+    -------
+    P, Q : numpy.ndarray, shape (window - 1,)
+        For ``a = -m .. m - 1``.
+    """
+    from scipy.signal import savgol_coeffs
+
+    m = window // 2
+    c = savgol_coeffs(window, order, deriv=2, delta=1.0, use="dot")
+    P, Q = np.zeros(2 * m), np.zeros(2 * m)
+    for j, cj in zip(range(-m, m + 1), c):
+        for a in range(-m, m):
+            if 0 <= a < j:
+                P[a + m] += cj * (j - a)
+                Q[a + m] -= cj
+            elif j <= a < 0:
+                P[a + m] += cj * (a - j)
+                Q[a + m] += cj
+    return P, Q
+
+
+def zoh_weights(window: int, order: int) -> np.ndarray:
+    """Weights on held torques (constant over each interval) matching a Savitzky-Golay second derivative.
+
+    A held value ``u`` has moments ``M0 = u``, ``M1 = u / 2``, so the weight is ``P_a + Q_a / 2``
+    (:func:`zoh_kernels`).
 
     Parameters
     ----------
@@ -434,46 +467,80 @@ def zoh_weights(window: int, order: int) -> np.ndarray:
     numpy.ndarray, shape (window - 1,)
         ``W_a`` for ``a = -m .. m - 1``; they sum to 1.
     """
-    from scipy.signal import savgol_coeffs
-
-    m = window // 2
-    c = savgol_coeffs(window, order, deriv=2, delta=1.0, use="dot")
-    W = np.zeros(2 * m)
-    for j, cj in zip(range(-m, m + 1), c):
-        for a in range(-m, m):
-            if 0 <= a < j:
-                W[a + m] += cj * (j - a - 0.5)
-            elif j <= a < 0:
-                W[a + m] += cj * (a + 0.5 - j)
-    return W
+    P, Q = zoh_kernels(window, order)
+    return P + 0.5 * Q
 
 
-def zoh_torque(tau: np.ndarray, window: int, order: int) -> np.ndarray:
-    """Held torques (``tau[k]`` over ``[t_k, t_k+1)``) weighted by :func:`zoh_weights`, shape (n, 2), N m.
+def lag_moments(u: np.ndarray, T: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and first moment over each held interval of the torque applied behind a first-order lag.
+
+    The command ``u[k]`` is held over ``[t_k, t_k+1)``; the applied torque follows
+    ``T da/dt = u - a`` from ``a = 0`` at the log's start (as the simulator's), so over an interval
+    ``a(s) = u + (a_k - u) exp(-s / T)``. In units of the sample period, with ``r = T / dt``:
+    ``M0 = u + (a_k - u) r (1 - e)`` and ``M1 = u / 2 + (a_k - u) (r^2 (1 - e) - r e)``,
+    ``e = exp(-1 / r)``.
+
+    Parameters
+    ----------
+    u : numpy.ndarray, shape (n, 2)
+        Commanded torques, N m.
+    T : float
+        Time constant, s (0: the held command itself).
+    dt : float
+        Sample period, s.
+
+    Returns
+    -------
+    M0, M1 : numpy.ndarray, shape (n, 2)
+        N m (the first moment per sample period).
+    """
+    if T == 0.0:
+        return u.copy(), 0.5 * u
+    from scipy.signal import lfilter
+
+    r = T / dt
+    one_minus_e = -math.expm1(-1.0 / r)
+    e = 1.0 - one_minus_e
+    start = lfilter([0.0, one_minus_e], [1.0, -e], u, axis=0)   # a_k: a_{k+1} = e a_k + (1 - e) u_k
+    d = start - u
+    return u + d * (r * one_minus_e), 0.5 * u + d * (r * r * one_minus_e - r * e)
+
+
+def zoh_torque(tau: np.ndarray, window: int, order: int, T_act: float = 0.0, dt: float = 1.0) -> np.ndarray:
+    """The applied torque each sample's acceleration estimate belongs to, shape (n, 2), N m.
+
+    Held commands (``tau[k]`` over ``[t_k, t_k+1)``), behind a first-order lag of ``T_act`` s if
+    given, weighted over each window by :func:`zoh_kernels`.
 
     Parameters
     ----------
     tau : numpy.ndarray, shape (n, 2)
+        Commanded torques, N m.
     window, order : int
+    T_act : float
+        Actuator lag, s (0: none).
+    dt : float
+        Sample period, s (used only with ``T_act``).
 
     Returns
     -------
     numpy.ndarray, shape (n, 2)
         Edges (``window // 2`` samples) keep the mid-interval value; they are trimmed anyway.
     """
-    W = zoh_weights(window, order)
+    P, Q = zoh_kernels(window, order)
+    M0, M1 = lag_moments(tau, T_act, dt)
     m = window // 2
-    out = tau.copy()
-    out[1:] = 0.5 * (tau[1:] + tau[:-1])
+    out = M0.copy()
+    out[1:] = 0.5 * (M0[1:] + M0[:-1])
     for c in range(tau.shape[1]):
-        # out[k] = sum_a W[a + m] tau[k + a], a = -m .. m-1
-        full = np.correlate(tau[:, c], W, mode="valid")  # full[i] = sum_l W[l] tau[i + l]
+        # out[k] = sum_a P[a + m] M0[k + a] + Q[a + m] M1[k + a], a = -m .. m-1
+        full = np.correlate(M0[:, c], P, mode="valid") + np.correlate(M1[:, c], Q, mode="valid")
         out[m:m + len(full), c] = full
     return out
 
 
 def derivatives(log: Log, *, cutoff_hz: float | None = None, window: int = 9,
-                order: int = 6) -> tuple[np.ndarray, ...]:
+                order: int = 6, T_act: float = 0.0) -> tuple[np.ndarray, ...]:
     """Zero-phase filtered angles, rates, accelerations and torques of a log, its edges trimmed.
 
     Parameters
@@ -484,6 +551,8 @@ def derivatives(log: Log, *, cutoff_hz: float | None = None, window: int = 9,
         None: unfiltered (clean logs).
     window, order : int
         Savitzky-Golay window (samples, odd) and polynomial order of the derivatives.
+    T_act : float
+        Actuator lag, s: ``tau`` is then the torque applied behind it (held logs only).
 
     Returns
     -------
@@ -492,17 +561,47 @@ def derivatives(log: Log, *, cutoff_hz: float | None = None, window: int = 9,
     """
     from scipy.signal import savgol_filter
 
-    dt = float(np.median(np.diff(log.t)))
-    tau = log.tau.copy()
+    q = _filtered(np.unwrap(log.q, axis=0), _dt(log), cutoff_hz)
+    qd = savgol_filter(q, window, order, deriv=1, delta=_dt(log), axis=0)
+    qdd = savgol_filter(q, window, order, deriv=2, delta=_dt(log), axis=0)
+    keep = _kept(log, cutoff_hz, window)
+    tau = applied_torque(log, cutoff_hz=cutoff_hz, window=window, order=order, T_act=T_act)
+    return log.t[keep], q[keep], qd[keep], qdd[keep], tau
+
+
+def _dt(log: Log) -> float:
+    return float(np.median(np.diff(log.t)))
+
+
+def _kept(log: Log, cutoff_hz: float | None, window: int) -> slice:
+    """The samples :func:`derivatives` keeps: the filters' edges trimmed."""
+    cut = window + (0 if cutoff_hz is None else int(3.0 / (cutoff_hz * _dt(log))))
+    return slice(cut, len(log.t) - cut)
+
+
+def applied_torque(log: Log, *, cutoff_hz: float | None = None, window: int = 9, order: int = 6,
+                   T_act: float = 0.0) -> np.ndarray:
+    """The torques of :func:`derivatives` (its edges trimmed), shape (m, 2), N m.
+
+    Parameters
+    ----------
+    log : Log
+    cutoff_hz, window, order, T_act
+        As in :func:`derivatives`.
+
+    Raises
+    ------
+    IdentificationError
+        An actuator lag on a log whose torque was not held (continuous control).
+    """
     if log.zoh:
-        tau = zoh_torque(log.tau, window, order)
-    q = _filtered(np.unwrap(log.q, axis=0), cutoff_hz, dt)
-    tau = _filtered(tau, cutoff_hz, dt)
-    qd = savgol_filter(q, window, order, deriv=1, delta=dt, axis=0)
-    qdd = savgol_filter(q, window, order, deriv=2, delta=dt, axis=0)
-    cut = window + (0 if cutoff_hz is None else int(3.0 / (cutoff_hz * dt)))
-    keep = slice(cut, len(log.t) - cut)
-    return log.t[keep], q[keep], qd[keep], qdd[keep], tau[keep]
+        tau = zoh_torque(log.tau, window, order, T_act, _dt(log))
+    elif T_act > 0:
+        raise IdentificationError(f"{log.name}: an actuator lag needs a sampled log (torques held per sample); "
+                                  f"this one is continuous")
+    else:
+        tau = log.tau.copy()
+    return _filtered(tau, _dt(log), cutoff_hz)[_kept(log, cutoff_hz, window)]
 
 
 # ------------------------------------------------------------------ the fit
@@ -540,6 +639,8 @@ class Identification:
         Size of each base parameter's term in the fitted equations: ``|estimate|`` times its column's
         RMS (the norm over the four equations of a sample), over the RMS of the measured torques'
         norm. A friction estimate below zero matters only where its share does.
+    lag : (float, float) or None
+        The fitted actuator lag and its standard error, s (None: the lag was given, ``settings["T_act"]``).
     """
 
     base: BaseParameters
@@ -551,6 +652,7 @@ class Identification:
     params: Parameters
     settings: dict = field(default_factory=dict)
     share: np.ndarray | None = None
+    lag: tuple[float, float] | None = None
 
     def table(self) -> list[dict]:
         """One row per base parameter: name, what it is, value, standard error, relative error."""
@@ -566,7 +668,7 @@ class Identification:
         log : Log
             Filtered and differentiated with this fit's settings.
         """
-        t, q, qd, qdd, tau = derivatives(log, **_deriv_settings(self.settings))
+        t, q, qd, qdd, tau = derivatives(log, **_deriv_settings(self.settings), T_act=self.settings["T_act"])
         Y = regressor(q, qd, qdd, self.params, eps=self.settings["eps"])[:, :, list(self.base.columns)]
         hat = Y @ self.estimate
         return t, tau, hat[:, [0, 3]]
@@ -613,7 +715,7 @@ class Identification:
                   "m2": v["m2"], "lc2": lc2, "I2": v["zz2"] - v["m2"] * lc2 ** 2,
                   "m3": v["m3"], "lc3": lc3, "I3": v["zz3"] - v["m3"] * lc3 ** 2,
                   "mp": v["mp"], "lcp": lcp, "Ipx": v["xxp"] - v["mp"] * lcp ** 2, "Ipz": v["zzp"],
-                  **self._friction_fields()}
+                  "T_act": self.settings["T_act"], **self._friction_fields()}
         try:
             return p.replace(**fields)
         except SipfbmError as exc:
@@ -644,43 +746,70 @@ def _deriv_settings(settings: dict) -> dict:
     return {k: settings[k] for k in ("cutoff_hz", "window", "order")}
 
 
-def _stack(logs: Sequence[Log], params: Parameters, base: BaseParameters, settings: dict):
+@dataclass
+class _Equations:
+    """The logs' equations ``A theta = rhs``, stacked; the torques recomputable for another lag.
+
+    Attributes
+    ----------
+    A : numpy.ndarray, shape (n, 4, r)
+        The regressor's base columns on each (filtered, decimated) sample.
+    known : numpy.ndarray, shape (n, 4)
+        The fixed parameters' terms (moved to the right-hand side).
+    lengths : list of int
+        Samples per log.
+    """
+
+    A: np.ndarray
+    known: np.ndarray
+    lengths: list
+    logs: Sequence[Log]
+    settings: dict
+
+    def rhs(self, T_act: float) -> np.ndarray:
+        """The right-hand side with the torques applied behind a lag of ``T_act`` s, shape (n, 4)."""
+        parts = []
+        for log in self.logs:
+            tau = applied_torque(log, **_deriv_settings(self.settings), T_act=T_act)
+            rows = np.zeros((len(tau), S.N_Q))
+            rows[:, S.Q1], rows[:, S.Q2] = tau[:, 0], tau[:, 1]
+            parts.append(_equation_filter(rows, self.settings["equation_cutoff_hz"], _dt(log)))
+        return np.concatenate(parts) - self.known
+
+
+def _stack(logs: Sequence[Log], params: Parameters, base: BaseParameters, settings: dict) -> _Equations:
     fixed = [_STANDARD.index(n) for n in settings["fixed"]]
     prior = standard_parameters(params)[fixed]
-    A, b = [], []
+    A, known = [], []
     for log in logs:
-        _, q, qd, qdd, tau = derivatives(log, **_deriv_settings(settings))
+        _, q, qd, qdd, _ = derivatives(log, **_deriv_settings(settings))
         if len(q) < MIN_SAMPLES // 2:
             raise StateError(f"{log.name}: {len(q)} samples left after trimming the filter's edges "
                              f"(at least {MIN_SAMPLES // 2}); use a longer log or a higher cutoff")
-        Y = regressor(q, qd, qdd, params, eps=settings["eps"])[:, :, list(base.columns)]
-        rhs = np.zeros((len(q), S.N_Q))
-        rhs[:, S.Q1], rhs[:, S.Q2] = tau[:, 0], tau[:, 1]
-        if fixed:  # known parameters: their terms move to the right-hand side
-            rhs -= regressor(q, qd, qdd, params, eps=settings["eps"])[:, :, fixed] @ prior
-        Y, rhs = _equation_filter(Y, rhs, settings["equation_cutoff_hz"], float(np.median(np.diff(log.t))))
-        A.append(Y)
-        b.append(rhs)
-    return np.concatenate(A), np.concatenate(b), [len(a) for a in A]
+        Y = regressor(q, qd, qdd, params, eps=settings["eps"])
+        # known parameters: their terms move to the right-hand side
+        terms = Y[:, :, fixed] @ prior if fixed else np.zeros((len(q), S.N_Q))
+        A.append(_equation_filter(Y[:, :, list(base.columns)], settings["equation_cutoff_hz"], _dt(log)))
+        known.append(_equation_filter(terms, settings["equation_cutoff_hz"], _dt(log)))
+    return _Equations(np.concatenate(A), np.concatenate(known), [len(a) for a in A], logs, settings)
 
 
-def _equation_filter(Y: np.ndarray, rhs: np.ndarray, cutoff_hz: float | None, dt: float):
-    """The same zero-phase low-pass on every column of Y and on the torques, then decimation.
+def _equation_filter(x: np.ndarray, cutoff_hz: float | None, dt: float) -> np.ndarray:
+    """A zero-phase low-pass on the samples of one side of the equations, then decimation.
 
-    ``Y theta = tau`` holds sample by sample, so it holds exactly after any linear filter applied
-    to both sides: this filters the noise of the accelerations out of Y without the bias of
-    filtering the angles that much before the (nonlinear) regressor. Decimated to about 8 samples
-    per period of the cut-off, where neighbouring rows are nearly independent.
+    Applied alike to every column of Y and to the torques: ``Y theta = tau`` holds sample by
+    sample, so it holds exactly after any linear filter applied to both sides. This filters the
+    noise of the accelerations out of Y without the bias of filtering the angles that much before
+    the (nonlinear) regressor. Decimated to ``_DECIMATION`` samples per period of the cut-off.
     """
     if cutoff_hz is None:
-        return Y, rhs
-    Yf, rf = _filtered(Y, cutoff_hz, dt), _filtered(rhs, cutoff_hz, dt)
+        return x
     cut = int(3.0 / (cutoff_hz * dt))
     step = max(1, int(1.0 / (_DECIMATION * cutoff_hz * dt)))
-    if len(Yf) <= 2 * cut + 10 * step:
-        raise StateError(f"a log of {len(Y)} samples is too short for equation_cutoff_hz = {cutoff_hz:g} Hz "
+    if len(x) <= 2 * cut + 10 * step:
+        raise StateError(f"a log of {len(x)} samples is too short for equation_cutoff_hz = {cutoff_hz:g} Hz "
                          f"(it trims {cut} samples at each end)")
-    return Yf[cut:-cut:step], rf[cut:-cut:step]
+    return _filtered(x, dt, cutoff_hz)[cut:-cut:step]
 
 
 def _weighted_fit(A: np.ndarray, b: np.ndarray):
@@ -708,7 +837,8 @@ def _weighted_fit(A: np.ndarray, b: np.ndarray):
 def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction: str = "both",
              rotors: bool = True, eps: float = DEFAULT_EPS, cutoff_hz: float | None = None,
              equation_cutoff_hz: float | None = None, window: int = 9, order: int = 6,
-             fixed: Sequence[str] = ("zzp",), max_condition: float = MAX_CONDITION) -> Identification:
+             fixed: Sequence[str] = ("zzp",), max_condition: float = MAX_CONDITION,
+             lag: float | str | None = None) -> Identification:
     """Estimate the base parameters from one or more logs by weighted least squares.
 
     Parameters
@@ -738,6 +868,9 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
         both by far more than their size.
     max_condition : float
         Largest accepted condition number of the scaled regressor.
+    lag : float or "fit", optional
+        The actuator lag between the logged (commanded) torques and the applied ones, s: known
+        (a number), estimated (``"fit"``, see :func:`fit_lag`), or None: ``params.T_act``.
 
     Returns
     -------
@@ -756,23 +889,97 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
     steps = {round(float(np.median(np.diff(lg.t))), 12) for lg in logs}
     if len(steps) > 1:
         raise StateError(f"the logs are sampled at different periods {sorted(steps)} s; resample them alike")
-    settings = {"eps": float(eps), "cutoff_hz": cutoff_hz, "equation_cutoff_hz": equation_cutoff_hz, "window": int(window), "order": int(order),
-                "friction": friction, "rotors": bool(rotors), "fixed": tuple(fixed)}
+    settings = {"eps": float(eps), "cutoff_hz": cutoff_hz, "equation_cutoff_hz": equation_cutoff_hz,
+                "window": int(window), "order": int(order), "friction": friction, "rotors": bool(rotors),
+                "fixed": tuple(fixed), "lag": _lag_setting(lag, params)}
     unknown = sorted(set(fixed) - set(_STANDARD))
     if unknown:
         raise IdentificationError(f"cannot fix {unknown[0]!r}: not a standard parameter ({', '.join(_STANDARD)})")
     include = tuple(n for n in _include(friction, rotors) if n not in fixed)
     base = base_parameters(params, eps=eps, include=include)
-    A, b, lengths = _stack(logs, params, base, settings)
+    eq = _stack(logs, params, base, settings)
+    T, J = (fit_lag(eq, LAG_BOUND) if settings["lag"] == "fit" else (settings["lag"], None))
+    b = eq.rhs(T)
+    A = eq.A if J is None else np.concatenate([eq.A, -J[:, :, None]], axis=2)  # unknowns: theta, dT
     x, As, scale, bw, rms = _weighted_fit(A, b)
     s = np.linalg.svd(As, compute_uv=False)
     condition = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
     if not condition <= max_condition:
-        raise IdentificationError(_not_identifiable(As, base, condition, max_condition))
-    lags = _correlation_lags(settings, float(np.median(np.diff(logs[0].t))))
-    stderr = hac_stderr(As, bw - As @ (x * scale), A.shape[1], lengths, lags) / scale
+        names = base.names + (("T_act",) if J is not None else ())
+        raise IdentificationError(_not_identifiable(As, names, condition, max_condition))
+    lags = _correlation_lags(settings, _dt(logs[0]))
+    stderr = hac_stderr(As, bw - As @ (x * scale), A.shape[1], eq.lengths, lags) / scale
     share = np.abs(x) * np.sqrt((A ** 2).sum(axis=1).mean(axis=0)) / max(math.sqrt((b ** 2).sum(axis=1).mean()), 1e-300)
-    return Identification(base, x, stderr, condition, rms, A.shape[0], params, settings, share)
+    r = len(base.names)
+    lag_fit = None if J is None else (float(T + x[r]), float(stderr[r]))
+    settings["T_act"] = float(T) if lag_fit is None else max(lag_fit[0], 0.0)
+    return Identification(base, x[:r], stderr[:r], condition, rms, A.shape[0], params, settings, share[:r], lag_fit)
+
+
+#: The longest actuator lag :func:`fit_lag` looks for, s.
+LAG_BOUND = 0.05
+
+
+def _lag_setting(lag, params: Parameters):
+    if lag is None:
+        return float(params.T_act)
+    if isinstance(lag, str):
+        if lag != "fit":
+            raise IdentificationError(f"lag must be a time constant in s or 'fit', got {lag!r}")
+        return lag
+    if not (isinstance(lag, (int, float)) and math.isfinite(lag) and 0 <= lag <= LAG_BOUND):
+        raise IdentificationError(f"lag must be a time constant in [0, {LAG_BOUND:g}] s or 'fit', got {lag!r}")
+    return float(lag)
+
+
+def fit_lag(eq: _Equations, bound: float = LAG_BOUND) -> tuple[float, np.ndarray]:
+    """The actuator lag that best explains the logs, and the equations' derivative with respect to it.
+
+    The equations are linear in the base parameters for a given lag, so the lag is found by a
+    bounded scalar search (Brent, ``scipy.optimize.minimize_scalar``) on the residual of the least-
+    squares fit over the other parameters (variable projection): only the torques are recomputed.
+    The derivative (central differences) lets the caller solve for a last correction together with
+    the other parameters and report the lag's standard error with theirs.
+
+    Parameters
+    ----------
+    eq : _Equations
+    bound : float
+        Longest lag searched, s.
+
+    Returns
+    -------
+    T : float
+        s.
+    J : numpy.ndarray, shape (n, 4)
+        d rhs / d T, N m / s.
+
+    Raises
+    ------
+    IdentificationError
+        If the best lag is at the bound (the logs ask for a longer one, or do not tell it).
+    """
+    from scipy.optimize import minimize_scalar
+
+    n, rows, r = eq.A.shape
+    A = eq.A.reshape(-1, r)
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    Qm, _ = np.linalg.qr(A / scale)
+
+    def residual(T: float) -> float:
+        b = eq.rhs(T).reshape(-1)
+        return float(b @ b - np.sum((Qm.T @ b) ** 2))
+
+    best = minimize_scalar(residual, bounds=(0.0, bound), method="bounded", options={"xatol": 1e-8})
+    T = float(best.x)
+    if T > 0.99 * bound:
+        raise IdentificationError(f"not identifiable: the actuator lag fit reached its bound {bound:g} s "
+                                  f"(give the lag, or check the logs' torques)")
+    h = max(1e-6, 1e-3 * T)
+    lo = max(T - h, 0.0)
+    J = (eq.rhs(T + h) - eq.rhs(lo)) / (T + h - lo)
+    return T, J
 
 
 def _correlation_lags(settings: dict, dt: float) -> int:
@@ -825,10 +1032,10 @@ def hac_stderr(X: np.ndarray, e: np.ndarray, rows: int, lengths: Sequence[int], 
     return np.sqrt(np.clip(np.diag(inv @ S @ inv) * dof, 0.0, None))
 
 
-def _not_identifiable(As: np.ndarray, base: BaseParameters, condition: float, limit: float) -> str:
+def _not_identifiable(As: np.ndarray, names: Sequence[str], condition: float, limit: float) -> str:
     _, s, vt = np.linalg.svd(As, full_matrices=False)
     weak = np.argsort(-np.abs(vt[-1]))[:3]
-    names = ", ".join(base.names[i] for i in weak if abs(vt[-1][i]) > 0.2) or base.names[weak[0]]
+    names = ", ".join(names[i] for i in weak if abs(vt[-1][i]) > 0.2) or names[weak[0]]
     return (f"not identifiable: the logs do not excite every base parameter (condition number {condition:.3g} "
             f"> {limit:.3g}; weakest direction mostly {names}); excite more (larger amplitude, a wider band, "
             f"longer or more logs) or fit fewer parameters (--friction)")
