@@ -7,9 +7,11 @@
   at states where every ``|rhod_j| >= 20 v_s`` (there ``1 - tanh(20) = 8e-18``), as the
   constraint forces of MuJoCo's friction rows;
 * a free motion of 1 s with rotors and viscous friction: the six angles agree to 1e-5 rad
-  (as the Table 1 free motion of test_mujoco.py).
-
-The actuator lag has no counterpart in the export (not compared).
+  (as the Table 1 free motion of test_mujoco.py);
+* the actuator lag = a ``filter`` actuator integrated by MuJoCo's RK4: under held controls its
+  activation at the end of each step is sipfbm's applied torque in closed form to within RK4's
+  error on an exponential (``(timestep / T_act)^5 / 120`` a step: 1e-10 N m here), and a motion
+  driven by held torques behind the lag agrees with sipfbm's to 1e-5 rad.
 """
 
 from __future__ import annotations
@@ -106,4 +108,68 @@ def test_free_motion_with_rotors_and_viscous_friction_agrees():
     moved = np.abs(ref - ref[0]).max()
     print(f"\n[mujoco extensions] free motion 1 s with rotors and viscous friction: {err:.1e} rad "
           f"(motion {moved:.2f} rad)")
+    assert err < 1e-5
+
+
+LAGGED = VISCOUS_ROTORS.replace(T_act=0.002)
+
+
+def _held_torques(n: int, seed: int = 5) -> np.ndarray:
+    """Commands held per 1 ms sample: a smooth random walk, a few 0.01 N m."""
+    rng = np.random.default_rng(seed)
+    return 0.01 * np.cumsum(rng.standard_normal((n, 2)), axis=0) / math.sqrt(n)
+
+
+def test_the_lag_is_a_filter_actuator_equal_to_the_closed_form():
+    from sipfbm import _simloop
+
+    rig = Rig(mjcf(LAGGED, timestep=DT_FINE), sipfbm.SIPFBM(LAGGED))
+    assert list(rig.m.actuator_dyntype) == [mujoco.mjtDyn.mjDYN_FILTER] * 2
+    assert np.all(rig.m.actuator_dynprm[:, 0] == LAGGED.T_act)
+    u = _held_torques(50)
+    a = np.zeros(2)
+    worst = 0.0
+    for k in range(len(u)):
+        rig.d.ctrl[:] = u[k]
+        for j in range(1, 11):                      # ten MuJoCo steps of 0.1 ms per sample
+            mujoco.mj_step(rig.m, rig.d)
+            want = [_simloop.lag(u[k, i], a[i], j * DT_FINE, LAGGED.T_act) for i in range(2)]
+            worst = max(worst, np.abs(rig.d.act - want).max())
+        a = np.array(want)
+    print(f"\n[mujoco extensions] filter activation vs the lag's closed form: {worst:.1e} N m")
+    assert worst < 1e-9
+
+
+def _lagged_motion_error(timestep: float, seconds: float = 0.5) -> float:
+    """Largest angle difference between MuJoCo and sipfbm under the same held torques behind the lag, rad."""
+    from scipy.integrate import solve_ivp
+
+    from sipfbm import _simloop
+
+    model = sipfbm.SIPFBM(LAGGED)
+    p, x, zd = LAGGED.as_array(), np.array(LAGGED.extensions()), np.empty(8)
+    z0 = np.array([0.0, math.radians(3), 0.0, math.pi / 2, 0.05, 0, 0, -0.05])
+    n = int(round(seconds / 1e-3))
+    u = _held_torques(n)
+    rig = Rig(mjcf(LAGGED, timestep=timestep), model)
+    rig.set_state(z0)
+    z, a, err = z0.copy(), np.zeros(2), 0.0
+    steps = int(round(1e-3 / timestep))
+    for k in range(n):
+        def rhs(s, w, k=k, a=a.copy()):
+            tau = np.array([_simloop.lag(u[k, i], a[i], s, LAGGED.T_act) for i in range(2)])
+            assert _simloop.forward_ext(np.ascontiguousarray(w), tau, np.zeros(3), 0.0, p, x, 1, zd) == 0
+            return zd.copy()
+
+        z = solve_ivp(rhs, (0.0, 1e-3), z, method="DOP853", rtol=1e-11, atol=1e-12).y[:, -1]
+        a = np.array([_simloop.lag(u[k, i], a[i], 1e-3, LAGGED.T_act) for i in range(2)])
+        rig.d.ctrl[:] = u[k]
+        mujoco.mj_step(rig.m, rig.d, steps)
+        err = max(err, np.abs(wrapped(rig.rho() - model.full_coordinates(z)[:6])).max())
+    return err
+
+
+def test_a_motion_driven_through_the_lag_agrees():
+    err = _lagged_motion_error(DT_FINE)
+    print(f"\n[mujoco extensions] 0.5 s driven through a 2 ms lag: {err:.1e} rad")
     assert err < 1e-5

@@ -19,7 +19,8 @@ equality constraint::
             `-- site "tip3" at L along link 3
 
     equality: connect site1="tip2" site2="tip3"     (gamma(rho) = 0)
-    actuators: motor "tau1" on q1, motor "tau2" on q2 (gear 1, no ctrl limits)
+    actuators: motor "tau1" on q1, motor "tau2" on q2 (gear 1, no ctrl limits); with an
+               actuator lag T_act, general actuators with dyntype="filter", dynprm=T_act
 
 * Each link's frame has its x axis along the link and z vertical; its
   ``<inertial>`` has ``pos = (lc_i, 0, 0)``, ``mass = m_i`` and
@@ -254,7 +255,7 @@ def mjcf(
 
     xml = f"""<mujoco model="sipfbm">
   <!-- Spherical inverted pendulum on a five-bar mechanism (Soto & Campa 2015), written by sipfbm.
-       Parameters (SI): {", ".join(f"{k}={_f(getattr(p, k))}" for k in _listed(p))} -->{_lag_note(p)}
+       Parameters (SI): {", ".join(f"{k}={_f(getattr(p, k))}" for k in _listed(p))} -->
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>{_scene_assets() if visual else ""}
   <option timestep="{_f(timestep)}" integrator="RK4" gravity="0 0 {_f(-p.g)}" solver="Newton"
           iterations="20" tolerance="1e-12" jacobian="dense">
@@ -293,8 +294,8 @@ def mjcf(
     <connect name="loop" site1="tip2" site2="tip3" solref="{_v(*solref)}" solimp="{_v(*solimp)}"/>
   </equality>
   <actuator>
-    <motor name="tau1" joint="q1" gear="1" ctrllimited="false"/>
-    <motor name="tau2" joint="q2" gear="1" ctrllimited="false"/>
+    {_actuator(p, 'tau1', 'q1')}
+    {_actuator(p, 'tau2', 'q2')}
   </actuator>
   <keyframe>
     <!-- the paper's equilibrium: q1 = 0, q2 = pi/2, beta1 = beta2 = pi/2 (a square), pendulum upright -->
@@ -316,8 +317,7 @@ def _losses(p: Parameters, joint: str) -> str:
 
     MuJoCo's ``frictionloss`` is dry friction solved as a constraint (no smoothing): it equals
     sipfbm's ``Fc tanh(rhod / v_s)`` where ``|rhod| >> v_s`` (saturated), not near zero rate. The
-    actuator lag ``T_act`` has no MJCF counterpart here (a motor's ``dyntype="filter"`` would
-    need an actuator state): it is not exported.
+    actuator lag is the actuators' (:func:`_actuator`).
     """
     b, fc = getattr(p, "b_" + joint), getattr(p, "Fc_" + joint)
     jr = {"q1": p.Jr1, "q2": p.Jr2}.get(joint, 0.0)
@@ -325,12 +325,20 @@ def _losses(p: Parameters, joint: str) -> str:
                    if v != 0.0)
 
 
-def _lag_note(p: Parameters) -> str:
-    """A comment saying the actuator lag is not exported (empty without one)."""
+def _actuator(p: Parameters, name: str, joint: str) -> str:
+    """A torque motor on ``joint``; with an actuator lag, a first-order filter on its control.
+
+    ``dyntype="filter"``: MuJoCo's activation follows ``T_act act' = ctrl - act``, integrated by the
+    model's RK4 with the other states, so the force at each RK4 stage is the activation of its own
+    time, as in sipfbm (where the exponential is exact). Not ``"filterexact"``: under MuJoCo's RK4
+    integrator (4.2) its activation is off by 0.8 % after 1 ms of a step in the control (the exact
+    update holds only under Euler and the implicit integrators, which apply the step's starting
+    activation throughout the step).
+    """
     if p.T_act == 0.0:
-        return ""
-    return (f"\n  <!-- NOT EXPORTED: the actuator lag T_act = {_f(p.T_act)} s (the motors here apply their "
-            "control at once) -->")
+        return f'<motor name="{name}" joint="{joint}" gear="1" ctrllimited="false"/>'
+    return (f'<general name="{name}" joint="{joint}" gear="1" ctrllimited="false" dyntype="filter" '
+            f'dynprm="{_f(p.T_act)}" gaintype="fixed" gainprm="1" biastype="none"/>')
 
 
 def _link_geom(name: str, L: float, indent: str) -> str:
