@@ -201,7 +201,8 @@ def _print_summary(summary: dict, files: list[str]) -> None:
 @click.option("--t-final", "t_final", type=float, default=None, help="Override the duration, s.")
 @click.option("--no-figures", is_flag=True, help="Write only the CSV and the summary.")
 @click.option("--excite", default=None, help="Add an excitation torque for identification, e.g. "
-              "'multisine,amplitude=0.02,band=0.2-6' or 'prbs,amplitude=0.01,band=0.1-20' (sipfbm.excitation).")
+              "'multisine,amplitude=0.25,band=0.5-4,phases=random,seed=1' (the recipe of docs/identification.md) "
+              "or 'prbs,amplitude=0.01,band=0.1-20' (sipfbm.excitation).")
 @_json_option
 def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | None, no_figures: bool,
              excite: str | None, as_json: bool, controller_spec: str | None = None,

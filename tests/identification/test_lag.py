@@ -15,6 +15,7 @@ variable projection) with its standard error.
   parameter within 1e-6, the fitted lag is within 1e-6 of the truth;
 * encoder logs (6 x 80 s, the recipe of test_identify_truth): the fitted lag within 1 % (measured
   0.02 %), inertial within 2 %, friction within 10 %;
+* a rig without a lag: the fitted lag is 0 (within 1e-9 s) and the fit as exact as without;
 * bad input: a lag on a continuous log, a lag out of range, a fit that reaches its bound, and the
   CLI's ``--lag`` refusals (one line, rc 2).
 """
@@ -171,3 +172,12 @@ def test_cli_lag_fit_writes_it_and_bad_values_are_one_line(tmp_path, clean_runs)
                            capture_output=True, text=True, timeout=600)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "lag" in r.stderr, (bad, r.stderr)
         assert not (tmp_path / "no.toml").exists()
+
+
+def test_a_rig_without_lag_fits_a_lag_of_zero():
+    truth = TRUTH.replace(v_s=0.5)
+    result = idn.identify(_logs(_runs(truth, 20.0, substeps=1)), P0, friction="both", eps=0.5, lag="fit")
+    T, se = result.lag
+    assert abs(T) < 1e-9 and result.settings["T_act"] == max(T, 0.0)
+    rel, _, _ = _relative(result, truth)
+    assert max(abs(v) for v in rel.values()) < 1e-6, rel
