@@ -112,6 +112,22 @@ def _accelerations_overload(q1, phi, th, q2, dq1, dphi, dth, dq2, t0, t1, fx, fy
     return extended
 
 
+def _lag_of(x):
+    """The actuator lag ``T_act`` of the extensions ``x`` (s), 0 for Table 1's model (``x == ()``).
+
+    Only compiled code calls it (:func:`_lag_of_overload`).
+    """
+    raise NotImplementedError("compiled code only")  # pragma: no cover
+
+
+@overload(_lag_of, jit_options={"error_model": "numpy"})
+def _lag_of_overload(x):
+    """Numba's typing of :func:`_lag_of`: the constant 0 for an empty ``x``, else ``x[14]``."""
+    if isinstance(x, numba.types.BaseTuple) and len(x) == 0:
+        return lambda x: 0.0
+    return lambda x: x[14]
+
+
 @_jit
 def _rhs(y, kr, m):
     """kr = f(y) under the LQR torque and the piece's force; returns a StopCode (int).
@@ -125,9 +141,12 @@ def _rhs(y, kr, m):
     :func:`sipfbm._scalar_dynamics.accelerations`, those of every compiled path.
     """
     p, branch, K, z_eq, lim, force, x = m
-    t0, t1 = _torque(y, K, z_eq, lim)
+    u0, u1 = _torque(y, K, z_eq, lim)
+    lag = _lag_of(x)
+    # behind an actuator lag the applied torques are the states y[8], y[9]: T_act a' = u - a
+    t0, t1 = (y[8], y[9]) if lag > 0.0 else (u0, u1)
     fin = 0.0 * t0 + 0.0 * t1
-    for i in range(8):
+    for i in range(y.shape[0]):
         fin += 0.0 * y[i]
     if not math.isfinite(fin):
         return _NONFINITE
@@ -142,6 +161,9 @@ def _rhs(y, kr, m):
     kr[5] = x1
     kr[6] = x2
     kr[7] = x3
+    if lag > 0.0:
+        kr[8] = (u0 - t0) / lag
+        kr[9] = (u1 - t1) / lag
     return _OK
 
 
@@ -150,7 +172,7 @@ def _dopri_step(y, h, k, ys, ynew, m):
     """Stages 2-7 of a step of ``h`` from y (k[0] = f(y) given): ynew and k[6] = f(ynew); a StopCode."""
     for s in range(1, 7):
         out = ys if s < 6 else ynew
-        for i in range(8):
+        for i in range(y.shape[0]):
             acc = 0.0
             for j in range(s):
                 acc += _A[s, j] * k[j, i]
@@ -165,17 +187,17 @@ def _dopri_step(y, h, k, ys, ynew, m):
 def _error(y, ynew, k, h, rtol, atol):
     """The scaled RMS norm of the embedded error estimate (1 is the tolerance)."""
     s = 0.0
-    for i in range(8):
+    for i in range(y.shape[0]):
         e = h * (_E1 * k[0, i] + _E3 * k[2, i] + _E4 * k[3, i] + _E5 * k[4, i] + _E6 * k[5, i] + _E7 * k[6, i])
         sk = atol + rtol * max(abs(y[i]), abs(ynew[i]))
         s += (e / sk) * (e / sk)
-    return math.sqrt(s / 8.0)
+    return math.sqrt(s / y.shape[0])
 
 
 @_inl
 def _dense_coefficients(y, ynew, k, h, rc):
-    """The coefficients of the dense output of the step (``rcont1..5`` of dopri5) into rc (5, 8)."""
-    for i in range(8):
+    """The coefficients of the dense output of the step (``rcont1..5`` of dopri5) into rc (5, n)."""
+    for i in range(y.shape[0]):
         ydiff = ynew[i] - y[i]
         bspl = h * k[0, i] - ydiff
         rc[0, i] = y[i]
@@ -190,7 +212,7 @@ def _dense_coefficients(y, ynew, k, h, rc):
 def _dense(rc, th, out):
     """The state at the fraction ``th`` of the step, from its dense-output coefficients."""
     th1 = 1.0 - th
-    for i in range(8):
+    for i in range(out.shape[0]):
         out[i] = rc[0, i] + th * (rc[1, i] + th1 * (rc[2, i] + th * (rc[3, i] + th1 * rc[4, i])))
 
 
@@ -199,18 +221,18 @@ def _initial_step(y, k, ys, span, rtol, atol, m):
     """Hairer's starting step for a 5th-order method (``hinit`` of dopri5), at most ``span``."""
     dnf = 0.0
     dny = 0.0
-    for i in range(8):
+    for i in range(y.shape[0]):
         sk = atol + rtol * abs(y[i])
         dnf += (k[0, i] / sk) ** 2
         dny += (y[i] / sk) ** 2
     h = 1e-6 if (dnf <= 1e-10 or dny <= 1e-10) else 0.01 * math.sqrt(dny / dnf)
     h = min(h, span)
-    for i in range(8):
+    for i in range(y.shape[0]):
         ys[i] = y[i] + h * k[0, i]
     if _rhs(ys, k[1], m) != _OK:
         return h
     der2 = 0.0
-    for i in range(8):
+    for i in range(y.shape[0]):
         sk = atol + rtol * abs(y[i])
         der2 += ((k[1, i] - k[0, i]) / sk) ** 2
     der12 = max(math.sqrt(der2) / h, math.sqrt(dnf))
@@ -317,7 +339,7 @@ def _piece(b, t, y, h, k, ys, ynew, rc, yd, beta, t_grid, gi, out, rows, nevals,
             rows = _record(te, ynew if th == 1.0 else yd, out, rows, m)
             return code, te, hh, gi, rows, nevals, facold
         gi, rows = _emit(t_grid, gi, tn, t, hh, tn, ynew, rc, yd, out, rows, m)
-        for i in range(8):
+        for i in range(y.shape[0]):
             y[i] = ynew[i]
             k[0, i] = k[6, i]
         t = tn
@@ -387,8 +409,8 @@ def run_lqr_ext(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, f
     """:func:`run_lqr` for a rig with friction and rotor inertia: ``x`` (shape (16,)) is ``Parameters.extensions()``.
 
     The dynamics are :func:`sipfbm._scalar_dynamics.accelerations_ext`; the other arguments and the
-    results are :func:`run_lqr`'s. The actuator lag (``x[14]``) is not modelled here: the caller refuses
-    a rig with one (with continuous control, the lag would be a state of the integrator).
+    results are :func:`run_lqr`'s. An actuator lag (``x[14]`` > 0) adds the two applied torques to the
+    integrator's state (``T_act a' = u - a``, ``a = 0`` at the start); ``TAU`` receives the commands.
 
     Parameters
     ----------
@@ -441,9 +463,15 @@ def run_lqr_ext(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, f
 @_jit
 def _run(z0, p, branch, K, z_eq, tau_limit, edges, forces, arm, t_grid, fall_limit, singularity_limit,
          rtol, atol, max_evals, T, Z, TAU, x):
-    """The body of :func:`run_lqr` and :func:`run_lqr_ext`."""
-    y, ys, ynew, yd, beta = z0.copy(), np.empty(8), np.empty(8), np.empty(8), np.empty(2)
-    k, rc = np.zeros((7, 8)), np.zeros((5, 8))
+    """The body of :func:`run_lqr` and :func:`run_lqr_ext`.
+
+    The integrator's state is the 8-dim state, and behind an actuator lag also the two applied
+    torques (zero at the start, as on the sampled path).
+    """
+    n = 10 if _lag_of(x) > 0.0 else 8
+    y, ys, ynew, yd, beta = np.zeros(n), np.empty(n), np.empty(n), np.empty(n), np.empty(2)
+    y[:8] = z0
+    k, rc = np.zeros((7, n)), np.zeros((5, n))
     out = (T, Z, TAU)
     opts = (rtol, atol, max_evals, fall_limit, singularity_limit)
     m0 = (p, branch, K, z_eq, tau_limit, (0.0, 0.0, 0.0, arm), x)

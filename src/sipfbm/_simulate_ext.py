@@ -8,7 +8,7 @@ path                      friction, rotor inertia          actuator lag ``T_act`
 ========================  ==============================  =====================================
 sampled, ``fast``         yes (RK4, :mod:`sipfbm._simloop`)  yes, exact over each held sample
 sampled, ``reference``    yes (``solve_ivp`` DOP853)       yes, exact (closed form in the rhs)
-continuous, LQR, fast     yes (:mod:`sipfbm._continuous`)  refused (would be an integrator state)
+continuous, LQR, fast     yes (:mod:`sipfbm._continuous`)  yes, two more integrator states
 continuous, other         refused                          refused
 ========================  ==============================  =====================================
 
@@ -40,19 +40,15 @@ def check_extended(model, dt, method: str, linear: bool) -> None:
 
     Raises
     ------
-    ParameterError
-        Continuous control of a rig with an actuator lag (``T_act``).
     SettingsError
         Continuous control of an extended rig by another controller than an LQRController, or with
         ``method`` other than "fast".
     """
     if dt is not None:
         return
-    model.params.require_table_model("continuous control (dt=None)",
-                                     allow=tuple(n for n in model.params.extensions_set() if n != "T_act"))
     if not (linear and method == "fast"):
         raise SettingsError(
-            f"continuous control (dt=None) of a rig with friction or rotor inertia "
+            f"continuous control (dt=None) of a rig with model extensions "
             f"({', '.join(model.params.extensions_set())}) needs an LQRController and method='fast'; "
             "give a sampling period dt for other controllers", ("dt", "method"))
 

@@ -12,7 +12,7 @@
 * the actuator lag: the applied torque is the closed-form step response, and the plant
   with its exact-lag RK4 equals ``solve_ivp`` with the lag as two extra states;
 * the sampled fast path equals the reference (DOP853) path; the compiled continuous path
-  equals ``solve_ivp`` of the same equations;
+  equals ``solve_ivp`` of the same equations, with an actuator lag too (its two states added);
 * paths that do not model the extensions refuse them by name.
 """
 
@@ -247,13 +247,37 @@ def test_continuous_compiled_equals_solve_ivp_of_the_same_equations():
     np.testing.assert_allclose(traj.z, sol.y.T, rtol=0, atol=1e-7)
 
 
-def test_paths_without_the_extensions_refuse_them():
+def test_continuous_control_behind_a_lag_equals_solve_ivp_with_the_lag_as_states():
+    """The compiled DOPRI5 carries the applied torques as two more states (0 at the start), the
+    LQR command continuous in every stage; the logged torque is the command."""
+    from sipfbm import _simloop
     from sipfbm.control import LQRController
 
-    model = sipfbm.SIPFBM(Parameters().replace(T_act=0.01))
+    params = RIG.replace(T_act=0.005)
+    model = sipfbm.SIPFBM(params)
+    ctrl = LQRController(sipfbm.PAPER_K)
     z0 = np.r_[S.PAPER_EQUILIBRIUM]
-    with pytest.raises(ParameterError, match="T_act"):
-        sipfbm.simulate(model, LQRController(sipfbm.PAPER_K), z0, 0.1, dt=None)
+    z0[S.PHI] = math.radians(5)
+    traj = sipfbm.simulate(model, ctrl, z0, 1.0, dt=None)
+    p, x, zd = params.as_array(), np.array(params.extensions()), np.empty(8)
+
+    def rhs(t, w):
+        u = np.asarray(ctrl(t, w[:8]), float)
+        assert _simloop.forward_ext(np.ascontiguousarray(w[:8]), np.ascontiguousarray(w[8:]), np.zeros(3), 0.0,
+                                    p, x, 1, zd) == 0
+        return np.r_[zd, (u - w[8:]) / params.T_act]
+
+    sol = solve_ivp(rhs, (0, 1.0), np.r_[z0, 0.0, 0.0], method="DOP853", rtol=1e-11, atol=1e-13, t_eval=traj.t)
+    assert traj.status == "completed"
+    np.testing.assert_allclose(traj.z, sol.y.T[:, :8], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(traj.tau, np.array([ctrl(0.0, z) for z in traj.z]), rtol=0, atol=1e-12)
+    # the lag matters here: without it the run differs by far more than the tolerance
+    plain = sipfbm.simulate(sipfbm.SIPFBM(RIG), ctrl, z0, 1.0, dt=None)
+    assert np.abs(plain.z - traj.z).max() > 1e-3
+
+
+def test_paths_without_the_extensions_refuse_them():
+    z0 = np.r_[S.PAPER_EQUILIBRIUM]
     fr = sipfbm.SIPFBM(Parameters().replace(b_phi=1e-4))
     with pytest.raises(SettingsError, match="b_phi"):
         sipfbm.simulate(fr, lambda t, y: np.zeros(2), z0, 0.1, dt=None)
