@@ -19,7 +19,7 @@ unweighted first pass), and report each base parameter with its standard error
 condition number. Logs recorded with a zero-order hold (a torque held from each
 sample to the next) have their torque weighted by the derivative filter's own
 kernel (:func:`zoh_kernels`), behind the actuator lag if there is one (given, or
-estimated by :func:`fit_lag`).
+estimated by variable projection, :func:`identify`'s ``lag="fit"``).
 """
 
 from __future__ import annotations
@@ -758,6 +758,10 @@ class _Equations:
         The fixed parameters' terms (moved to the right-hand side).
     lengths : list of int
         Samples per log.
+    logs : sequence of Log
+        The logs, for the torques (:meth:`rhs`).
+    settings : dict
+        The fit's settings (filters, derivative).
     """
 
     A: np.ndarray
@@ -870,7 +874,8 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
         Largest accepted condition number of the scaled regressor.
     lag : float or "fit", optional
         The actuator lag between the logged (commanded) torques and the applied ones, s: known
-        (a number), estimated (``"fit"``, see :func:`fit_lag`), or None: ``params.T_act``.
+        (a number), estimated (``"fit"``: a bounded scalar search on the residual of the fit of the
+        rest, then one joint Gauss-Newton step that gives its standard error), or None: ``params.T_act``.
 
     Returns
     -------
@@ -898,7 +903,7 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
     include = tuple(n for n in _include(friction, rotors) if n not in fixed)
     base = base_parameters(params, eps=eps, include=include)
     eq = _stack(logs, params, base, settings)
-    T, J = (fit_lag(eq, LAG_BOUND) if settings["lag"] == "fit" else (settings["lag"], None))
+    T, J = (_fit_lag(eq, LAG_BOUND) if settings["lag"] == "fit" else (settings["lag"], None))
     b = eq.rhs(T)
     A = eq.A if J is None else np.concatenate([eq.A, -J[:, :, None]], axis=2)  # unknowns: theta, dT
     x, As, scale, bw, rms = _weighted_fit(A, b)
@@ -916,7 +921,7 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
     return Identification(base, x[:r], stderr[:r], condition, rms, A.shape[0], params, settings, share[:r], lag_fit)
 
 
-#: The longest actuator lag :func:`fit_lag` looks for, s.
+#: The longest actuator lag ``identify(..., lag="fit")`` looks for, s.
 LAG_BOUND = 0.05
 
 
@@ -932,7 +937,7 @@ def _lag_setting(lag, params: Parameters):
     return float(lag)
 
 
-def fit_lag(eq: _Equations, bound: float = LAG_BOUND) -> tuple[float, np.ndarray]:
+def _fit_lag(eq: _Equations, bound: float = LAG_BOUND) -> tuple[float, np.ndarray]:
     """The actuator lag that best explains the logs, and the equations' derivative with respect to it.
 
     The equations are linear in the base parameters for a given lag, so the lag is found by a
