@@ -586,8 +586,14 @@ def applied_torque(log: Log, *, cutoff_hz: float | None = None, window: int = 9,
     Parameters
     ----------
     log : Log
-    cutoff_hz, window, order, T_act
-        As in :func:`derivatives`.
+    cutoff_hz : float, optional
+        Zero-phase low-pass, Hz (as in :func:`derivatives`).
+    window : int
+        Savitzky-Golay window, samples.
+    order : int
+        Savitzky-Golay order.
+    T_act : float
+        Actuator lag, s (0: none).
 
     Raises
     ------
