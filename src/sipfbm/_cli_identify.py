@@ -6,6 +6,8 @@ subclasses, which the CLI's ``main()`` prints on one line with exit status 2.
 
 from __future__ import annotations
 
+import math
+
 import click
 
 
@@ -20,8 +22,14 @@ def _friction_lines(result) -> list[str]:
 
 def _lag_lines(result) -> list[str]:
     if result.lag is None:
-        return [f"# T_act: given ({result.settings['T_act']:.6g} s), not fitted"]
-    return [f"# T_act: fitted {result.lag[0]:.6g} s, standard error {result.lag[1]:.3g} s"]
+        lines = [f"# T_act: given ({result.settings['T_act']:.6g} s), not fitted"]
+    else:
+        lines = [f"# T_act: fitted {result.lag[0]:.6g} s, standard error {result.lag[1]:.3g} s"]
+    if result.offsets is not None:
+        (phi, theta), (se_phi, se_theta) = result.offsets
+        lines.append(f"# encoder offsets fitted (true angle = logged + offset; add them to your calibration's "
+                     f"encoder offsets): phi {phi:.6g} rad (+- {se_phi:.2g}), theta {theta:.6g} rad (+- {se_theta:.2g})")
+    return lines
 
 
 def _lag_option(text: str | None):
@@ -95,9 +103,11 @@ def _figure(result, log, path: str) -> None:
 @click.option("--lag", "lag", default=None, metavar="fit|SECONDS",
               help="Actuator lag between the logged commands and the applied torques: 'fit' estimates it, "
                    "a number gives it in s (default: T_act of --params, 0 in Table 1).")
+@click.option("--fit-offsets", "fit_offsets", is_flag=True,
+              help="Also fit the zeros of the pendulum's encoders (phi, theta): true angle = logged + offset.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equation_cutoff_hz,
-             lag, as_json) -> None:
+             lag, fit_offsets, as_json) -> None:
     """Fit the base inertial and friction parameters to LOG ... (trajectory.csv or run logs).
 
     Prints each base parameter with its standard error, the condition number and
@@ -119,7 +129,8 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
         first, val = fit_logs[0].split(0.75)
         fit_logs = [first]
     result = idn.identify(fit_logs, params, friction=friction, cutoff_hz=cutoff_hz,
-                          equation_cutoff_hz=equation_cutoff_hz, lag=_lag_option(lag), eps=params.v_s)
+                          equation_cutoff_hz=equation_cutoff_hz, lag=_lag_option(lag), eps=params.v_s,
+                          offsets=fit_offsets)
     rig = result.to_parameters() if out else None
     r2 = result.r2(val)
     report = {"base_parameters": result.table(), "condition_number": result.condition,
@@ -127,7 +138,10 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
               "fixed": list(result.settings["fixed"]), "samples": result.n_samples,
               "row_rms_Nm": result.row_rms.tolist(), "validation": {"log": val.name, "r2": r2.tolist()},
               "actuator_lag_s": {"value": result.settings["T_act"], "fitted": result.lag is not None,
-                                 "stderr": None if result.lag is None else result.lag[1]}}
+                                 "stderr": None if result.lag is None else result.lag[1]},
+              "encoder_offsets_rad": None if result.offsets is None else
+              {"phi": float(result.offsets[0][0]), "theta": float(result.offsets[0][1]),
+               "stderr": [float(v) for v in result.offsets[1]]}}
     if figure:
         _figure(result, val, figure)
         report["figure"] = figure
@@ -151,6 +165,11 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
         click.echo(f"actuator lag      {result.lag[0]: .6e} +- {result.lag[1]:.2e} s (fitted)")
     elif result.settings["T_act"]:
         click.echo(f"actuator lag      {result.settings['T_act']:.6g} s (given)")
+    if result.offsets is not None:
+        (phi, theta), (se_phi, se_theta) = (math.degrees(v) for v in result.offsets[0]), \
+            (math.degrees(v) for v in result.offsets[1])
+        click.echo(f"encoder offsets   phi {phi:+.4f} +- {se_phi:.1e} deg, theta {theta:+.4f} +- {se_theta:.1e} deg "
+                   "(true = logged + offset)")
     click.echo(f"validation        {val.name}: R^2 tau1 {r2[0]:.5f}, tau2 {r2[1]:.5f}")
     if out:
         click.echo(f"parameter file    {out}")

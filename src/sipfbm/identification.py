@@ -647,6 +647,9 @@ class Identification:
         norm. A friction estimate below zero matters only where its share does.
     lag : (float, float) or None
         The fitted actuator lag and its standard error, s (None: the lag was given, ``settings["T_act"]``).
+    offsets : (numpy.ndarray, numpy.ndarray) or None
+        The fitted zeros of the pendulum's encoders (phi, theta) and their standard errors, shape (2,),
+        rad: the true angle is the logged one plus the offset (None: not fitted).
     """
 
     base: BaseParameters
@@ -659,6 +662,7 @@ class Identification:
     settings: dict = field(default_factory=dict)
     share: np.ndarray | None = None
     lag: tuple[float, float] | None = None
+    offsets: tuple[np.ndarray, np.ndarray] | None = None
 
     def table(self) -> list[dict]:
         """One row per base parameter: name, what it is, value, standard error, relative error."""
@@ -675,6 +679,7 @@ class Identification:
             Filtered and differentiated with this fit's settings.
         """
         t, q, qd, qdd, tau = derivatives(log, **_deriv_settings(self.settings), T_act=self.settings["T_act"])
+        q = q + np.asarray(self.settings["offset"])
         Y = regressor(q, qd, qdd, self.params, eps=self.settings["eps"])[:, :, list(self.base.columns)]
         hat = Y @ self.estimate
         return t, tau, hat[:, [0, 3]]
@@ -787,21 +792,96 @@ class _Equations:
         return np.concatenate(parts) - self.known
 
 
-def _stack(logs: Sequence[Log], params: Parameters, base: BaseParameters, settings: dict) -> _Equations:
-    fixed = [_STANDARD.index(n) for n in settings["fixed"]]
-    prior = standard_parameters(params)[fixed]
-    A, known = [], []
+def _motions(logs: Sequence[Log], settings: dict) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Each log's filtered angles, rates and accelerations ``(q, qd, qdd)``, edges trimmed."""
+    out = []
     for log in logs:
         _, q, qd, qdd, _ = derivatives(log, **_deriv_settings(settings))
         if len(q) < MIN_SAMPLES // 2:
             raise StateError(f"{log.name}: {len(q)} samples left after trimming the filter's edges "
                              f"(at least {MIN_SAMPLES // 2}); use a longer log or a higher cutoff")
-        Y = regressor(q, qd, qdd, params, eps=settings["eps"])
+        out.append((q, qd, qdd))
+    return out
+
+
+def _stack(logs: Sequence[Log], params: Parameters, base: BaseParameters, settings: dict,
+           motions: list | None = None, offset: np.ndarray | None = None) -> _Equations:
+    """The logs' equations; ``offset`` (4,) rad is added to the logged angles (encoder zeros)."""
+    fixed = [_STANDARD.index(n) for n in settings["fixed"]]
+    prior = standard_parameters(params)[fixed]
+    A, known = [], []
+    for log, (q, qd, qdd) in zip(logs, motions if motions is not None else _motions(logs, settings)):
+        Y = regressor(q if offset is None else q + offset, qd, qdd, params, eps=settings["eps"])
         # known parameters: their terms move to the right-hand side
         terms = Y[:, :, fixed] @ prior if fixed else np.zeros((len(q), S.N_Q))
         A.append(_equation_filter(Y[:, :, list(base.columns)], settings["equation_cutoff_hz"], _dt(log)))
         known.append(_equation_filter(terms, settings["equation_cutoff_hz"], _dt(log)))
     return _Equations(np.concatenate(A), np.concatenate(known), [len(a) for a in A], logs, settings)
+
+
+#: The encoder zeros ``identify(..., offsets=True)`` fits: the pendulum's two angles.
+OFFSET_ANGLES = (S.PHI, S.THETA)
+#: Largest encoder offset accepted, rad (beyond it the fit is refused as not identifiable).
+OFFSET_BOUND = math.radians(10.0)
+
+
+def _lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Column-scaled least squares of the stacked equations ``A (n, 4, r) x = b (n, 4)``."""
+    Af = A.reshape(-1, A.shape[2])
+    scale = np.linalg.norm(Af, axis=0)
+    scale[scale == 0] = 1.0
+    return np.linalg.lstsq(Af / scale, b.reshape(-1), rcond=None)[0] / scale
+
+
+def _offset_jacobian(logs, params, base, settings, motions, offset, theta) -> np.ndarray:
+    """d(A theta + known) / d offset of the pendulum's angles, shape (n, 4, 2), N m / rad.
+
+    Differenced on the raw samples (central, 1e-6 rad), then through the equation filter: the
+    filter is linear, so only the (n, 4) products are filtered, not every column of Y.
+    """
+    h = 1e-6
+    fixed = [_STANDARD.index(n) for n in settings["fixed"]]
+    full = np.zeros(len(_STANDARD))
+    full[list(base.columns)] = theta
+    full[fixed] = standard_parameters(params)[fixed]
+    out = []
+    for log, (q, qd, qdd) in zip(logs, motions):
+        cols = []
+        for j in OFFSET_ANGLES:
+            step = np.zeros(S.N_Q)
+            step[j] = h
+            up = regressor(q + offset + step, qd, qdd, params, eps=settings["eps"]) @ full
+            down = regressor(q + offset - step, qd, qdd, params, eps=settings["eps"]) @ full
+            cols.append(_equation_filter((up - down) / (2 * h), settings["equation_cutoff_hz"], _dt(log)))
+        out.append(np.stack(cols, axis=2))
+    return np.concatenate(out)
+
+
+def _fit_offsets(logs, params, base, settings, motions, lag) -> np.ndarray:
+    """The pendulum's encoder offsets by Gauss-Newton on the joint problem (with the lag's search inside).
+
+    The angles enter the regressor nonlinearly (``mzp g sin(phi + delta)``): each iteration solves the
+    equations linearized in the offsets together with the base parameters, until the step is below
+    1e-9 rad (two or three iterations). Returns the offsets (4,), rad (zero but for phi and theta).
+    """
+    offset, theta = np.zeros(S.N_Q), None
+    for _ in range(12):
+        eq = _stack(logs, params, base, settings, motions, offset)
+        b = eq.rhs(_fit_lag(eq)[0] if lag == "fit" else lag)
+        if theta is None:
+            theta = _lstsq(eq.A, b)
+        # the base parameters of the last joint step: with those of the current offsets alone (biased
+        # by the offsets' error) the step would be short and the iteration only linear
+        J = _offset_jacobian(logs, params, base, settings, motions, offset, theta)
+        sol = _lstsq(np.concatenate([eq.A, J], axis=2), b)
+        theta, step = sol[:-len(OFFSET_ANGLES)], sol[-len(OFFSET_ANGLES):]
+        offset[list(OFFSET_ANGLES)] += step
+        if not np.abs(offset).max() <= OFFSET_BOUND:
+            raise IdentificationError(f"not identifiable: the encoder offsets ran beyond {math.degrees(OFFSET_BOUND):g} "
+                                      f"deg (check the logs' angles, or fit without offsets)")
+        if np.abs(step).max() < 1e-9:
+            break
+    return offset
 
 
 def _equation_filter(x: np.ndarray, cutoff_hz: float | None, dt: float) -> np.ndarray:
@@ -848,7 +928,7 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
              rotors: bool = True, eps: float = DEFAULT_EPS, cutoff_hz: float | None = None,
              equation_cutoff_hz: float | None = None, window: int = 9, order: int = 6,
              fixed: Sequence[str] = ("zzp",), max_condition: float = MAX_CONDITION,
-             lag: float | str | None = None) -> Identification:
+             lag: float | str | None = None, offsets: bool = False) -> Identification:
     """Estimate the base parameters from one or more logs by weighted least squares.
 
     Parameters
@@ -882,6 +962,9 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
         The actuator lag between the logged (commanded) torques and the applied ones, s: known
         (a number), estimated (``"fit"``: a bounded scalar search on the residual of the fit of the
         rest, then one joint Gauss-Newton step that gives its standard error), or None: ``params.T_act``.
+    offsets : bool
+        Also fit the zeros of the pendulum's encoders (phi, theta): the true angle is the logged one
+        plus the offset, rad. Half a degree left out puts mzp 40 % off.
 
     Returns
     -------
@@ -902,21 +985,29 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
         raise StateError(f"the logs are sampled at different periods {sorted(steps)} s; resample them alike")
     settings = {"eps": float(eps), "cutoff_hz": cutoff_hz, "equation_cutoff_hz": equation_cutoff_hz,
                 "window": int(window), "order": int(order), "friction": friction, "rotors": bool(rotors),
-                "fixed": tuple(fixed), "lag": _lag_setting(lag, params)}
+                "fixed": tuple(fixed), "lag": _lag_setting(lag, params), "offset": [0.0] * S.N_Q}
     unknown = sorted(set(fixed) - set(_STANDARD))
     if unknown:
         raise IdentificationError(f"cannot fix {unknown[0]!r}: not a standard parameter ({', '.join(_STANDARD)})")
     include = tuple(n for n in _include(friction, rotors) if n not in fixed)
     base = base_parameters(params, eps=eps, include=include)
-    eq = _stack(logs, params, base, settings)
+    motions = _motions(logs, settings)
+    offset = _fit_offsets(logs, params, base, settings, motions, settings["lag"]) if offsets else np.zeros(S.N_Q)
+    eq = _stack(logs, params, base, settings, motions, offset)
     T, J = (_fit_lag(eq, LAG_BOUND) if settings["lag"] == "fit" else (settings["lag"], None))
     b = eq.rhs(T)
-    A = eq.A if J is None else np.concatenate([eq.A, -J[:, :, None]], axis=2)  # unknowns: theta, dT
+    extra, names = [], list(base.names)
+    if J is not None:                                  # unknowns: theta, dT, d offsets
+        extra.append(-J[:, :, None])
+        names.append("T_act")
+    if offsets:
+        extra.append(_offset_jacobian(logs, params, base, settings, motions, offset, _lstsq(eq.A, b)))
+        names += [f"{S.Q_NAMES[j]} offset" for j in OFFSET_ANGLES]
+    A = np.concatenate([eq.A, *extra], axis=2)
     x, As, scale, bw, rms = _weighted_fit(A, b)
     s = np.linalg.svd(As, compute_uv=False)
     condition = float(s[0] / s[-1]) if s[-1] > 0 else math.inf
     if not condition <= max_condition:
-        names = base.names + (("T_act",) if J is not None else ())
         raise IdentificationError(_not_identifiable(As, names, condition, max_condition))
     lags = _correlation_lags(settings, _dt(logs[0]))
     stderr = hac_stderr(As, bw - As @ (x * scale), A.shape[1], eq.lengths, lags) / scale
@@ -924,7 +1015,14 @@ def identify(logs: Sequence[Log], params: Parameters | None = None, *, friction:
     r = len(base.names)
     lag_fit = None if J is None else (float(T + x[r]), float(stderr[r]))
     settings["T_act"] = float(T) if lag_fit is None else max(lag_fit[0], 0.0)
-    return Identification(base, x[:r], stderr[:r], condition, rms, A.shape[0], params, settings, share[:r], lag_fit)
+    offset_fit = None
+    if offsets:
+        k = len(OFFSET_ANGLES)
+        offset[list(OFFSET_ANGLES)] += x[-k:]
+        offset_fit = (offset[list(OFFSET_ANGLES)].copy(), stderr[-k:].copy())
+    settings["offset"] = [float(v) for v in offset]
+    return Identification(base, x[:r], stderr[:r], condition, rms, A.shape[0], params, settings, share[:r], lag_fit,
+                          offset_fit)
 
 
 #: The longest actuator lag ``identify(..., lag="fit")`` looks for, s.

@@ -85,11 +85,8 @@ def test_noise_free_logs_identify_the_truth(v_s, tol_inertial, tol_friction):
 
 
 @pytest.fixture(scope="module")
-def encoder_fit():
-    from sipfbm import scenario
-
-    logs = _logs(TRUTH, SECONDS, sensors=scenario.load("paper-experiment").sensors, seeds=SEEDS)
-    return idn.identify(logs, P0, friction="both", cutoff_hz=30.0, equation_cutoff_hz=3.0)
+def encoder_fit(truth_encoder_logs):
+    return idn.identify(truth_encoder_logs, P0, friction="both", cutoff_hz=30.0, equation_cutoff_hz=3.0)
 
 
 def test_encoder_logs_identify_inertia_within_2_and_friction_within_10_percent(encoder_fit):
