@@ -20,7 +20,7 @@ def _friction_lines(result) -> list[str]:
     return lines
 
 
-def _lag_lines(result) -> list[str]:
+def _lag_and_offset_lines(result) -> list[str]:
     if result.lag is None:
         lines = [f"# T_act: given ({result.settings['T_act']:.6g} s), not fitted"]
     else:
@@ -149,7 +149,7 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
         from .outputs import write_text
 
         text = rig.to_toml() + "# identified by sipfbm identify from: " + ", ".join(lg.name for lg in fit_logs) \
-            + "\n" + "\n".join(_friction_lines(result) + _lag_lines(result)) + "\n"
+            + "\n" + "\n".join(_friction_lines(result) + _lag_and_offset_lines(result)) + "\n"
         write_text(out, text)
         report["parameter_file"] = out
     if as_json:

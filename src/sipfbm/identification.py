@@ -559,14 +559,21 @@ def derivatives(log: Log, *, cutoff_hz: float | None = None, window: int = 9,
     t (m,), q (m, 4), qd (m, 4), qdd (m, 4), tau (m, 2)
         In s, rad, rad/s, rad/s^2, N m.
     """
+    q, qd, qdd = _angle_derivatives(log, cutoff_hz, window, order)
+    tau = applied_torque(log, cutoff_hz=cutoff_hz, window=window, order=order, T_act=T_act)
+    return log.t[_kept(log, cutoff_hz, window)], q, qd, qdd, tau
+
+
+def _angle_derivatives(log: Log, cutoff_hz: float | None, window: int, order: int) -> tuple[np.ndarray, ...]:
+    """The angles, rates and accelerations of :func:`derivatives` (rad, rad/s, rad/s^2), edges trimmed."""
     from scipy.signal import savgol_filter
 
-    q = _filtered(np.unwrap(log.q, axis=0), _dt(log), cutoff_hz)
-    qd = savgol_filter(q, window, order, deriv=1, delta=_dt(log), axis=0)
-    qdd = savgol_filter(q, window, order, deriv=2, delta=_dt(log), axis=0)
+    dt = _dt(log)
+    q = _filtered(np.unwrap(log.q, axis=0), dt, cutoff_hz)
+    qd = savgol_filter(q, window, order, deriv=1, delta=dt, axis=0)
+    qdd = savgol_filter(q, window, order, deriv=2, delta=dt, axis=0)
     keep = _kept(log, cutoff_hz, window)
-    tau = applied_torque(log, cutoff_hz=cutoff_hz, window=window, order=order, T_act=T_act)
-    return log.t[keep], q[keep], qd[keep], qdd[keep], tau
+    return q[keep], qd[keep], qdd[keep]
 
 
 def _dt(log: Log) -> float:
@@ -600,14 +607,15 @@ def applied_torque(log: Log, *, cutoff_hz: float | None = None, window: int = 9,
     IdentificationError
         An actuator lag on a log whose torque was not held (continuous control).
     """
+    dt = _dt(log)
     if log.zoh:
-        tau = zoh_torque(log.tau, window, order, T_act, _dt(log))
+        tau = zoh_torque(log.tau, window, order, T_act, dt)
     elif T_act > 0:
         raise IdentificationError(f"{log.name}: an actuator lag needs a sampled log (torques held per sample); "
                                   f"this one is continuous")
     else:
         tau = log.tau.copy()
-    return _filtered(tau, _dt(log), cutoff_hz)[_kept(log, cutoff_hz, window)]
+    return _filtered(tau, dt, cutoff_hz)[_kept(log, cutoff_hz, window)]
 
 
 # ------------------------------------------------------------------ the fit
@@ -796,7 +804,7 @@ def _motions(logs: Sequence[Log], settings: dict) -> list[tuple[np.ndarray, np.n
     """Each log's filtered angles, rates and accelerations ``(q, qd, qdd)``, edges trimmed."""
     out = []
     for log in logs:
-        _, q, qd, qdd, _ = derivatives(log, **_deriv_settings(settings))
+        q, qd, qdd = _angle_derivatives(log, **_deriv_settings(settings))
         if len(q) < MIN_SAMPLES // 2:
             raise StateError(f"{log.name}: {len(q)} samples left after trimming the filter's edges "
                              f"(at least {MIN_SAMPLES // 2}); use a longer log or a higher cutoff")

@@ -45,16 +45,24 @@ SEEDS, SECONDS = range(1, 7), 80.0
 AMPLITUDE, BAND = 0.25, (0.5, 4.0)
 
 
-def _logs(truth, t_final, sensors=None, seeds=(1, 2), amplitude=AMPLITUDE, band=BAND):
+def _runs(truth, t_final, sensors=None, seeds=(1, 2), amplitude=AMPLITUDE, band=BAND, substeps=1):
+    """Excited balancing runs of ``truth`` at 1 kHz ZOH, one per seed, by the LQR of the nominal rig."""
     model = sipfbm.SIPFBM(truth)
     K = sipfbm.lqr(*sipfbm.SIPFBM(P0).linearize()).K  # designed on the nominal rig
-    logs = []
+    runs = []
     for seed in seeds:
         ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=amplitude, band=band, period=10.0,
                                                                seed=seed, phases="random"))
-        kw = {} if sensors is None else dict(sensors=sensors, delay=1)
+        kw = dict(substeps=substeps) if sensors is None else dict(sensors=sensors, delay=1, substeps=substeps)
         traj = sipfbm.simulate(model, ctrl, sipfbm.state.PAPER_EQUILIBRIUM.copy(), t_final, 1e-3, **kw)
         assert traj.status == "completed"
+        runs.append(traj)
+    return runs
+
+
+def _logs(truth, t_final, sensors=None, seeds=(1, 2), amplitude=AMPLITUDE, band=BAND):
+    logs = []
+    for seed, traj in zip(seeds, _runs(truth, t_final, sensors, seeds, amplitude, band)):
         assert sensors is None or np.abs(traj.y[:, :4] - traj.z[:, :4]).max() > 1e-4  # really quantized
         q = traj.z[:, :4] if sensors is None else traj.y[:, :4]
         logs.append(idn.Log(f"seed {seed}", traj.t, q, traj.tau))

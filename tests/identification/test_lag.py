@@ -35,9 +35,8 @@ from scipy.signal import savgol_filter
 import sipfbm
 from sipfbm import identification as idn
 from sipfbm._simloop import lag as applied_lag
-from sipfbm.excitation import ExcitationSpec, Excited
 
-from .test_identify_truth import AMPLITUDE, BAND, P0, SECONDS, SEEDS, TRUTH, _relative
+from .test_identify_truth import AMPLITUDE, BAND, P0, SECONDS, SEEDS, TRUTH, _relative, _runs
 
 T_ACT = 0.002
 
@@ -82,18 +81,9 @@ def test_interval_moments_are_the_integrals_of_the_closed_form():
     np.testing.assert_allclose(P + Q / 2, idn.zoh_weights(9, 6), atol=1e-15)
 
 
-def _runs(truth, t_final, sensors=None, seeds=(1, 2), amplitude=0.15, band=(0.2, 6.0), substeps=4):
-    model = sipfbm.SIPFBM(truth)
-    K = sipfbm.lqr(*sipfbm.SIPFBM(P0).linearize()).K
-    runs = []
-    for seed in seeds:
-        ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=amplitude, band=band, period=10.0,
-                                                               seed=seed, phases="random"))
-        kw = dict(substeps=substeps) if sensors is None else dict(sensors=sensors, delay=1)
-        traj = sipfbm.simulate(model, ctrl, sipfbm.state.PAPER_EQUILIBRIUM.copy(), t_final, 1e-3, **kw)
-        assert traj.status == "completed"
-        runs.append(traj)
-    return runs
+def _clean_runs(truth, t_final, substeps=4):
+    """Noise-free runs under the first recipe's gentler excitation (0.15 N m, 0.2-6 Hz)."""
+    return _runs(truth, t_final, amplitude=0.15, band=(0.2, 6.0), substeps=substeps)
 
 
 def _logs(runs, measured=False):
@@ -102,7 +92,7 @@ def _logs(runs, measured=False):
 
 @pytest.fixture(scope="module")
 def clean_runs():
-    return _runs(TRUTH.replace(v_s=0.5, T_act=T_ACT), 20.0)
+    return _clean_runs(TRUTH.replace(v_s=0.5, T_act=T_ACT), 20.0)
 
 
 @pytest.fixture(scope="module")
@@ -176,7 +166,7 @@ def test_cli_lag_fit_writes_it_and_bad_values_are_one_line(tmp_path, clean_runs)
 
 def test_a_rig_without_lag_fits_a_lag_of_zero():
     truth = TRUTH.replace(v_s=0.5)
-    result = idn.identify(_logs(_runs(truth, 20.0, substeps=1)), P0, friction="both", eps=0.5, lag="fit")
+    result = idn.identify(_logs(_clean_runs(truth, 20.0, substeps=1)), P0, friction="both", eps=0.5, lag="fit")
     T, se = result.lag
     assert abs(T) < 1e-9 and result.settings["T_act"] == max(T, 0.0)
     rel, _, _ = _relative(result, truth)

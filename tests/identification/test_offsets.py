@@ -24,10 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import sipfbm
 from sipfbm import identification as idn
 
-from .test_identify_truth import P0, TRUTH, _logs, _relative
+from .test_identify_truth import P0, TRUTH, _logs, _relative, _runs
 
 SHIFT = np.array([0.0, math.radians(0.3), math.radians(-0.2), 0.0])
 
@@ -71,13 +70,7 @@ def test_encoder_logs_offsets_within_a_thousandth_of_a_degree(truth_encoder_logs
 
 
 def test_cli_fit_offsets_reports_and_refuses_beyond_the_bound(tmp_path):
-    model = sipfbm.SIPFBM(TRUTH.replace(v_s=0.5))
-    K = sipfbm.lqr(*sipfbm.SIPFBM(P0).linearize()).K
-    from sipfbm.excitation import ExcitationSpec, Excited
-
-    ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=0.15, band=(0.2, 6.0), period=10.0, seed=1,
-                                                           phases="random"))
-    traj = sipfbm.simulate(model, ctrl, sipfbm.state.PAPER_EQUILIBRIUM.copy(), 20.0, 1e-3)
+    traj = _runs(TRUTH.replace(v_s=0.5), 20.0, seeds=(1,), amplitude=0.15, band=(0.2, 6.0))[0]
     exe = str(Path(sys.executable).with_name("sipfbm"))
     (tmp_path / "gentle.toml").write_text("v_s = 0.5\n")
     for name, deg in (("small", 0.3), ("large", 20.0)):

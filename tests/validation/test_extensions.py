@@ -227,49 +227,41 @@ def test_fast_and_reference_sampled_paths_agree():
     np.testing.assert_allclose(fast.z, ref.z, rtol=0, atol=1e-9)
 
 
-def test_continuous_compiled_equals_solve_ivp_of_the_same_equations():
+def _continuous_against_solve_ivp(params):
+    """1 s of continuous LQR control from 5 deg, compiled, and ``solve_ivp`` (DOP853) of the same
+    equations, with the lag's two applied torques as states when ``params`` has one."""
     from sipfbm import _simloop
     from sipfbm.control import LQRController
 
-    model = sipfbm.SIPFBM(RIG)
     ctrl = LQRController(sipfbm.PAPER_K)
     z0 = np.r_[S.PAPER_EQUILIBRIUM]
     z0[S.PHI] = math.radians(5)
-    traj = sipfbm.simulate(model, ctrl, z0, 1.0, dt=None)
-    p, x, zd = RIG.as_array(), np.array(RIG.extensions()), np.empty(8)
+    traj = sipfbm.simulate(sipfbm.SIPFBM(params), ctrl, z0, 1.0, dt=None)
+    p, x, zd = params.as_array(), np.array(params.extensions()), np.empty(8)
+    T = params.T_act
 
     def rhs(t, w):
-        assert _simloop.forward_ext(np.ascontiguousarray(w), np.asarray(ctrl(t, w), float), np.zeros(3), 0.0,
-                                    p, x, 1, zd) == 0
-        return zd.copy()
+        u = np.asarray(ctrl(t, w[:8]), float)
+        tau = np.ascontiguousarray(w[8:]) if T > 0 else u
+        assert _simloop.forward_ext(np.ascontiguousarray(w[:8]), tau, np.zeros(3), 0.0, p, x, 1, zd) == 0
+        return np.r_[zd, (u - w[8:]) / T] if T > 0 else zd.copy()
 
-    sol = solve_ivp(rhs, (0, 1.0), z0, method="DOP853", rtol=1e-11, atol=1e-13, t_eval=traj.t)
-    np.testing.assert_allclose(traj.z, sol.y.T, rtol=0, atol=1e-7)
+    w0 = np.r_[z0, 0.0, 0.0] if T > 0 else z0
+    sol = solve_ivp(rhs, (0, 1.0), w0, method="DOP853", rtol=1e-11, atol=1e-13, t_eval=traj.t)
+    return traj, sol.y.T[:, :8], ctrl, z0
+
+
+def test_continuous_compiled_equals_solve_ivp_of_the_same_equations():
+    traj, ref, _, _ = _continuous_against_solve_ivp(RIG)
+    np.testing.assert_allclose(traj.z, ref, rtol=0, atol=1e-7)
 
 
 def test_continuous_control_behind_a_lag_equals_solve_ivp_with_the_lag_as_states():
     """The compiled DOPRI5 carries the applied torques as two more states (0 at the start), the
     LQR command continuous in every stage; the logged torque is the command."""
-    from sipfbm import _simloop
-    from sipfbm.control import LQRController
-
-    params = RIG.replace(T_act=0.005)
-    model = sipfbm.SIPFBM(params)
-    ctrl = LQRController(sipfbm.PAPER_K)
-    z0 = np.r_[S.PAPER_EQUILIBRIUM]
-    z0[S.PHI] = math.radians(5)
-    traj = sipfbm.simulate(model, ctrl, z0, 1.0, dt=None)
-    p, x, zd = params.as_array(), np.array(params.extensions()), np.empty(8)
-
-    def rhs(t, w):
-        u = np.asarray(ctrl(t, w[:8]), float)
-        assert _simloop.forward_ext(np.ascontiguousarray(w[:8]), np.ascontiguousarray(w[8:]), np.zeros(3), 0.0,
-                                    p, x, 1, zd) == 0
-        return np.r_[zd, (u - w[8:]) / params.T_act]
-
-    sol = solve_ivp(rhs, (0, 1.0), np.r_[z0, 0.0, 0.0], method="DOP853", rtol=1e-11, atol=1e-13, t_eval=traj.t)
+    traj, ref, ctrl, z0 = _continuous_against_solve_ivp(RIG.replace(T_act=0.005))
     assert traj.status == "completed"
-    np.testing.assert_allclose(traj.z, sol.y.T[:, :8], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(traj.z, ref, rtol=0, atol=1e-7)
     np.testing.assert_allclose(traj.tau, np.array([ctrl(0.0, z) for z in traj.z]), rtol=0, atol=1e-12)
     # the lag matters here: without it the run differs by far more than the tolerance
     plain = sipfbm.simulate(sipfbm.SIPFBM(RIG), ctrl, z0, 1.0, dt=None)
