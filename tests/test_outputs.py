@@ -44,7 +44,7 @@ def test_without_figures_the_old_figures_do_not_stay_beside_the_new_run(capsys, 
     assert cli(capsys, "simulate", "--out", out, "--t-final", "0.3")[0] == 0
     assert len(list(out.glob("*.png"))) == 4
     assert cli(capsys, "simulate", "--out", out, "--t-final", "0.2", "--no-figures")[0] == 0
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [".sipfbm-run.json", "summary.json", "trajectory.csv"]
     assert json.loads((out / "summary.json").read_text())["duration_s"] == pytest.approx(0.2)
 
 
@@ -95,3 +95,65 @@ def test_outputs_get_the_usual_mode_not_mkstemps_private_one(tmp_path):
     finally:
         os.umask(mask)
     assert path.stat().st_mode & 0o777 == 0o644
+
+
+# ------------------------------------------------ a run's files replaced together (the manifest)
+def _simulate(out, *extra):
+    return main(["simulate", "--t-final", "0.05", "--no-figures", "--out", str(out), *extra])
+
+
+def test_a_run_directory_lists_its_files_with_their_hashes(tmp_path):
+    import hashlib
+
+    from sipfbm.outputs import MANIFEST
+
+    assert _simulate(tmp_path) == 0
+    manifest = json.loads((tmp_path / MANIFEST).read_text())
+    assert manifest["state"] == "complete" and set(manifest["files"]) == {"trajectory.csv", "summary.json"}
+    for name, digest in manifest["files"].items():
+        assert hashlib.sha256((tmp_path / name).read_bytes()).hexdigest() == digest
+
+
+def test_a_run_killed_between_its_renames_is_refused_by_the_readers(capsys, tmp_path, monkeypatch):
+    assert _simulate(tmp_path) == 0
+    real_replace = os.replace
+    renamed = []
+
+    def killed_after_the_first(src, dst):  # the process dies after one file of the new run is in place
+        if renamed and str(dst).endswith("summary.json"):
+            raise KeyboardInterrupt
+        real_replace(src, dst)
+        if str(dst).endswith("trajectory.csv"):
+            renamed.append(dst)
+
+    import sipfbm
+
+    run = sipfbm.simulate(sipfbm.SIPFBM(), sipfbm.LQRController(sipfbm.PAPER_K),
+                          sipfbm.state.PAPER_EQUILIBRIUM.copy(), 0.08, 1e-3)
+    monkeypatch.setattr(os, "replace", killed_after_the_first)
+    with pytest.raises(KeyboardInterrupt):
+        run.save(tmp_path, figures=False)
+    monkeypatch.setattr(os, "replace", real_replace)
+    capsys.readouterr()
+    assert renamed  # a new trajectory.csv now lies beside the old summary.json
+    code = main(["identify", str(tmp_path / "trajectory.csv")])  # takes the summary's dt for the CSV
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "stopped while replacing its files" in err, err
+    assert len(Trajectory.from_csv(tmp_path / "trajectory.csv").t) == 81  # the CSV alone is whole: read
+
+
+def test_a_file_of_another_run_beside_the_manifest_is_refused_where_both_are_used(capsys, tmp_path):
+    assert _simulate(tmp_path / "a") == 0
+    assert _simulate(tmp_path / "b", "--t-final", "0.08") == 0
+    os.replace(tmp_path / "b" / "trajectory.csv", tmp_path / "a" / "trajectory.csv")
+    code = main(["identify", str(tmp_path / "a" / "trajectory.csv")])
+    err = capsys.readouterr().err
+    assert code == 2 and "is not the file of the run that wrote" in err, err
+
+
+def test_a_directory_without_a_manifest_is_read_as_before(tmp_path):
+    from sipfbm.outputs import MANIFEST
+
+    assert _simulate(tmp_path) == 0
+    (tmp_path / MANIFEST).unlink()
+    assert len(Trajectory.from_csv(tmp_path / "trajectory.csv").t) == 51

@@ -24,6 +24,11 @@ Keys (all optional but ``z0_deg``, which a tracking scenario may leave out)::
     [reference]   kind = "circle", center_mm = [127, 127], radius_mm = 30, period = 4.0, ...
                   (a tracking run: see :mod:`sipfbm.tracking` for the keys)
 
+A ``controller`` of the form ``package.module:factory`` would import and run that code: a
+scenario is a data file, so it is refused unless the user allows it (``--allow-scenario-code``
+on the command line, ``allow_code=True`` here). Naming the same controller on the command line
+(``--controller package.module:factory``) needs no permission: the user typed it.
+
 A ``controller`` other than the LQR family is sampled: a continuous scenario runs it at 1 ms ZOH
 (:func:`with_controller`, which also runs a plan with TVLQR from the plan's start).
 
@@ -145,7 +150,8 @@ def _unknown(data: dict, allowed: set, where: str) -> None:
         raise ScenarioError(f"{where}: unknown key {extra[0]!r} (known: {', '.join(sorted(allowed))})")
 
 
-def from_dict(data: dict[str, Any], name: str = "scenario", base_dir: str | Path | None = None) -> Scenario:
+def from_dict(data: dict[str, Any], name: str = "scenario", base_dir: str | Path | None = None, *,
+              allow_code: bool = False) -> Scenario:
     """Build a :class:`Scenario` named ``name`` from ``data`` (parsed TOML), checking every key.
 
     Parameters
@@ -157,6 +163,9 @@ def from_dict(data: dict[str, Any], name: str = "scenario", base_dir: str | Path
     base_dir : str or pathlib.Path, optional
         Directory that relative file names in the ``[reference]`` table are taken from (the
         scenario file's; default the working directory).
+    allow_code : bool
+        Accept a ``controller = "package.module:factory"`` (imported here, so its module's code runs);
+        default False: refused, since a data file must not run code unless its user says so.
 
     Returns
     -------
@@ -165,7 +174,8 @@ def from_dict(data: dict[str, Any], name: str = "scenario", base_dir: str | Path
     Raises
     ------
     ScenarioError
-        An unknown, missing or invalid key; the message names it.
+        An unknown, missing or invalid key, or code in ``controller`` without ``allow_code``; the message
+        names it.
     """
     where = name
     _unknown(data, _TOP_KEYS, where)
@@ -191,7 +201,7 @@ def from_dict(data: dict[str, Any], name: str = "scenario", base_dir: str | Path
     gains = data.get("gains", "paper")
     if gains not in GAINS:
         raise ScenarioError(f"{where}: key 'gains' must be one of {', '.join(GAINS)}, got {gains!r}")
-    controller = _controller_key(data, where)
+    controller = _controller_key(data, where, allow_code)
     delay = _number(data, "delay", where, integer=True, default=0)
     if delay not in (0, 1):
         raise ScenarioError(f"{where}: key 'delay' must be 0 or 1 (samples), got {delay!r}")
@@ -245,12 +255,16 @@ def from_dict(data: dict[str, Any], name: str = "scenario", base_dir: str | Path
     )
 
 
-def _controller_key(data: dict, where: str) -> str | None:
-    """The ``controller`` key, checked against the registry (a ``module:factory`` is imported here)."""
+def _controller_key(data: dict, where: str, allow_code: bool) -> str | None:
+    """The ``controller`` key, checked against the registry (a ``module:factory`` is imported here, if allowed)."""
     if "controller" not in data:
         return None
     from .control.registry import factory_of
 
+    spec = data["controller"]
+    if isinstance(spec, str) and ":" in spec and not allow_code:
+        raise ScenarioError(f"{where}: key 'controller' = {spec!r} would import and run code from a data file; "
+                            "refused (allow it with --allow-scenario-code, or allow_code=True in Python)")
     if "gains" in data:
         raise ScenarioError(f"{where}: give key 'gains' or key 'controller', not both")
     if "reference" in data:
@@ -317,7 +331,7 @@ def shipped() -> dict[str, str]:
     return out
 
 
-def load(name_or_path: str | Path) -> Scenario:
+def load(name_or_path: str | Path, *, allow_code: bool = False) -> Scenario:
     """A shipped scenario by name, or a user's TOML file by path (``name_or_path``).
 
     Parameters
@@ -325,6 +339,8 @@ def load(name_or_path: str | Path) -> Scenario:
     name_or_path : str or pathlib.Path
         A shipped name (``sipfbm scenarios`` lists them) or the path of a
         ``.toml`` file.
+    allow_code : bool
+        Accept a ``controller = "package.module:factory"`` in the file (see :func:`from_dict`).
 
     Returns
     -------
@@ -333,7 +349,7 @@ def load(name_or_path: str | Path) -> Scenario:
     Raises
     ------
     ScenarioError
-        Unknown name, unreadable or malformed file, or an invalid key.
+        Unknown name, unreadable or malformed file, an invalid key, or code without ``allow_code``.
     """
     from ._toml import read_toml
 
@@ -344,7 +360,8 @@ def load(name_or_path: str | Path) -> Scenario:
             and candidate.is_file():
         return from_dict(tomllib.loads(candidate.read_text(encoding="utf-8")), str(name_or_path))
     if path.suffix == ".toml" or path.exists():
-        return from_dict(read_toml(path, ScenarioError, "scenario file"), str(path), base_dir=path.parent)
+        return from_dict(read_toml(path, ScenarioError, "scenario file"), str(path), base_dir=path.parent,
+                         allow_code=allow_code)
     names = [e.name[:-5] for e in shipped_dir.iterdir() if e.name.endswith(".toml")]
     raise ScenarioError(f"unknown scenario {str(name_or_path)!r} (shipped: {', '.join(sorted(names))}; "
                         "or give the path of a .toml file)")

@@ -1,4 +1,4 @@
-"""The simulated rig in process: its physics without sockets or clocks, and its dispatch table on a socket."""
+"""The simulated rig in process: its physics without sockets or clocks, and its dispatch table on a socket pair."""
 
 import json
 import math
@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 import sipfbm
 from sipfbm.disturbances import Knock, force_schedule
 from sipfbm.realtime import protocol as P
-from sipfbm.realtime.simrig import RigConfig, RigPhysics, RigServer
+from sipfbm.errors import SettingsError
+from sipfbm.realtime.simrig import LOOP_END_CLOSED, RigConfig, RigPhysics, RigServer, socket_pair
 
 Z0 = [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0]
 UPRIGHT = sipfbm.PAPER_EQUILIBRIUM.tolist()
@@ -119,29 +120,30 @@ def test_the_rig_of_a_scenario_lives_as_long_as_the_run():
     json.dumps(cfg.knocks)  # JSON-ready for the rig's process
 
 
-# ------------------------------------------------------------ the dispatch table, on a loopback socket
+# ------------------------------------------------------------ the dispatch table, on a socket pair
 TOKEN = bytes(range(16))
 
 
-def make_server(**config):
+def make_server(parent_pipe=None, parent_pid=None, **config):
+    """A rig server on one end of a new socket pair, and the loop's end (1 s timeout): ``(server, client)``."""
     cfg = RigConfig(z0=Z0, **config)
-    return RigServer(cfg, RigPhysics(cfg), token=TOKEN)
-
-
-def client_of(server):
-    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    client.connect(("127.0.0.1", server.port))
+    client, rig_end = socket_pair()
     client.settimeout(1.0)
-    return client
+    server = RigServer(cfg, RigPhysics(cfg), sock=rig_end, token=TOKEN, parent_pipe=parent_pipe,
+                       parent_pid=parent_pid)
+    return server, client
+
+
+def close(server, client):
+    client.close()
+    server.sock.close()
 
 
 @pytest.fixture
 def rig_and_client():
-    server = make_server()
-    client = client_of(server)
+    server, client = make_server()
     yield server, client
-    client.close()
-    server.sock.close()
+    close(server, client)
 
 
 def deliver(server, client, payload):
@@ -155,13 +157,9 @@ def req(kind, *fields, token=TOKEN):
     return P.request(kind, token, *fields)
 
 
-def test_every_request_kind_has_a_handler():
-    server = make_server()
-    try:
-        assert set(server.handlers) == set(P.REQUESTS) == {P.READ, P.WRITE, P.ENABLE, P.DISABLE, P.STATS, P.TILT,
-                                                           P.QUIT}
-    finally:
-        server.sock.close()
+def test_every_request_kind_has_a_handler(rig_and_client):
+    server, _ = rig_and_client
+    assert set(server.handlers) == set(P.REQUESTS) == {P.READ, P.WRITE, P.ENABLE, P.DISABLE, P.STATS, P.TILT, P.QUIT}
 
 
 def test_the_server_dispatches_reads_writes_enable_disable_stats_and_quit(rig_and_client):
@@ -182,6 +180,19 @@ def test_the_server_dispatches_reads_writes_enable_disable_stats_and_quit(rig_an
     assert reply[:1] == P.JSON and stats["enabled"] is False and stats["commands"] == 2 and stats["reads"] == 1
     assert stats["malformed"] == stats["foreign"] == 0 and stats["fault"] is None
     assert deliver(server, client, req(P.QUIT)) is False
+
+
+def test_a_reading_is_stamped_with_the_time_of_the_state_it_reports(rig_and_client):
+    # The rig's physics advances in ticks; a reading reports the state after the last tick, so its time is
+    # that tick's (not the arrival of the request, up to a tick later: identification would pair the angles
+    # with the wrong times).
+    server, client = rig_and_client
+    assert deliver(server, client, req(P.ENABLE))
+    for _ in range(7):
+        server.physics.step()
+    assert deliver(server, client, P.read_request(TOKEN, 1))
+    _, t_ns, angles = P.parse_measurement(client.recv(256))
+    assert t_ns == 7 * server.tick_ns and angles == server.physics.angles()
 
 
 # ------------------------------------------------------------ datagrams from anywhere (finding 16)
@@ -212,31 +223,34 @@ def test_a_well_formed_request_without_the_token_is_foreign(rig_and_client, kind
         client.recv(256)
 
 
-def test_only_the_first_authenticated_sender_commands_the_rig(rig_and_client):
-    server, loop = rig_and_client
-    other = client_of(server)  # another process that somehow holds the token
-    try:
-        assert deliver(server, loop, req(P.ENABLE)) and deliver(server, loop, P.write_request(TOKEN, 1, 0.1, 0.2))
-        for payload in (P.write_request(TOKEN, 2, 0.9, 0.9), req(P.DISABLE), req(P.QUIT)):
-            assert deliver(server, other, payload)
-        assert server.stats["foreign"] == 3 and server.physics.tau.tolist() == [0.1, 0.2]
-        assert deliver(server, other, req(P.STATS))  # a monitor with the token may ask for the statistics
-        assert json.loads(other.recv(65536)[1:])["foreign"] == 3
-    finally:
-        other.close()
+def test_the_rigs_socket_has_no_address_that_another_socket_could_send_to(rig_and_client):
+    """The rig's end of the pair is unnamed: no address to send to, and a send to its empty name is refused."""
+    server, client = rig_and_client
+    assert server.sock.getsockname() == "" and client.getpeername() == ""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as other, pytest.raises(OSError):
+        other.sendto(req(P.DISABLE), server.sock.getsockname())
+    assert deliver(server, client, req(P.STATS))  # the loop's end still reaches it
+    assert json.loads(client.recv(65536)[1:])["foreign"] == 0
+
+
+@pytest.mark.parametrize("family, kind", [(socket.AF_INET, socket.SOCK_DGRAM), (socket.AF_INET, socket.SOCK_STREAM),
+                                          (socket.AF_UNIX, socket.SOCK_DGRAM)])
+def test_the_rig_serves_no_socket_but_a_socket_pairs_end(family, kind):
+    cfg = RigConfig(z0=Z0)
+    with socket.socket(family, kind) as sock, pytest.raises(SettingsError, match="^the rig serves one end of a "
+                                                                                 "socket pair"):
+        RigServer(cfg, RigPhysics(cfg), sock=sock, token=TOKEN)
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=80))
 def test_any_bytes_leave_the_rig_standing(data):
-    server = make_server()
-    client = client_of(server)
+    server, client = make_server()
     try:
         assert deliver(server, client, data)
         assert server.stats["malformed"] + server.stats["foreign"] == (0 if _is_request(data) else 1)
     finally:
-        client.close()
-        server.sock.close()
+        close(server, client)
 
 
 def _is_request(data):
@@ -294,9 +308,7 @@ def test_the_end_of_the_parents_pipe_stops_the_rig_and_ends_it():
     import os
 
     r, w = os.pipe()
-    cfg = RigConfig(z0=Z0)
-    server = RigServer(cfg, RigPhysics(cfg), token=TOKEN, parent_pipe=r)
-    client = client_of(server)
+    server, client = make_server(parent_pipe=r)
     try:
         assert deliver(server, client, req(P.ENABLE)) and deliver(server, client, P.write_request(TOKEN, 1, 0.1, 0.2))
         os.close(w)  # the parent is gone
@@ -304,30 +316,57 @@ def test_the_end_of_the_parents_pipe_stops_the_rig_and_ends_it():
         assert not server.physics.enabled and server.physics.tau.tolist() == [0.0, 0.0]
     finally:
         os.close(r)
+        close(server, client)
+
+
+@pytest.mark.parametrize("unread", [False, True])
+def test_the_end_of_the_loops_socket_stops_the_rig_and_ends_it(unread):
+    """The loop's end closed (``unread``: with answers it never read, which resets the rig's end first): the rig
+    handles what the loop sent before, then stops and ends."""
+    server, client = make_server(orphan_grace_s=0.0)
+    try:
+        assert deliver(server, client, req(P.ENABLE)) and deliver(server, client, P.write_request(TOKEN, 1, 0.1, 0.2))
+        if unread:
+            assert deliver(server, client, P.read_request(TOKEN, 2))  # its answer stays in the loop's queue
+        client.send(P.write_request(TOKEN, 3, 0.3, 0.3))
         client.close()
+        assert server.serve() == LOOP_END_CLOSED
+        assert server.stats["commands"] == 2 and server.stats["last_tau"] == [0.0, 0.0]
+        assert not server.physics.enabled and server.physics.tau.tolist() == [0.0, 0.0]
+        assert server.fault == LOOP_END_CLOSED and not server.connected
+    finally:
+        server.sock.close()
+
+
+def test_a_rig_orphaned_with_a_grace_stops_watching_its_closed_socket():
+    """After the loop's end is closed, the rig lingers ``orphan_grace_s`` without spinning on the closed socket."""
+    server, client = make_server(orphan_grace_s=0.3)
+    try:
+        assert deliver(server, client, req(P.ENABLE))
+        client.close()
+        assert server.receive() and not server.connected and server._watched() == []
+        assert server.check(server.orphan_since) is None  # lingering
+        assert server.check(server.orphan_since + 3 * 10**8) == LOOP_END_CLOSED  # then it ends
+    finally:
         server.sock.close()
 
 
 def test_a_new_parent_pid_stops_the_rig():
     import os
 
-    cfg = RigConfig(z0=Z0, orphan_grace_s=10.0)
-    server = RigServer(cfg, RigPhysics(cfg), token=TOKEN, parent_pid=os.getppid() + 1)  # not our parent
+    server, client = make_server(orphan_grace_s=10.0, parent_pid=os.getppid() + 1)  # not our parent
     try:
         server.physics.enable()
         now = server.last_command
         assert server.check(now) is None and server.fault == "its parent process is gone"  # stopped, lingering
         assert server.check(now + 11 * 10**9) == "its parent process is gone"  # then it ends
     finally:
-        server.sock.close()
+        close(server, client)
 
 
-def test_sigterm_stops_the_rig_safely():
-    server = make_server()
-    try:
-        server.physics.enable()
-        server.physics.command(0.1, 0.1)
-        server.signalled = "stopped by SIGTERM"
-        assert server.check(server.last_command) == "stopped by SIGTERM" and not server.physics.enabled
-    finally:
-        server.sock.close()
+def test_sigterm_stops_the_rig_safely(rig_and_client):
+    server, _ = rig_and_client
+    server.physics.enable()
+    server.physics.command(0.1, 0.1)
+    server.signalled = "stopped by SIGTERM"
+    assert server.check(server.last_command) == "stopped by SIGTERM" and not server.physics.enabled

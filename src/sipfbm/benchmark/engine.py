@@ -8,21 +8,36 @@ that chunks, not threads inside a chunk, share the cores);
 by address or started on this machine. A chunk is a pure function of plain
 data (:func:`sipfbm.benchmark.runs.run_chunk`), so both give the same numbers
 bit for bit.
+
+A scheduler's address is checked before anything connects
+(:func:`check_scheduler_address`), and what listens there must answer as a Dask
+scheduler within the timeout (:func:`probe_scheduler`): ``distributed`` itself
+waits without bound for the handshake of a port where something else listens.
 """
 
 from __future__ import annotations
 
+import ipaddress
 import os
+import re
+import shutil
+import tempfile
 import threading
 import warnings
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from contextlib import contextmanager
 from typing import Callable, Iterable, Iterator
 
+from .._checks import setting
 from ..errors import SettingsError
 
 #: Seconds to wait for a Dask scheduler to answer.
 SCHEDULER_TIMEOUT = 5.0
+#: The address forms of a Dask scheduler the engine connects to.
+SCHEDULER_FORMS = "tcp://HOST:PORT or tls://HOST:PORT (a host name or IP address, IPv6 in brackets; a port in 1-65535)"
+_ADDRESS = re.compile(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]{0,251}[A-Za-z0-9])?):([0-9]{1,5})")
+#: At most this many local Dask worker processes (four per core, at least 8): more only queue for the cores.
+MAX_LOCAL_WORKERS = max(8, 4 * (os.cpu_count() or 1))
 
 _serial = threading.Lock()
 
@@ -79,6 +94,106 @@ def single_threaded(fn: Callable, *args):
         return fn(*args)
 
 
+def check_scheduler_address(address: str) -> str:
+    """``address`` if it is ``tcp://HOST:PORT`` or ``tls://HOST:PORT`` (:data:`SCHEDULER_FORMS`).
+
+    Parameters
+    ----------
+    address : str
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    SettingsError
+        Naming ``scheduler``: another scheme (``http``, ``inproc``, ``ucx``, ``ws``), no host or port,
+        a port outside 1-65535, a bracketed host that is not an IPv6 address.
+    """
+    match = _ADDRESS.fullmatch(address) if isinstance(address, str) else None
+    ok = match is not None and 1 <= int(match[3]) <= 65535
+    if ok and match[2].startswith("["):
+        try:
+            ipaddress.IPv6Address(match[2][1:-1])
+        except ValueError:
+            ok = False
+    if not ok:
+        text = repr(address)
+        raise SettingsError(f"bad Dask scheduler address {text if len(text) <= 120 else text[:117] + '...'}: "
+                            f"give {SCHEDULER_FORMS}", ("scheduler",))
+    return address
+
+
+def probe_scheduler(address: str, timeout: float) -> None:
+    """Refuse ``address`` unless a Dask scheduler answers there within ``timeout`` s.
+
+    Connects as ``distributed``'s client does (its TLS settings from the Dask configuration), reads
+    the handshake and asks the peer who it is, all under one deadline, in a thread of its own (so that
+    it also holds under a running event loop, and past a name lookup that does not return). A Dask
+    ``Client`` waits without bound for the handshake of a port where something that is not Dask
+    listens, and raises what its decoder raises on junk (a frame length of 3 EiB: ``MemoryError``).
+
+    Parameters
+    ----------
+    address : str
+        Checked by :func:`check_scheduler_address`.
+    timeout : float
+        s.
+
+    Raises
+    ------
+    SettingsError
+        Naming ``scheduler``: no answer within ``timeout`` (nothing listens, or something silent), an
+        answer that is not Dask's or not a scheduler's (a worker), ``tls://`` without TLS settings.
+    """
+    from distributed import Security
+
+    args = Security().get_connection_args("client")
+    if address.startswith("tls://") and args.get("ssl_context") is None:
+        raise SettingsError(f"the Dask scheduler {address} speaks TLS: set the client's credentials in the Dask "
+                            "configuration (distributed.comm.tls.ca-file, .client.cert, .client.key)",
+                            ("scheduler",))
+    outcome: dict = {}
+    thread = threading.Thread(target=_probe, args=(address, timeout, args, outcome), name="sipfbm-dask-probe",
+                              daemon=True)
+    thread.start()
+    thread.join(timeout + 1.0)
+    exc = outcome.get("error")
+    if thread.is_alive() or isinstance(exc, OSError):  # asyncio's TimeoutError is one
+        why = "" if exc is None else f" ({type(exc).__name__}: {exc})" if str(exc) else f" ({type(exc).__name__})"
+        raise SettingsError(f"the Dask scheduler {address} did not answer within {timeout:g} s{why}", ("scheduler",))
+    if exc is not None:
+        raise SettingsError(f"{address} did not answer as a Dask scheduler ({type(exc).__name__}: {exc})",
+                            ("scheduler",))
+    kind = outcome.get("type")
+    if kind != "Scheduler":
+        said = repr(kind)  # the peer's own words: cut
+        raise SettingsError(f"{address} is not a Dask scheduler (it says it is a {said[:60]}); give the "
+                            "scheduler's address", ("scheduler",))
+
+
+def _probe(address: str, timeout: float, args: dict, outcome: dict) -> None:
+    """:func:`probe_scheduler`'s thread: ``outcome["type"]``, what the peer says it is, or ``outcome["error"]``."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def ask() -> None:
+        comm = await connect(address, timeout=timeout, **args)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            answer = await comm.read()
+        finally:
+            comm.abort()
+        outcome["type"] = answer.get("type") if isinstance(answer, dict) else type(answer).__name__
+
+    try:
+        asyncio.run(asyncio.wait_for(ask(), timeout))
+    except Exception as exc:  # anything a foreign peer's bytes make the decoder raise (MemoryError included)
+        outcome["error"] = exc
+
+
 class LocalExecutor:
     """Tasks in a pool of ``workers`` threads (default: the number of CPUs), each with one numba thread.
 
@@ -129,24 +244,44 @@ class LocalExecutor:
         return f"LocalExecutor(workers={self.workers})"
 
 
+def _remove_scratch(path: str, timeout_s: float = 10.0) -> None:
+    """Remove the local cluster's scratch directory, again while its worker processes, still exiting, write in it."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        shutil.rmtree(path, ignore_errors=True)
+        if not os.path.exists(path) or time.monotonic() > deadline:
+            return
+        time.sleep(0.05)
+
+
 class DaskExecutor:
-    """Tasks on a Dask ``distributed`` cluster: at ``scheduler`` (``tcp://HOST:PORT``), or a local cluster
-    of ``local_workers`` processes (one thread each, listening on 127.0.0.1 only, no dashboard), closed on exit.
+    """Tasks on a Dask ``distributed`` cluster: at ``scheduler`` (``tcp://HOST:PORT`` or ``tls://HOST:PORT``),
+    or a local cluster of ``local_workers`` processes (one thread each), closed on exit.
+
+    Entering it connects (a scheduler must answer as one within ``timeout``: :func:`probe_scheduler`);
+    entering it again inside its ``with`` block does nothing, and the outermost exit closes it.
+
+    The local cluster listens on 127.0.0.1 only, without a dashboard, and speaks TLS with
+    credentials made for this cluster alone (:meth:`distributed.Security.temporary`, held in
+    memory): another local user who finds its port cannot connect, so cannot run code as the
+    user who started it. Its scratch files go to a private temporary directory, removed on exit.
 
     Parameters
     ----------
     scheduler : str, optional
-        Address of a running scheduler.
+        Address of a running scheduler (:func:`check_scheduler_address`).
     local_workers : int, optional
         Start a local cluster of this many worker processes instead.
     timeout : float
-        Seconds to wait for the scheduler (or the local cluster) to answer.
+        Seconds to wait for the scheduler (or the local cluster) to answer, > 0.
 
     Raises
     ------
     SettingsError
-        Neither or both of ``scheduler`` and ``local_workers``; Dask not installed (naming the extra);
-        a scheduler that does not answer within ``timeout``.
+        Neither or both of ``scheduler`` and ``local_workers``; an address of another form; Dask not
+        installed (naming the extra); on entering, a scheduler that does not answer as one within ``timeout``.
     """
 
     def __init__(self, scheduler: str | None = None, local_workers: int | None = None, *,
@@ -154,38 +289,82 @@ class DaskExecutor:
         if (scheduler is None) == (local_workers is None):
             raise SettingsError("give a scheduler address or a number of local workers (one of them)",
                                 ("scheduler", "local_workers"))
-        if local_workers is not None and not (isinstance(local_workers, int) and local_workers >= 1):
-            raise SettingsError(f"local_workers must be a positive integer, got {local_workers!r}",
-                                ("local_workers",))
-        self.scheduler, self.local_workers, self.timeout = scheduler, local_workers, float(timeout)
-        self._client = self._cluster = None
+        if local_workers is not None and not (isinstance(local_workers, int)
+                                              and 1 <= local_workers <= MAX_LOCAL_WORKERS):
+            raise SettingsError(f"local_workers must be an integer in [1, {MAX_LOCAL_WORKERS}] (four per core), "
+                                f"got {local_workers!r}", ("local_workers",))
+        if scheduler is not None:
+            check_scheduler_address(scheduler)
+        self.scheduler, self.local_workers = scheduler, local_workers
+        self.timeout = float(setting(timeout, "timeout", unit="s", positive=True))
+        self._client = self._cluster = self._scratch = None
+        self._depth = 0  # nested with blocks: the outermost connects and closes
 
     def __enter__(self) -> "DaskExecutor":
+        """Connect (or start the local cluster); inside a ``with`` block of the same executor, nothing more."""
+        if self._depth == 0:
+            self._open()
+        self._depth += 1
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._depth = max(0, self._depth - 1)
+        if self._depth == 0:
+            self._close()
+
+    def _open(self) -> None:
         try:
             from distributed import Client, LocalCluster
         except ImportError:
             raise SettingsError("the Dask engine needs dask.distributed: pip install 'sipfbm[distributed]'",
                                 ("scheduler",)) from None
+        where = self.scheduler or "the local cluster"
         try:
             if self.scheduler is not None:
+                probe_scheduler(self.scheduler, self.timeout)  # bounded: Client's own handshake is not
                 self._client = Client(self.scheduler, timeout=self.timeout, set_as_default=False)
             else:
-                with warnings.catch_warnings():  # "port 8787 in use": its metrics server moves to a free port
-                    warnings.simplefilter("ignore", UserWarning)
-                    self._cluster = LocalCluster(n_workers=self.local_workers, threads_per_worker=1, processes=True,
-                                                 host="127.0.0.1", dashboard_address=None, scheduler_port=0)
+                self._cluster = self._local_cluster(LocalCluster)
                 self._client = Client(self._cluster, timeout=self.timeout, set_as_default=False)
         except (OSError, TimeoutError) as exc:
-            self.__exit__()
-            where = self.scheduler or "the local cluster"
+            self._close()
             raise SettingsError(f"the Dask scheduler {where} did not answer within {self.timeout:g} s "
                                 f"({type(exc).__name__})", ("scheduler",)) from None
-        except ValueError as exc:
-            self.__exit__()
-            raise SettingsError(f"bad Dask scheduler address {self.scheduler!r}: {exc}", ("scheduler",)) from None
-        return self
+        except (ValueError, TypeError, ImportError, KeyError, AssertionError) as exc:  # a scheduler that refuses us
+            self._close()
+            if isinstance(exc, SettingsError):
+                raise
+            raise SettingsError(f"cannot use {'the Dask scheduler ' + self.scheduler if self.scheduler else where}: "
+                                f"{type(exc).__name__}: {exc}", ("scheduler",)) from None
 
-    def __exit__(self, *exc) -> None:
+    def _local_cluster(self, LocalCluster):  # noqa: N803 - the class, imported lazily by the caller
+        """A cluster of :attr:`local_workers` on 127.0.0.1, TLS with temporary credentials, no dashboard.
+
+        The scheduler and workers always open an HTTP server beside their TLS port; its routes
+        (status pages, task and worker listings, metrics) are switched off, so it answers 404.
+        """
+        import dask
+        from distributed import Security
+
+        try:
+            security = Security.temporary()
+        except ImportError:
+            raise SettingsError("a local Dask cluster needs the cryptography package for its TLS credentials: "
+                                "pip install 'sipfbm[distributed]'", ("local_workers",)) from None
+        self._scratch = tempfile.mkdtemp(prefix="sipfbm-dask-")  # 0700: the workers' spill and lock files
+        no_pages = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+        with warnings.catch_warnings(), dask.config.set(no_pages):  # the workers take the config as they start
+            warnings.simplefilter("ignore", UserWarning)  # "port 8787 in use": its HTTP server moves to a free port
+            return LocalCluster(n_workers=self.local_workers, threads_per_worker=1, processes=True,
+                                host="127.0.0.1", protocol="tls://", security=security, dashboard_address=None,
+                                scheduler_port=0, local_directory=self._scratch)
+
+    @property
+    def address(self) -> str | None:
+        """The scheduler's address (``tls://127.0.0.1:PORT`` for a local cluster); None outside ``with``."""
+        return None if self._client is None else self._client.scheduler.address
+
+    def _close(self) -> None:
         for obj in (self._client, self._cluster):
             if obj is not None:
                 try:
@@ -193,6 +372,9 @@ class DaskExecutor:
                 except Exception:  # closing a half-open cluster must not hide the error that closed it
                     pass
         self._client = self._cluster = None
+        if self._scratch is not None:
+            _remove_scratch(self._scratch)
+            self._scratch = None
 
     def run(self, fn: Callable, tasks: Iterable[tuple]) -> Iterator[tuple[tuple, object]]:
         """``(task, fn(*task))`` for each task, as each finishes on the cluster.

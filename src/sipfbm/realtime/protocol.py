@@ -1,6 +1,9 @@
-"""The UDP protocol between the loop runner and the simulated rig (loopback only).
+"""The datagrams between the loop runner and the simulated rig, over a socket pair only the two hold.
 
-Every request carries the run's token, a random string of :data:`TOKEN_BYTES`
+The channel is :func:`~sipfbm.realtime.simrig.socket_pair`: two connected,
+unnamed ``AF_UNIX`` ``SOCK_SEQPACKET`` sockets, one end inherited by the rig's
+process; no port, nothing listening, nothing another process can send to.
+Every request also carries the run's token, a random string of :data:`TOKEN_BYTES`
 bytes that the loop draws when it starts the rig (``secrets.token_bytes``) and
 hands to it on its standard input, so that no other process can read it from
 the rig's command line. The rig drops, and counts, whatever is not a request of
@@ -21,11 +24,11 @@ kind     payload                      meaning
 ``Q``    -                            quit
 =======  ===========================  =========================================
 
-Answers (rig -> runner), without the token (the runner's socket is connected to
-the rig's port, so the kernel drops datagrams from anywhere else): ``M`` seq
-(u32), t_ns (u64), q1, phi, theta, q2 (f64, rad, quantized); ``J`` followed by
-UTF-8 JSON (statistics); ``F`` followed by a UTF-8 reason: the rig has stopped
-itself (its model failed, its watchdog fired) and will not move again.
+Answers (rig -> runner), without the token (only the rig holds the other end of
+the runner's socket): ``M`` seq (u32), t_ns (u64), q1, phi, theta, q2 (f64,
+rad, quantized); ``J`` followed by UTF-8 JSON (statistics); ``F`` followed by
+a UTF-8 reason: the rig has stopped itself (its model failed, its watchdog
+fired) and will not move again.
 """
 
 from __future__ import annotations

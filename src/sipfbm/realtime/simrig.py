@@ -1,12 +1,20 @@
-"""A simulated rig in its own process, on UDP loopback: the software-in-the-loop plant.
+"""A simulated rig in its own process, over a socket pair: the software-in-the-loop plant.
 
 The rig advances the nonlinear model in real time (compiled RK4 in ticks of
 ``tick_s``, on absolute deadlines, catching up if it falls behind), holds the
 last torque it received, answers encoder reads with quantized angles, and can
 lose packets and delay its answers. It is started by :class:`SimPlant` (as
-``python -m sipfbm.realtime.simrig``, its configuration and the run's token on
-one JSON line of stdin), runs in its own session, and prints its UDP port on
-its first line of stdout.
+``python -m sipfbm.realtime.simrig``, its configuration, the run's token and
+the descriptor of its end of the socket pair on one JSON line of stdin), runs
+in its own session, and prints :data:`READY` on its first line of stdout when
+it serves.
+
+The loop and the rig talk over a :func:`socket_pair` that the loop makes
+before it starts the rig: the rig's process inherits one end (``pass_fds``),
+the loop keeps the other. Neither end has an address and nothing listens, so
+no other process can send to the rig or read its answers (a UDP port on
+127.0.0.1, as before, let any local user's flood stop a run). Each message is
+one datagram of :mod:`.protocol`.
 
 The pendulum is held at its start state until the drives are first enabled
 (as a rig is held by hand until its controller runs); from then on the physics
@@ -15,18 +23,19 @@ enabled; "disable" zeroes the torque first. It keeps statistics (commands
 received, the last torque applied, whether any torque beyond ``report_limit``
 ever arrived, the datagrams it dropped) that tests query with ``S``.
 
-It obeys only the loop that started it (the run's token in every request, and
-the loop's address), and it protects itself: it zeroes its torque and disables
-its drives for good when its model fails, when no command arrives within its
-watchdog time, on SIGTERM, and when the loop's process is gone (then it exits).
-Once stopped, it answers reads with ``F`` and the reason.
+It obeys only the loop that started it (the run's token in every request, on
+a channel only the loop holds), and it protects itself: it zeroes its torque
+and disables its drives for good when its model fails, when no command arrives
+within its watchdog time, on SIGTERM, and when the loop's process is gone or
+has closed its end of the socket pair (then it exits). Once stopped, it
+answers reads with ``F`` and the reason.
 
 Three pieces: :class:`RigPhysics` (the model, the torque held, the knocks, the
 encoders; no sockets, no clock: it advances when told, so it is tested in
-process), :class:`RigServer` (the socket, real time, packet loss and latency,
-the checks of every datagram, the rig's own safety, and one handler per
-datagram kind of :mod:`.protocol`, in a dispatch table), and :class:`SimPlant`
-(the loop's side).
+process), :class:`RigServer` (its end of the socket pair, real time, packet
+loss and latency, the checks of every datagram, the rig's own safety, and one
+handler per datagram kind of :mod:`.protocol`, in a dispatch table), and
+:class:`SimPlant` (the loop's side).
 """
 
 from __future__ import annotations
@@ -48,8 +57,27 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import protocol as P
+from ..errors import SettingsError
 from ..stops import StopCode
 from .plant import PlantError, PlantTimeout, Reading
+
+#: The rig's first line of stdout: it serves from then on.
+READY = "ready"
+#: Why the rig stops when the loop's end of the socket pair is closed.
+LOOP_END_CLOSED = "the loop's end of its socket pair is closed"
+
+
+def socket_pair() -> tuple[socket.socket, socket.socket]:
+    """A connected pair of sockets for a loop and its rig: ``(the loop's end, the rig's end)``.
+
+    ``AF_UNIX``, ``SOCK_SEQPACKET``: datagrams kept whole and in order; the
+    kernel drops none (a send to a full queue fails instead, and that datagram
+    is lost, as on a network; the simulated losses are the rig's); each end
+    sees the other's close (``POLLHUP``, then end of file). Neither end has a
+    name, so no other process can reach them; both are non-inheritable (the
+    loop hands the rig's end to its process with ``pass_fds``).
+    """
+    return socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
 
 
 @dataclass
@@ -87,9 +115,10 @@ class RigConfig:
         Default 5 ms, five periods of the 1 kHz loop; ``sipfbm run`` sets it
         to its ``--watchdog-ms``.
     orphan_grace_s : float
-        When its parent (the loop's process) is gone, the rig zeroes its
-        torque, disables its drives and, after this long, exits, s (default 0;
-        tests keep it a moment to ask for its statistics).
+        When its parent (the loop's process) is gone, or has closed its end of
+        the socket pair, the rig zeroes its torque, disables its drives and,
+        after this long, exits, s (default 0; tests keep it a moment to ask for
+        its statistics).
     """
 
     z0: list = field(default_factory=lambda: [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0])
@@ -319,21 +348,23 @@ class RigPhysics:
 
 
 class RigServer:
-    """The simulated rig's network side: real time, the socket, packet loss, latency, statistics, its own safety.
+    """The simulated rig's side of the socket pair: real time, packet loss, latency, statistics, its own safety.
 
     Each datagram is read by :func:`.protocol.parse_request` and handled by
     the entry of its kind in :attr:`handlers`; a handler takes the payload's
-    fields and the sender, and returns False to end the rig. Before the
-    dispatch, in :meth:`receive`: a datagram that is not a request of its
-    length is dropped and counted (``malformed``), and so is one without the
-    run's token, or (other than ``S``) from another address than the first
-    authenticated sender (``foreign``); then the simulated loss.
+    fields and returns False to end the rig. Before the dispatch, in
+    :meth:`receive`: a datagram that is not a request of its length is dropped
+    and counted (``malformed``), and so is one without the run's token
+    (``foreign``); then the simulated loss. Its socket is one end of a
+    :func:`socket_pair` whose other end only the loop holds: there is no
+    sender to check, and no address to answer but the pair's.
 
     The rig stops itself (:meth:`stop_safely`: torque zeroed, drives disabled,
     for good; reads answered ``F`` with the reason) when its model fails, when
     no command arrived within ``watchdog_s`` while enabled, on SIGTERM, and
-    when its parent is gone (the end of ``parent_pipe``, or a new parent pid);
-    an orphan exits ``orphan_grace_s`` later.
+    when its parent is gone (the end of ``parent_pipe``, a new parent pid, or
+    the loop's end of the socket pair closed); an orphan exits
+    ``orphan_grace_s`` later.
 
     Parameters
     ----------
@@ -342,12 +373,21 @@ class RigServer:
         ``watchdog_s`` and ``orphan_grace_s`` are used here.
     physics : RigPhysics
         The rig it serves.
+    sock : socket.socket
+        The rig's end of a :func:`socket_pair` (made non-blocking here; the
+        caller closes it).
     token : bytes
         The run's token (:data:`.protocol.TOKEN_BYTES` bytes); requests without it are foreign.
     parent_pid : int, optional
         The loop's process: the rig stops and exits when its parent is no longer this pid.
     parent_pipe : int, optional
         A file descriptor the parent holds open (the rig's stdin): its end of file means the parent is gone.
+
+    Raises
+    ------
+    SettingsError
+        ``sock`` is not an ``AF_UNIX`` ``SOCK_SEQPACKET`` socket (the rig
+        serves no socket that another process could reach).
     """
 
     #: Requests that the simulated network can lose.
@@ -355,36 +395,33 @@ class RigServer:
     #: Datagrams handled per :meth:`receive`, so that a flood cannot stop the physics.
     BATCH = 64
 
-    def __init__(self, config: RigConfig, physics: RigPhysics, *, token: bytes, parent_pid: int | None = None,
-                 parent_pipe: int | None = None) -> None:
+    def __init__(self, config: RigConfig, physics: RigPhysics, *, sock: socket.socket, token: bytes,
+                 parent_pid: int | None = None, parent_pipe: int | None = None) -> None:
+        if (sock.family, sock.type) != (socket.AF_UNIX, socket.SOCK_SEQPACKET):
+            raise SettingsError(f"the rig serves one end of a socket pair (AF_UNIX, SOCK_SEQPACKET), not a "
+                                f"{sock.family.name} {sock.type.name} socket", ("sock",))
         self.config, self.physics, self.token = config, physics, bytes(token)
         self.parent_pid, self.parent_pipe = parent_pid, parent_pipe
         self.rng = random.Random(config.seed)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
+        self.sock = sock
         self.sock.setblocking(False)
+        self.connected = True  # until the loop's end of the socket pair is closed
         self.stats = {"commands": 0, "reads": 0, "dropped_in": 0, "dropped_out": 0, "last_tau": [0.0, 0.0],
                       "max_abs_tau": 0.0, "over_limit": 0, "torques_after_disable": 0, "malformed": 0,
                       "foreign": 0, "fault": None, "fault_at_ns": None}
-        self.peer: tuple | None = None  # the first authenticated sender: the loop
         self.fault: str | None = None  # why the rig stopped itself, for good
         self.signalled: str | None = None  # set by SIGTERM
         self.orphan_since: int | None = None
-        self.pending: list[tuple[int, bytes, tuple]] = []  # delayed answers: (due, ns; payload; address)
+        self.pending: list[tuple[int, bytes]] = []  # delayed answers: (due, ns; payload)
         self.tick_ns = int(round(physics.tick_s * 1e9))
         self.watchdog_ns = int(config.watchdog_s * 1e9)
         self.t0 = time.perf_counter_ns()  # the rig's clock origin; reset at the first enable
         self.next_tick = self.t0 + self.tick_ns
         self.end_ns = self.t0 + int(config.max_runtime_s * 1e9)
         self.last_command = self.t0
-        self.handlers: dict[bytes, Callable[[tuple, tuple], bool]] = {
+        self.handlers: dict[bytes, Callable[[tuple], bool]] = {
             P.READ: self.on_read, P.WRITE: self.on_write, P.ENABLE: self.on_enable, P.DISABLE: self.on_disable,
             P.TILT: self.on_tilt, P.STATS: self.on_stats, P.QUIT: self.on_quit}
-
-    @property
-    def port(self) -> int:
-        """The UDP port the rig listens on (127.0.0.1)."""
-        return self.sock.getsockname()[1]
 
     def serve(self) -> str:
         """Run until a quit request, ``max_runtime_s``, SIGTERM or the parent's end; advance the physics in real time.
@@ -394,14 +431,13 @@ class RigServer:
         str
             Why it ended: ``"quit"``, or the reason it stopped itself.
         """
-        watched = [self.sock] + ([self.parent_pipe] if self.parent_pipe is not None else [])
         while True:
             now = time.perf_counter_ns()
             self._advance(now)
             if self.pending:
                 self._send_due(now)
-            wait = (min([self.next_tick] + [d for d, _, _ in self.pending]) - time.perf_counter_ns()) / 1e9
-            ready, _, _ = select.select(watched, [], [], max(0.0, wait))
+            wait = (min([self.next_tick] + [d for d, _ in self.pending]) - time.perf_counter_ns()) / 1e9
+            ready, _, _ = select.select(self._watched(), [], [], max(0.0, wait))
             if self.sock in ready and not self.receive():
                 return "quit"
             if self.parent_pipe is not None and self.parent_pipe in ready:
@@ -409,6 +445,10 @@ class RigServer:
             end = self.check(time.perf_counter_ns())  # after receiving: a command waiting in the socket counts
             if end is not None:
                 return end
+
+    def _watched(self) -> list:
+        """What :meth:`serve` waits on: the socket while the loop holds its end, the parent's pipe until it ends."""
+        return ([self.sock] if self.connected else []) + ([self.parent_pipe] if self.parent_pipe is not None else [])
 
     def _advance(self, now: int) -> None:
         physics = self.physics
@@ -424,11 +464,22 @@ class RigServer:
                 return  # the parent wrote something: ignored
         except OSError:
             pass
-        self._orphaned()
+        self._orphaned("its parent process is gone")
 
-    def _orphaned(self) -> None:
+    def _loop_end_closed(self) -> bool:
+        """True if the loop's end of the socket pair is closed (``POLLHUP``): an empty read may be a datagram."""
+        poller = select.poll()
+        poller.register(self.sock, select.POLLIN)
+        return any(events & select.POLLHUP for _, events in poller.poll(0))
+
+    def _disconnected(self) -> None:
+        """The loop's end of the socket pair is closed: nothing more can come, nothing can be answered."""
+        self.connected = False
+        self._orphaned(LOOP_END_CLOSED)
+
+    def _orphaned(self, reason: str) -> None:
         if self.orphan_since is None:
-            self.stop_safely("its parent process is gone")
+            self.stop_safely(reason)
             self.orphan_since = time.perf_counter_ns()
             self.parent_pipe = None
 
@@ -445,7 +496,7 @@ class RigServer:
             The time, ns on :func:`time.perf_counter_ns`.
         """
         if self.parent_pid is not None and self.orphan_since is None and os.getppid() != self.parent_pid:
-            self._orphaned()
+            self._orphaned("its parent process is gone")
         if self.orphan_since is not None:
             return self.fault if now - self.orphan_since >= self.config.orphan_grace_s * 1e9 else None
         if self.signalled or now > self.end_ns:
@@ -477,25 +528,33 @@ class RigServer:
 
     def _send_due(self, now: int) -> None:
         keep = []
-        for due, payload, addr in self.pending:
+        for due, payload in self.pending:
             if due <= now:
-                self._sendto(payload, addr)
+                self._send(payload)
             else:
-                keep.append((due, payload, addr))
+                keep.append((due, payload))
         self.pending = keep
 
-    def _sendto(self, payload: bytes, addr: tuple) -> None:
+    def _send(self, payload: bytes) -> None:
         try:
-            self.sock.sendto(payload, addr)
+            self.sock.send(payload)
         except OSError:
-            pass  # a full buffer, a gone requester: the answer is lost, as on a network
+            pass  # a full queue (the loop not reading), the loop's end closed: the answer is lost, as on a network
 
     def receive(self) -> bool:
         """Handle the datagrams waiting on the socket (at most :attr:`BATCH`); False if one asked the rig to quit."""
         for _ in range(self.BATCH):
             try:
-                data, addr = self.sock.recvfrom(512)
-            except OSError:  # BlockingIOError: nothing left
+                data = self.sock.recv(512)
+            except BlockingIOError:  # nothing left
+                return True
+            except ConnectionResetError:  # the loop closed its end with answers unread: what it sent comes next
+                continue
+            except OSError:
+                self._disconnected()
+                return True
+            if not data and self._loop_end_closed():
+                self._disconnected()
                 return True
             try:
                 kind, fields = P.parse_request(data, self.token)
@@ -505,66 +564,54 @@ class RigServer:
             except P.DatagramError:
                 self.stats["malformed"] += 1
                 continue
-            if kind != P.STATS:
-                if self.peer is None:
-                    self.peer = addr
-                elif addr != self.peer:
-                    self.stats["foreign"] += 1
-                    continue
             if kind in self.LOSSY and self.config.loss and self.rng.random() < self.config.loss:
                 self.stats["dropped_in"] += 1
                 continue
-            if not self.handlers[kind](fields, addr):
+            if not self.handlers[kind](fields):
                 return False
         return True
 
-    def reply(self, payload: bytes, addr: tuple, *, delay: bool = False) -> None:
-        """Send ``payload`` to ``addr``, after the configured latency if ``delay``.
+    def reply(self, payload: bytes, *, delay: bool = False) -> None:
+        """Send ``payload`` to the loop, after the configured latency if ``delay``.
 
         Parameters
         ----------
         payload : bytes
             The datagram.
-        addr : tuple
-            (host, port) of the requester.
         delay : bool
             Hold the answer for ``latency_s`` (encoder answers).
         """
         if delay and self.config.latency_s:
-            self.pending.append((time.perf_counter_ns() + int(self.config.latency_s * 1e9), payload, addr))
+            self.pending.append((time.perf_counter_ns() + int(self.config.latency_s * 1e9), payload))
         else:
-            self._sendto(payload, addr)
+            self._send(payload)
 
-    def on_read(self, fields: tuple, addr: tuple) -> bool:
+    def on_read(self, fields: tuple) -> bool:
         """``R``: answer with the quantized angles (the answer may be lost, or delayed); ``F`` once stopped.
 
         Parameters
         ----------
         fields : tuple
             ``(seq,)``.
-        addr : tuple
-            Its sender.
         """
         self.stats["reads"] += 1
         if self.fault is not None:
-            self.reply(P.fault(self.fault), addr)
+            self.reply(P.fault(self.fault))
             return True
         if self.config.loss and self.rng.random() < self.config.loss:
             self.stats["dropped_out"] += 1
             return True
-        self.reply(P.measurement(fields[0], time.perf_counter_ns() - self.t0, self.physics.angles()), addr,
-                   delay=True)
+        # stamped with the time of the state it reports (the last tick), as an encoder's sample is with its own
+        self.reply(P.measurement(fields[0], self.physics.tick * self.tick_ns, self.physics.angles()), delay=True)
         return True
 
-    def on_write(self, fields: tuple, addr: tuple) -> bool:
+    def on_write(self, fields: tuple) -> bool:
         """``W``: hold the torques if enabled (a nonzero torque while disabled is counted); feeds the watchdog.
 
         Parameters
         ----------
         fields : tuple
             ``(seq, tau1, tau2)``, torques in N m (finite: checked by the protocol).
-        addr : tuple
-            Its sender.
         """
         _, t1, t2 = fields
         stats = self.stats
@@ -581,15 +628,13 @@ class RigServer:
             stats["over_limit"] += 1
         return True
 
-    def on_enable(self, fields: tuple, addr: tuple) -> bool:
+    def on_enable(self, fields: tuple) -> bool:
         """``E``: enable the drives (not once the rig stopped itself); the first enable starts the physics.
 
         Parameters
         ----------
         fields : tuple
             ``()``.
-        addr : tuple
-            Its sender.
         """
         if self.fault is not None:
             return True
@@ -599,65 +644,58 @@ class RigServer:
         self.last_command = time.perf_counter_ns()  # the watchdog counts from the enable
         return True
 
-    def on_disable(self, fields: tuple, addr: tuple) -> bool:
+    def on_disable(self, fields: tuple) -> bool:
         """``D``: zero the torques and disable the drives.
 
         Parameters
         ----------
         fields : tuple
             ``()``.
-        addr : tuple
-            Its sender.
         """
         self.physics.disable()
         self.stats["last_tau"] = [0.0, 0.0]
         return True
 
-    def on_tilt(self, fields: tuple, addr: tuple) -> bool:
+    def on_tilt(self, fields: tuple) -> bool:
         """``T``: fault injection, set the tilt (any float: a NaN makes the model fail at its next tick).
 
         Parameters
         ----------
         fields : tuple
             ``(phi, theta)``, rad.
-        addr : tuple
-            Its sender.
         """
         self.physics.set_tilt(*fields)
         return True
 
-    def on_stats(self, fields: tuple, addr: tuple) -> bool:
-        """``S``: answer the statistics as ``J`` + JSON (to any sender with the token: a monitor may ask).
+    def on_stats(self, fields: tuple) -> bool:
+        """``S``: answer the statistics as ``J`` + JSON (a monitor holding the loop's end and the token may ask).
 
         Parameters
         ----------
         fields : tuple
             ``()``.
-        addr : tuple
-            Its sender.
         """
         physics = self.physics
         reply = dict(self.stats, enabled=physics.enabled, status=physics.status, t=physics.t, z=physics.z.tolist(),
                      tau=physics.tau.tolist(), pid=os.getpid())
-        self.reply(P.JSON + json.dumps(reply).encode(), addr)
+        self.reply(P.JSON + json.dumps(reply).encode())
         return True
 
-    def on_quit(self, fields: tuple, addr: tuple) -> bool:
+    def on_quit(self, fields: tuple) -> bool:
         """``Q``: zero the torque, disable the drives, and end the rig.
 
         Parameters
         ----------
         fields : tuple
             ``()``.
-        addr : tuple
-            Its sender.
         """
         self.physics.disable()
         return False
 
 
-def serve(config: RigConfig, *, token: bytes, parent_pid: int | None = None, parent_pipe: int | None = None) -> str:
-    """The rig process: build the physics, print the port on stdout, serve until told to quit or stopped.
+def serve(config: RigConfig, *, token: bytes, sock_fd: int, parent_pid: int | None = None,
+          parent_pipe: int | None = None) -> str:
+    """The rig process: build the physics, print :data:`READY` on stdout, serve until told to quit or stopped.
 
     SIGINT is ignored (the rig also runs in its own session, away from the
     terminal's Ctrl-C: the loop stops it); SIGTERM stops it safely.
@@ -668,6 +706,8 @@ def serve(config: RigConfig, *, token: bytes, parent_pid: int | None = None, par
         The rig.
     token : bytes
         The run's token.
+    sock_fd : int
+        The descriptor of the rig's end of the :func:`socket_pair` (inherited; closed on the way out).
     parent_pid : int, optional
         The loop's process id (see :class:`RigServer`).
     parent_pipe : int, optional
@@ -679,21 +719,20 @@ def serve(config: RigConfig, *, token: bytes, parent_pid: int | None = None, par
         Why it ended (:meth:`RigServer.serve`).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    physics = RigPhysics(config)
-    gc.collect()
-    gc.disable()
-    P.measurement(0, 0, (0.0, 0.0, 0.0, 0.0))  # warm the answer path before the first request
-    server = RigServer(config, physics, token=token, parent_pid=parent_pid, parent_pipe=parent_pipe)
+    with socket.socket(fileno=sock_fd) as sock:
+        sock.set_inheritable(False)
+        physics = RigPhysics(config)
+        gc.collect()
+        gc.disable()
+        P.measurement(0, 0, (0.0, 0.0, 0.0, 0.0))  # warm the answer path before the first request
+        server = RigServer(config, physics, sock=sock, token=token, parent_pid=parent_pid, parent_pipe=parent_pipe)
 
-    def on_term(signum, frame):
-        server.signalled = "stopped by SIGTERM"
+        def on_term(signum, frame):
+            server.signalled = "stopped by SIGTERM"
 
-    signal.signal(signal.SIGTERM, on_term)
-    print(server.port, flush=True)
-    try:
+        signal.signal(signal.SIGTERM, on_term)
+        print(READY, flush=True)
         return server.serve()
-    finally:
-        server.sock.close()
 
 
 def _main() -> None:  # pragma: no cover - the child process; tested through SimPlant
@@ -701,8 +740,8 @@ def _main() -> None:  # pragma: no cover - the child process; tested through Sim
 
     start = json.loads(sys.stdin.buffer.readline())
     stdin_is_pipe = stat.S_ISFIFO(os.fstat(0).st_mode)
-    serve(RigConfig(**start["config"]), token=bytes.fromhex(start["token"]), parent_pid=start.get("parent_pid"),
-          parent_pipe=0 if stdin_is_pipe else None)
+    serve(RigConfig(**start["config"]), token=bytes.fromhex(start["token"]), sock_fd=start["sock_fd"],
+          parent_pid=start.get("parent_pid"), parent_pipe=0 if stdin_is_pipe else None)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)  # at once: the interpreter's teardown (numba's included) takes a while and has nothing to save
@@ -711,12 +750,15 @@ def _main() -> None:  # pragma: no cover - the child process; tested through Sim
 class SimPlant:
     """The :class:`~sipfbm.realtime.plant.Plant` of a simulated rig in a child process.
 
-    :meth:`open` starts the rig in its own session (the terminal's Ctrl-C
-    reaches the loop, which stops the rig, and not the rig itself), draws the
-    run's token and hands it to the rig on its standard input with the
+    :meth:`open` makes a :func:`socket_pair`, starts the rig in its own
+    session (the terminal's Ctrl-C reaches the loop, which stops the rig, and
+    not the rig itself) with one end of the pair, and keeps the other: no
+    address, no port, nothing that another process could send to. It draws
+    the run's token and hands it to the rig on its standard input with the
     configuration (so that no other process can read it from the command
     line), and keeps that pipe open: its end tells the rig that the loop is
-    gone. The rig's stderr goes to a temporary file, quoted when the rig fails.
+    gone (as does the end of the loop's socket). The rig's stderr goes to a
+    temporary file, quoted when the rig fails.
 
     Parameters
     ----------
@@ -728,7 +770,7 @@ class SimPlant:
     def __init__(self, config: RigConfig | None = None) -> None:
         self.config = config or RigConfig()
         self.proc: subprocess.Popen | None = None
-        self.sock: socket.socket | None = None
+        self.sock: socket.socket | None = None  # the loop's end of the socket pair (non-blocking)
         self.seq = 0
         self._token = b""
         self._stderr = None
@@ -738,37 +780,40 @@ class SimPlant:
         """The run's token (empty before :meth:`open`): whoever holds it may ask the rig for its statistics."""
         return self._token
 
-    @property
-    def port(self) -> int | None:
-        """The rig's UDP port on 127.0.0.1 (None before :meth:`open`)."""
-        return None if self.sock is None else self.sock.getpeername()[1]
-
     def open(self) -> None:
-        """Start the rig's process and connect to its port (drives disabled).
+        """Start the rig's process on one end of a new socket pair, and keep the other (drives disabled).
 
         Raises
         ------
         PlantError
             If the rig did not start (its exit status and its last line of stderr are quoted).
         """
+        import contextlib
         import secrets
         import tempfile
 
         self._token = secrets.token_bytes(P.TOKEN_BYTES)
         self._stderr = tempfile.TemporaryFile()
-        self.proc = subprocess.Popen([sys.executable, "-m", "sipfbm.realtime.simrig"], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, stderr=self._stderr, text=True, start_new_session=True)
-        start = {"config": asdict(self.config), "token": self._token.hex(), "parent_pid": os.getpid()}
-        try:
-            self.proc.stdin.write(json.dumps(start) + "\n")
-            self.proc.stdin.flush()
-        except OSError:
-            pass  # the rig died at once: said below
-        line = self.proc.stdout.readline()
-        if not line.strip().isdigit():
-            raise PlantError(f"the simulated rig did not start: {self._fate(wait_s=2.0) or repr(line)}")
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.connect(("127.0.0.1", int(line)))
+        with contextlib.ExitStack() as on_failure:
+            loop_end, rig_end = socket_pair()
+            on_failure.callback(loop_end.close)
+            with rig_end:  # closed here once the rig has its copy: the rig's exit must close its end for good
+                self.proc = subprocess.Popen([sys.executable, "-m", "sipfbm.realtime.simrig"], stdin=subprocess.PIPE,
+                                             stdout=subprocess.PIPE, stderr=self._stderr, text=True,
+                                             start_new_session=True, pass_fds=(rig_end.fileno(),))
+                start = {"config": asdict(self.config), "token": self._token.hex(), "parent_pid": os.getpid(),
+                         "sock_fd": rig_end.fileno()}
+            try:
+                self.proc.stdin.write(json.dumps(start) + "\n")
+                self.proc.stdin.flush()
+            except OSError:
+                pass  # the rig died at once: said below
+            line = self.proc.stdout.readline()
+            if line.strip() != READY:
+                raise PlantError(f"the simulated rig did not start: {self._fate(wait_s=2.0) or repr(line)}")
+            loop_end.setblocking(False)
+            on_failure.pop_all()
+        self.sock = loop_end
 
     def _fate(self, wait_s: float = 0.1) -> str:
         """What became of the rig's process: its exit status and the last line of its stderr."""
@@ -789,16 +834,43 @@ class SimPlant:
             said = f": {lines[-1]}" if lines else ""
         return status + said
 
-    def _gone(self, exc: OSError) -> PlantError:
-        return PlantError(f"the simulated rig is not answering ({exc.strerror or exc}); {self._fate()}")
+    def _gone(self, exc: OSError | None) -> PlantError:
+        """The error of a rig whose end of the socket pair is closed (``exc`` None: the end of file), or failed."""
+        why = "its end of the socket pair is closed" if exc is None or isinstance(exc, ConnectionError) else \
+            exc.strerror or str(exc)
+        return PlantError(f"the simulated rig is not answering ({why}); {self._fate()}")
 
     def _send(self, payload: bytes) -> None:
         if self.sock is None:
             raise PlantError("the simulated rig is not open: call open() first")
         try:
             self.sock.send(payload)
+        except BlockingIOError:
+            pass  # the rig has not read its queue (stalled): the request is lost, as on a network
         except OSError as exc:
             raise self._gone(exc) from None
+
+    def _receive(self, deadline: float, size: int) -> bytes | None:
+        """The rig's next datagram (at most ``size`` bytes), or None if none came by ``deadline`` (s, perf_counter).
+
+        Raises
+        ------
+        PlantError
+            The rig's end of the socket pair is closed (its exit status and last words are quoted).
+        """
+        while True:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0 or not select.select([self.sock], [], [], remaining)[0]:
+                return None
+            try:
+                data = self.sock.recv(size)
+            except (BlockingIOError, ConnectionResetError):  # a reset is told once: what the rig sent comes next
+                continue
+            except OSError as exc:
+                raise self._gone(exc) from None
+            if not data:  # the rig sends no empty datagram: this is the end of file of its closed end
+                raise self._gone(None)
+            return data
 
     def read(self, timeout_s: float) -> Reading:
         """Read the encoders.
@@ -814,24 +886,17 @@ class SimPlant:
             No answer to this request within ``timeout_s`` (late answers to
             earlier requests are dropped).
         PlantError
-            The rig stopped itself (its reason is quoted), is gone (its port
-            refuses: its exit status and last words are quoted), or the plant
-            is not open.
+            The rig stopped itself (its reason is quoted), is gone (its end of
+            the socket pair is closed: its exit status and last words are
+            quoted), or the plant is not open.
         """
         self.seq += 1
         self._send(P.read_request(self._token, self.seq))
         deadline = time.perf_counter() + timeout_s
         while True:
-            remaining = deadline - time.perf_counter()
-            if remaining <= 0:
+            data = self._receive(deadline, 2048)
+            if data is None:
                 raise PlantTimeout(f"no reading within {timeout_s * 1e3:.2f} ms (request {self.seq})")
-            self.sock.settimeout(remaining)
-            try:
-                data = self.sock.recv(2048)
-            except socket.timeout:
-                raise PlantTimeout(f"no reading within {timeout_s * 1e3:.2f} ms (request {self.seq})") from None
-            except OSError as exc:  # ECONNREFUSED: the rig's port is closed
-                raise self._gone(exc) from None
             if data[:1] == P.FAULT:
                 raise PlantError(f"the simulated rig stopped: {data[1:].decode('utf-8', 'replace')}")
             if data[:1] != P.MEASUREMENT:
@@ -882,18 +947,22 @@ class SimPlant:
             ``malformed``, ``foreign``, ``fault`` (why the rig stopped itself,
             or None) and ``fault_at_ns`` (:func:`time.monotonic_ns`),
             ``status``, ``t`` (s), ``z`` (8,) and ``pid``.
+
+        Raises
+        ------
+        PlantTimeout
+            No answer within ``timeout_s``.
+        PlantError
+            The rig is gone, or the plant is not open.
         """
         self._send(P.request(P.STATS, self._token))
         deadline = time.perf_counter() + timeout_s
-        while time.perf_counter() < deadline:
-            self.sock.settimeout(max(1e-3, deadline - time.perf_counter()))
-            try:
-                data = self.sock.recv(65536)
-            except (socket.timeout, OSError):
-                break
+        while True:
+            data = self._receive(deadline, 65536)
+            if data is None:
+                raise PlantTimeout("the simulated rig did not report its statistics")
             if data[:1] == P.JSON:
                 return json.loads(data[1:])
-        raise PlantTimeout("the simulated rig did not report its statistics")
 
     def inject_tilt(self, phi: float, theta: float) -> None:
         """Fault injection: set the pendulum's tilt.
@@ -914,7 +983,7 @@ class SimPlant:
             self.proc.wait()
 
     def close(self) -> None:
-        """Ask the rig to quit, close the socket and the rig's stdin, and reap its process (killed after 2 s)."""
+        """Ask the rig to quit, close the loop's socket and the rig's stdin, reap its process (killed after 2 s)."""
         if self.sock is not None:
             try:
                 self.sock.send(P.request(P.QUIT, self._token))

@@ -12,9 +12,20 @@ token (``secrets.token_urlsafe``) that only the command's own output shows:
   ``stride`` samples (100 poses/s of a 1 kHz loop by default).
 
 Any other path, a wrong token, a foreign ``Host`` (DNS rebinding) or ``Origin`` (another
-site's page) is answered 404 or 403 and gets no data. There is no TLS and no password:
-on another address (``host=``, ``sipfbm run --live-host``) anyone who sees the URL can
-watch, so the stream is unauthenticated there beyond its token.
+site's page) is answered 404 or 403 and gets no data; ``/favicon.ico`` is 204 (no content),
+and a malformed request (HTTP/0.9, binary data, a missing or invalid ``Host``, an invalid
+``Sec-WebSocket-Key``) 400. There is no TLS and no password: on another address (``host=``,
+``sipfbm run --live-host``) anyone who sees the URL can watch, so the stream is
+unauthenticated there beyond its token. The URLs show the address bound (``0.0.0.0`` for
+every interface: open the page with the machine's name or address instead; the page's
+stream follows the name it was opened with).
+
+Abuse is bounded (:class:`_Gate`): one request per connection (no keep-alive); at most
+``max_connections`` open, a new one beyond them taking the place of the oldest still
+sending its request, or answered 503 at once (no thread) when all are busy; a request's
+line and headers must arrive within ``header_timeout_s``; at most ``accept_hz``
+connections are accepted a second (the rest wait in the kernel's queue). Nothing is
+printed: a failing connection is dropped and counted (:attr:`LiveServer.errors`).
 
 The loop never waits for the server: it writes the ring and goes on. The server's
 threads (daemons, closed by :meth:`LiveServer.close`) read the ring, assemble the poses
@@ -28,8 +39,13 @@ the server only sends, so the protocol needed is the handshake and a frame heade
 from __future__ import annotations
 
 import base64
+import binascii
 import hashlib
+import http
 import http.server
+import ipaddress
+import math
+import re
 import secrets
 import select
 import socket
@@ -54,6 +70,12 @@ WS_GUID = "258EAFA5-E914-47DA-95CA-C5AB0DC85B11"
 MAX_CLIENTS = 4
 #: Loopback names accepted in the ``Host`` header when the server binds a loopback address.
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
+#: A ``Host`` header's value: a name or IPv4 address, or a bracketed IPv6 address, and a port (RFC 7230, 5.4).
+HOST_FORM = re.compile(r"(?:[A-Za-z0-9][A-Za-z0-9.-]{0,252}|\[[0-9A-Fa-f:.]{2,45}\])(?::[0-9]{1,5})?")
+#: The name of the server's threads that each serve one connection.
+CONNECTION_THREAD = "sipfbm-live-connection"
+#: Stands for the request's ``Host`` in the page built once (:meth:`LiveServer.page_for`).
+_HOST_MARK = "sipfbm-live-host.invalid"
 
 
 def accept_key(key: str) -> str:
@@ -188,7 +210,8 @@ class LiveServer:
         The rig (for the poses and the scene).
     host : str
         Address to bind; ``127.0.0.1`` by default. Any other is reachable from the
-        network without authentication beyond the URL's token.
+        network without authentication beyond the URL's token; an empty one is refused
+        (it would bind every interface).
     port : int
         Port; 0 picks a free one.
     rate_hz : float
@@ -204,17 +227,27 @@ class LiveServer:
     knocks : list of dict, optional
         The run's planned knocks (``t``, ``duration``, ``force``, ``arm``; s, s, N, m), sent in each
         page's first batch.
+    max_connections : int
+        Connections open at once, at most (1 to 1024; the streams count among them).
+    header_timeout_s : float
+        A connection must send its request's line and headers within this long in all, s (more than 0,
+        at most 3600).
+    accept_hz : float
+        New connections accepted a second, at most, 1/s (1 to 100000).
 
     Raises
     ------
     SettingsError
-        A port out of 0-65535, a rate or stride out of range, or an address that cannot be bound.
+        An empty host, a port out of 0-65535, a rate, stride or limit out of range, or an address that
+        cannot be bound.
     """
 
     def __init__(self, ring: SampleRing, params: Parameters, *, host: str = "127.0.0.1", port: int = 0,
                  rate_hz: float = 30.0, stride: int = 10, branch: int = 1, title: str = "sipfbm live",
-                 send_timeout_s: float = 5.0, knocks: list | None = None) -> None:
-        _check_settings(port, rate_hz, stride)
+                 send_timeout_s: float = 5.0, knocks: list | None = None, max_connections: int = 32,
+                 header_timeout_s: float = 2.0, accept_hz: float = 100.0) -> None:
+        _check_settings(host, port, rate_hz, stride)
+        _check_limits(max_connections, header_timeout_s, accept_hz)
         self.ring, self.params, self.branch, self.title = ring, params, branch, title
         self.knocks = [dict(kn) for kn in knocks or []]
         self.rate_hz, self.stride, self.send_timeout_s = float(rate_hz), int(stride), float(send_timeout_s)
@@ -223,16 +256,18 @@ class LiveServer:
         self.final: dict[str, Any] = {}
         self.streams: list[threading.Thread] = []
         self.sent = 0  # batches sent, all pages
+        self.errors = 0  # connections that failed with an exception (dropped, nothing printed)
         self._lock = threading.Lock()  # the server's own bookkeeping (never taken by the loop)
+        gate = _Gate(int(max_connections), float(header_timeout_s))
         try:
-            self.httpd = _HTTPServer((host, int(port)), _Handler, self)
+            self.httpd = _HTTPServer((host, int(port)), _Handler, self, gate, float(accept_hz))
         except OSError as exc:
             raise SettingsError(f"the live view cannot listen on {host}:{port}: {exc.strerror or exc}",
                                 ("live",)) from None
-        self.host, self.port = host, self.httpd.server_address[1]
-        self.loopback = host in ("127.0.0.1", "localhost", "::1") or host.startswith("127.")
-        name = host if host not in ("0.0.0.0", "::", "") else socket.getfqdn()
-        self.netloc = f"[{name}]:{self.port}" if ":" in name else f"{name}:{self.port}"
+        bound, self.port = self.httpd.server_address[:2]
+        self.host = bound  # the address bound (``localhost`` binds 127.0.0.1)
+        self.loopback = _is_loopback(bound)
+        self.netloc = f"[{bound}]:{self.port}" if ":" in bound else f"{bound}:{self.port}"
         from ..dynamics import SIPFBM
         from .viewer import live_viewer_html
 
@@ -240,19 +275,35 @@ class LiveServer:
         # the interpreter lock for a long while during the run
         self.model = SIPFBM(params, branch=branch)
         batch_of(_one_sample(), params, stride=1, branch=branch, model=self.model)
-        self.page = live_viewer_html(params, url=self.ws_url, title=title).encode("utf-8")
+        page = live_viewer_html(params, url=f"ws://{_HOST_MARK}/{self.token}/ws", title=title)
+        self._page = page.encode("utf-8")
         self.thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.1},
                                        name="sipfbm-live", daemon=True)
 
     @property
     def url(self) -> str:
-        """The page's address, with the token: ``http://127.0.0.1:PORT/TOKEN/``."""
+        """The page's address, with the token and the address bound: ``http://127.0.0.1:PORT/TOKEN/``."""
         return f"http://{self.netloc}/{self.token}/"
 
     @property
     def ws_url(self) -> str:
         """The stream's address: ``ws://127.0.0.1:PORT/TOKEN/ws``."""
         return f"ws://{self.netloc}/{self.token}/ws"
+
+    def page_for(self, host: str) -> bytes:
+        """The viewer page, its stream at the ``host`` (``NAME:PORT``, checked by the caller) it was asked from.
+
+        Parameters
+        ----------
+        host : str
+            The request's ``Host``, matching :data:`HOST_FORM` (nothing to escape in HTML or JSON).
+
+        Returns
+        -------
+        bytes
+            The page, UTF-8.
+        """
+        return self._page.replace(_HOST_MARK.encode("ascii"), host.encode("ascii"))
 
     def start(self) -> "LiveServer":
         """Start serving (a daemon thread); returns self."""
@@ -277,21 +328,24 @@ class LiveServer:
         self.final = {"status": status, "message": message, "t_event": t_event}
 
     def close(self, timeout_s: float = 3.0) -> None:
-        """Send each page the rest and the :meth:`finish` batch, close the streams and the socket.
+        """Send each page the rest and the :meth:`finish` batch, close the streams, the connections and the socket.
 
         Parameters
         ----------
         timeout_s : float
-            How long to wait for each stream's thread, s.
+            How long to wait for the streams' threads, all together, s; then their connections are cut.
         """
         self.stopping.set()
         if self.thread.is_alive():
             self.httpd.shutdown()
         self.httpd.server_close()
+        self.httpd.gate.cut(busy=False)  # the connections still sending a request: nothing to finish
         with self._lock:
             streams = list(self.streams)
+        deadline = time.monotonic() + timeout_s
         for th in streams:
-            th.join(timeout_s)
+            th.join(max(0.0, deadline - time.monotonic()))
+        self.httpd.gate.cut(busy=True)  # a page that did not take its last batch in time
 
     def __enter__(self) -> "LiveServer":
         return self.start()
@@ -380,7 +434,8 @@ def live_view(port: int | None, params: Parameters, *, period_s: float, host: st
     period_s : float
         The loop's period, s: the ring keeps 4 s of samples, and the stream 100 poses/s.
     host : str
-        Address to bind (``127.0.0.1``; any other is unauthenticated, see the module docstring).
+        Address to bind (``127.0.0.1``; any other is unauthenticated, see the module docstring; an
+        empty one is refused, not taken for every interface).
     branch : {1, -1}
         The five-bar's assembly branch.
     knocks : list of dict, optional
@@ -391,7 +446,13 @@ def live_view(port: int | None, params: Parameters, *, period_s: float, host: st
     Yields
     ------
     LiveServer or None
-        Its :attr:`LiveServer.ring` is the loop's ``tap``; :attr:`LiveServer.url` the page.
+        Its :attr:`LiveServer.ring` is the loop's ``tap``; :attr:`LiveServer.url` the page, at the
+        address bound.
+
+    Raises
+    ------
+    SettingsError
+        As :class:`LiveServer` (an empty host, a bad port, an address that cannot be bound).
     """
     if port is None:
         yield None
@@ -411,7 +472,10 @@ def _one_sample():
     return Samples(first=0, t=np.zeros(1), y=S.PAPER_EQUILIBRIUM[None, :].copy(), tau=np.zeros((1, 2)), lost=0)
 
 
-def _check_settings(port: int, rate_hz: float, stride: int) -> None:
+def _check_settings(host: str, port: int, rate_hz: float, stride: int) -> None:
+    if not isinstance(host, str) or not host.strip():
+        raise SettingsError(f"the live host must be an address to listen on (127.0.0.1, or 0.0.0.0 for every "
+                            f"interface), got {host!r}", ("live",))
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise SettingsError(f"the live view's port must be an integer from 0 to 65535, got {port!r}", ("live",))
     if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) or not 1 <= rate_hz <= 200:
@@ -419,6 +483,28 @@ def _check_settings(port: int, rate_hz: float, stride: int) -> None:
     if isinstance(stride, bool) or not isinstance(stride, int) or not 1 <= stride <= 1000:
         raise SettingsError(f"the live view's stride must be an integer from 1 to 1000, got {stride!r}",
                             ("stride",))
+
+
+def _check_limits(max_connections: int, header_timeout_s: float, accept_hz: float) -> None:
+    if isinstance(max_connections, bool) or not isinstance(max_connections, int) or not 1 <= max_connections <= 1024:
+        raise SettingsError(f"the live view's max_connections must be an integer from 1 to 1024, got "
+                            f"{max_connections!r}", ("max_connections",))
+    if not _number(header_timeout_s) or not 0 < header_timeout_s <= 3600:
+        raise SettingsError(f"the live view's header_timeout_s must be more than 0 and at most 3600 s, got "
+                            f"{header_timeout_s!r}", ("header_timeout_s",))
+    if not _number(accept_hz) or not 1 <= accept_hz <= 1e5:  # at least 1: the accepting thread sleeps 1/accept_hz
+        raise SettingsError(f"the live view's accept_hz must be 1 to 100000 per s, got {accept_hz!r}", ("accept_hz",))
+
+
+def _number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _is_loopback(address: str) -> bool:
+    try:
+        return ipaddress.ip_address(address).is_loopback
+    except ValueError:
+        return False
 
 
 def _answer(sock: socket.socket) -> bool:
@@ -435,74 +521,236 @@ def _answer(sock: socket.socket) -> bool:
     return True
 
 
+class _Gate:
+    """The server's open connections: at most ``cap``, each sending its request's head within ``timeout_s``.
+
+    A connection is *waiting* from its accept until its request's line and headers are read (deadline:
+    ``timeout_s`` after the accept), then *busy* (answering, or streaming) until it closes.
+
+    Parameters
+    ----------
+    cap : int
+        Connections open at once, at most.
+    timeout_s : float
+        How long a connection may take to send its request's head, s.
+    """
+
+    def __init__(self, cap: int, timeout_s: float) -> None:
+        self.cap, self.timeout_s = cap, timeout_s
+        self._open: dict[socket.socket, float] = {}  # connection -> deadline of its head (monotonic s; inf: busy)
+        self._lock = threading.Lock()  # a socket is shut down only while registered, so never after its close
+
+    def __len__(self) -> int:
+        return len(self._open)
+
+    def admit(self, sock: socket.socket) -> bool:
+        """Register a new connection; at the cap, in place of the oldest waiting one (cut). False: all are busy."""
+        with self._lock:
+            if len(self._open) >= self.cap:
+                oldest = min(self._open, key=self._open.__getitem__)
+                if self._open[oldest] == math.inf:
+                    return False
+                self._cut(oldest)
+            self._open[sock] = time.monotonic() + self.timeout_s
+            return True
+
+    def busy(self, sock: socket.socket) -> None:
+        """The connection's request head is read: no deadline from now on."""
+        with self._lock:
+            if sock in self._open:
+                self._open[sock] = math.inf
+
+    def drop(self, sock: socket.socket) -> None:
+        """Forget a connection (before it is closed)."""
+        with self._lock:
+            self._open.pop(sock, None)
+
+    def expire(self) -> None:
+        """Cut the connections past their head's deadline."""
+        now = time.monotonic()
+        with self._lock:
+            for sock in [s for s, deadline in self._open.items() if deadline < now]:
+                self._cut(sock)
+
+    def cut(self, *, busy: bool) -> None:
+        """Cut every waiting connection, and the busy ones too if ``busy``."""
+        with self._lock:
+            for sock in [s for s, deadline in self._open.items() if busy or deadline < math.inf]:
+                self._cut(sock)
+
+    def _cut(self, sock: socket.socket) -> None:
+        """Unregister and shut down (its thread's blocked read or write returns); the lock is held."""
+        del self._open[sock]
+        try:
+            sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+
+
 class _HTTPServer(http.server.ThreadingHTTPServer):
+    """A thread per admitted connection (daemons), admitted by the :class:`_Gate`; accepts paced; silent."""
+
     daemon_threads = True
     block_on_close = False
+    request_queue_size = 64  # the kernel's queue of connections not yet accepted
 
-    def __init__(self, address, handler, live: LiveServer) -> None:
-        self.live = live
+    def __init__(self, address, handler, live: LiveServer, gate: _Gate, accept_hz: float) -> None:
+        self.live, self.gate, self.accept_period = live, gate, 1.0 / accept_hz
+        self.next_accept = 0.0
         if ":" in address[0]:
             self.address_family = socket.AF_INET6
         super().__init__(address, handler)
 
+    def get_request(self):
+        """Accept one connection, at most one each ``1 / accept_hz`` s (the rest wait in the kernel's queue)."""
+        now = time.monotonic()
+        if self.next_accept > now:
+            time.sleep(self.next_accept - now)
+        self.next_accept = max(now, self.next_accept) + self.accept_period
+        return super().get_request()
+
+    def process_request(self, request, client_address) -> None:
+        """A thread (a daemon) for an admitted connection; 503 at once, in this thread, when all are busy."""
+        if self.gate.admit(request):
+            threading.Thread(target=self.process_request_thread, args=(request, client_address),
+                             name=CONNECTION_THREAD, daemon=True).start()
+            return None
+        try:
+            request.settimeout(0.0)  # never wait: a client not reading its 503 is not waited for
+            request.send(b"HTTP/1.1 503 Service Unavailable\r\nContent-Length: 0\r\nConnection: close\r\n\r\n")
+        except OSError:
+            pass
+        self.shutdown_request(request)
+        return None
+
+    def service_actions(self) -> None:
+        """Between accepts (every ``poll_interval`` at least): cut the connections past their head's deadline."""
+        self.gate.expire()
+
+    def shutdown_request(self, request) -> None:
+        self.gate.drop(request)
+        super().shutdown_request(request)
+
+    def handle_error(self, request, client_address) -> None:
+        """Count it; print nothing (the library never prints; the connection is closed by the caller)."""
+        with self.live._lock:
+            self.live.errors += 1
+
 
 class _Handler(http.server.BaseHTTPRequestHandler):
-    """The page at ``/TOKEN/``, the stream at ``/TOKEN/ws``; everything else refused."""
+    """The page at ``/TOKEN/``, the stream at ``/TOKEN/ws``, 204 at ``/favicon.ico``; everything else refused.
+
+    One request per connection; a malformed one (not three words on its line, binary data, no valid
+    ``Host``) is 400 with a status line, whatever the version it claims.
+    """
 
     server_version = "sipfbm-live"
     protocol_version = "HTTP/1.1"
+    default_request_version = "HTTP/1.1"  # so that every refusal has a status line (http.server's: HTTP/0.9)
 
     def log_message(self, format: str, *args) -> None:  # noqa: A002 - the library never prints
         return None
 
+    def version_string(self) -> str:
+        return self.server_version  # the Server header names no Python version
+
+    def send_error(self, code: int, message: str | None = None, explain: str | None = None) -> None:
+        """http.server's own refusals (400, 414, 431, 501, 505) as ours: the standard reason, nothing echoed."""
+        self._refuse(int(code), http.HTTPStatus(code).phrase)
+
+    def setup(self) -> None:
+        self.timeout = self.server.gate.timeout_s  # each read of the request's head, s (the gate bounds the sum)
+        super().setup()
+
+    def handle(self) -> None:
+        """One request (no keep-alive: an idle connection holds no thread); binary data refused at its first byte."""
+        try:
+            first = self.connection.recv(1, socket.MSG_PEEK)
+        except OSError:  # timed out or cut before a byte came: nothing to answer
+            return None
+        if first and not b"A" <= first <= b"Z":  # not a method's first letter: a TLS hello, garbage
+            return self._malformed("not an HTTP request")
+        if first:
+            self.handle_one_request()
+        return None
+
+    def parse_request(self) -> bool:
+        if len(self.raw_requestline.split()) != 3:  # HTTP/0.9 (two words), an empty line, garbage
+            return self._malformed("not an HTTP/1.x request line")
+        if not super().parse_request():
+            return False
+        self.server.gate.busy(self.connection)
+        if self._host() is None:
+            return self._malformed("no valid Host")
+        return True
+
     def do_GET(self) -> None:  # noqa: N802 - http.server's name
         live: LiveServer = self.server.live
-        if not self._host_ok(live):
+        host = self._host()
+        if live.loopback and host.lower() not in {f"{name}:{live.port}" for name in LOOPBACK_NAMES} | {live.netloc}:
             return self._refuse(403, "foreign Host")
+        if self.path == "/favicon.ico":  # the browser asks; none (an error in its console otherwise)
+            return self._reply(204, b"", {"Cache-Control": "max-age=86400"})
         if self.path == f"/{live.token}/":
-            self.send_response(200)
-            self.send_header("Content-Type", "text/html; charset=utf-8")
-            self.send_header("Content-Length", str(len(live.page)))
-            self.send_header("Cache-Control", "no-store")
-            self.end_headers()
-            self.wfile.write(live.page)
-            return None
+            return self._reply(200, live.page_for(host), {"Content-Type": "text/html; charset=utf-8",
+                                                          "Cache-Control": "no-store"})
         if self.path != f"/{live.token}/ws":
             return self._refuse(404, "not found")
-        return self._upgrade(live)
+        return self._upgrade(live, host)
 
-    def _host_ok(self, live: LiveServer) -> bool:
-        if not live.loopback:
-            return True
-        host = (self.headers.get("Host") or "").strip().lower()
-        return host in {f"{name}:{live.port}" for name in LOOPBACK_NAMES}
+    def _host(self) -> str | None:
+        """The request's one ``Host``, if of :data:`HOST_FORM` (RFC 7230, 5.4: else 400)."""
+        hosts = self.headers.get_all("Host") or []
+        if len(hosts) != 1 or not HOST_FORM.fullmatch(hosts[0].strip()):
+            return None
+        return hosts[0].strip()
 
-    def _upgrade(self, live: LiveServer) -> None:
+    def _upgrade(self, live: LiveServer, host: str) -> None:
         origin = self.headers.get("Origin")
-        key = self.headers.get("Sec-WebSocket-Key")
-        if origin is not None and origin.lower() != f"http://{self.headers.get('Host', '').lower()}":
+        keys = self.headers.get_all("Sec-WebSocket-Key") or []
+        if origin is not None and origin.strip().lower() != f"http://{host.lower()}":
             return self._refuse(403, "foreign Origin")
-        if (self.headers.get("Upgrade") or "").lower() != "websocket" or not key \
-                or self.headers.get("Sec-WebSocket-Version") != "13":
+        connection = {word.strip().lower() for word in (self.headers.get("Connection") or "").split(",")}
+        if (self.headers.get("Upgrade") or "").strip().lower() != "websocket" or "upgrade" not in connection \
+                or (self.headers.get("Sec-WebSocket-Version") or "").strip() != "13" \
+                or len(keys) != 1 or not _valid_key(keys[0].strip()):
             return self._refuse(400, "not a WebSocket request")
         if not live.admit():
             return self._refuse(503, "too many pages")
         self.send_response(101, "Switching Protocols")
         self.send_header("Upgrade", "websocket")
         self.send_header("Connection", "Upgrade")
-        self.send_header("Sec-WebSocket-Accept", accept_key(key))
+        self.send_header("Sec-WebSocket-Accept", accept_key(keys[0].strip()))
         self.end_headers()
         self.wfile.flush()
-        self.close_connection = True
         live.stream(self.connection)
         return None
 
+    def _malformed(self, why: str) -> bool:
+        """Answer 400 to a request that could not be parsed; False (for :meth:`parse_request`)."""
+        self.command, self.request_version, self.requestline = None, self.default_request_version, ""
+        self._refuse(400, why)
+        return False
+
     def _refuse(self, code: int, why: str) -> None:
-        body = why.encode("utf-8")
+        self._reply(code, why.encode("utf-8"), {"Content-Type": "text/plain; charset=utf-8"})
+
+    def _reply(self, code: int, body: bytes, headers: dict[str, str]) -> None:
+        """A whole response, and the connection closed after it."""
         self.send_response(code)
-        self.send_header("Content-Type", "text/plain; charset=utf-8")
-        self.send_header("Content-Length", str(len(body)))
+        for name, value in headers.items():
+            self.send_header(name, value)
+        if code != 204:
+            self.send_header("Content-Length", str(len(body)))
         self.send_header("Connection", "close")
         self.end_headers()
         self.wfile.write(body)
         self.close_connection = True
+
+
+def _valid_key(key: str) -> bool:
+    """Whether a ``Sec-WebSocket-Key`` is the base64 of 16 bytes (RFC 6455, 4.1 and 11.3.1)."""
+    try:
+        return len(key) == 24 and len(base64.b64decode(key.encode("ascii"), validate=True)) == 16
+    except (UnicodeEncodeError, binascii.Error):
+        return False
