@@ -1,4 +1,4 @@
-"""``sipfbm identify LOG ... [-o rig.toml]``: the rig's base parameters from logged runs (issue 16, item 3).
+"""``sipfbm identify LOG ... [-o rig.toml]``: the rig's base parameters from logged runs.
 
 Heavy imports (SciPy, matplotlib) happen inside the command. Errors are SipfbmError
 subclasses, which the CLI's ``main()`` prints on one line with exit status 2.
@@ -7,6 +7,7 @@ subclasses, which the CLI's ``main()`` prints on one line with exit status 2.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import click
 
@@ -44,14 +45,27 @@ def _lag_option(text: str | None):
         raise IdentificationError(f"--lag must be 'fit' or a time constant in s, got {text!r}") from None
 
 
+#: The formats of ``--figure``, by the file's extension.
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
+def _figure_format(target: Path) -> str:
+    """The figure's format from its extension; anything else is refused before the fit."""
+    from .identification import IdentificationError
+
+    kind = target.suffix.lower().lstrip(".")
+    if kind not in FIGURE_FORMATS:
+        raise IdentificationError(f"--figure {str(target)!r}: the file must end in "
+                                  f"{', '.join('.' + k for k in FIGURE_FORMATS)} (its format)")
+    return kind
+
+
 def _figure(result, log, path: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-
-    from pathlib import Path
 
     from .outputs import Staged
 
@@ -75,8 +89,9 @@ def _figure(result, log, path: str) -> None:
     fig.suptitle(f"validation on {log.name}", fontsize=10)
     fig.tight_layout()
     target = Path(path)
+    kind = _figure_format(target)
     with Staged(target.parent if str(target.parent) else ".") as staged:
-        staged.write(target.name, lambda fh: fig.savefig(fh, format="png", dpi=110), binary=True)
+        staged.write(target.name, lambda fh: fig.savefig(fh, format=kind, dpi=110), binary=True)
         staged.commit()
     plt.close(fig)
 
@@ -119,10 +134,12 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
     from .outputs import dumps
     from .params import Parameters
 
+    if figure:
+        _figure_format(Path(figure))
     params = Parameters.from_toml(params_file) if params_file else Parameters()
-    fit_logs = idn.read_logs(list(logs), params)
+    fit_logs = idn.read_logs(list(logs), params, equation_cutoff_hz=equation_cutoff_hz)
     if validate is not None:
-        val = idn.read_logs([validate], params)[0]
+        val = idn.read_logs([validate], params, equation_cutoff_hz=equation_cutoff_hz)[-1]
     elif len(fit_logs) > 1:
         val = fit_logs.pop()
     else:

@@ -1,4 +1,4 @@
-"""System identification of the SIP+FBM from logged runs (issue 16, item 3).
+"""System identification of the SIP+FBM from logged runs.
 
 The reduced dynamics (13) are linear in the standard parameters theta of
 :mod:`sipfbm.symbolic.regressor` (masses, first moments, inertias, rotor inertias,
@@ -361,17 +361,135 @@ def check_log(log: Log) -> None:
                          f"where the log samples every {step:.6g} s")
 
 
-def read_logs(paths: Sequence[str | Path], params: Parameters | None = None) -> list[Log]:
+#: A log whose steps differ from its median step by more than this share is put on a uniform grid
+#: (:func:`on_uniform_grid`); within it, it is taken as it is, bit for bit.
+UNIFORM_SHARE = 0.01
+#: Longest step, in median steps, bridged by interpolation (a few lost cycles of a real loop); at a
+#: longer gap (an overrun that skipped deadlines) a log is split (:func:`uniform_pieces`).
+MAX_GAP_STEPS = 3.5
+
+
+def on_uniform_grid(t: np.ndarray, q: np.ndarray, tau: np.ndarray,
+                    step: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A log's samples on a uniform grid (of ``step``, default its median step), when the loop's jitter put
+    them off it.
+
+    A real loop (``sipfbm run``, a rig's own) samples each cycle a little early or late: 8-25 % of
+    its steps are more than 1 % off the period. The angles are interpolated linearly onto the grid
+    ``t[0] + k step``; the torque at a grid time is the command held then (the last one sent at or
+    before it), as a zero-order hold. A log already uniform (every step within
+    :data:`UNIFORM_SHARE` of the median) is returned as it is.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (n,)
+        Sample times, s, increasing, no step over :data:`MAX_GAP_STEPS` median steps.
+    q : numpy.ndarray, shape (n, 4)
+        Angles, rad.
+    tau : numpy.ndarray, shape (n, 2)
+        Torques, N m (``tau[k]`` held from ``t[k]``).
+    step : float, optional
+        The grid's step, s (logs identified together need one); default the median step.
+
+    Returns
+    -------
+    t, q, tau : numpy.ndarray
+        On the grid; unchanged where no step needs it, or where the times cannot be put on a grid
+        (not increasing: :func:`check_log` then refuses them).
+    """
+    if len(t) < 3:
+        return t, q, tau
+    dt = np.diff(t)
+    step = float(np.median(dt)) if step is None else float(step)
+    if not (step > 0 and np.all(dt > 0)) or np.all(np.abs(dt - step) <= UNIFORM_SHARE * step):
+        return t, q, tau
+    grid = t[0] + step * np.arange(int(np.floor((t[-1] - t[0]) / step + 1e-9)) + 1)
+    q_grid = np.column_stack([np.interp(grid, t, q[:, i]) for i in range(q.shape[1])])
+    held = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
+    return grid, q_grid, tau[held]
+
+
+def samples_needed(equation_cutoff_hz: float | None, dt: float) -> int:
+    """Fewest samples a log needs for identification with the equation filter at ``equation_cutoff_hz``.
+
+    Parameters
+    ----------
+    equation_cutoff_hz : float or None
+        See :func:`identify` (None: no equation filter).
+    dt : float
+        Sampling period, s.
+
+    Returns
+    -------
+    int
+        At least :data:`MIN_SAMPLES`; with the filter, the samples it trims at both ends and ten decimated ones.
+    """
+    if equation_cutoff_hz is None or not (isinstance(equation_cutoff_hz, (int, float))
+                                          and MIN_CUTOFF_HZ <= equation_cutoff_hz < 0.5 / dt):
+        return MIN_SAMPLES  # a cut-off out of range is refused by identify, naming it
+    cut, step = _equation_trim(equation_cutoff_hz, dt)
+    return max(MIN_SAMPLES, 2 * cut + 10 * step + 1)
+
+
+def _equation_trim(cutoff_hz: float, dt: float) -> tuple[int, int]:
+    """The equation filter's trim at each end (three periods of the cut-off) and its decimation step, samples."""
+    return int(3.0 / (cutoff_hz * dt)), max(1, int(1.0 / (_DECIMATION * cutoff_hz * dt)))
+
+
+def uniform_pieces(t: np.ndarray, q: np.ndarray, tau: np.ndarray, step: float | None = None, *,
+                   min_samples: int = MIN_SAMPLES) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """A sampled log cut at its gaps (steps over :data:`MAX_GAP_STEPS` median steps), each piece on a
+    uniform grid (:func:`on_uniform_grid`); pieces under ``min_samples`` samples are left out.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (n,)
+        Sample times, s.
+    q : numpy.ndarray, shape (n, 4)
+        Angles, rad.
+    tau : numpy.ndarray, shape (n, 2)
+        Torques, N m.
+    step : float, optional
+        The grid's step, s; default the log's median step.
+    min_samples : int
+        Shortest piece kept (:func:`samples_needed`).
+
+    Returns
+    -------
+    list of (t, q, tau)
+        The whole log, unchanged, when it has no gap and no jitter (or times that do not increase,
+        which :func:`check_log` refuses).
+    """
+    if len(t) > 1 and np.all(np.diff(t) >= 0):  # two readings of one state (a rig's tick): the later row's command
+        last = np.r_[np.diff(t) > 0, True]
+        t, q, tau = t[last], q[last], tau[last]
+    dt = np.diff(t)
+    step = (float(np.median(dt)) if len(dt) else 0.0) if step is None else float(step)
+    if not (step > 0 and np.all(dt > 0)):
+        return [(t, q, tau)]
+    cuts = np.flatnonzero(dt > MAX_GAP_STEPS * step) + 1
+    pieces = [(t[a:b], q[a:b], tau[a:b]) for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)])]
+    kept = [on_uniform_grid(*piece, step=step) for piece in pieces if len(piece[0]) >= min_samples]
+    return kept or [(t, q, tau)]
+
+
+def read_logs(paths: Sequence[str | Path], params: Parameters | None = None, *,
+              equation_cutoff_hz: float | None = None) -> list[Log]:
     """Read ``trajectory.csv`` files of ``sipfbm simulate`` or run logs of ``sipfbm run``.
 
     A ``trajectory.csv`` with a ``summary.json`` beside it saying ``"dt": null`` is a
-    continuous-control run; any other is taken as sampled with a zero-order hold.
+    continuous-control run; any other is taken as sampled with a zero-order hold. A log whose
+    loop jittered (a run log) is put on the uniform grid of its median step first, and cut
+    into pieces at its gaps (:func:`uniform_pieces`: each piece is one log, named with its times).
 
     Parameters
     ----------
     paths : sequence of str or Path
     params : Parameters, optional
         For run logs that do not record their rig (see :func:`sipfbm.readers.read_run`).
+    equation_cutoff_hz : float, optional
+        The equation filter the logs will be identified with: pieces of a cut log too short for it
+        are left out (:func:`samples_needed`).
 
     Returns
     -------
@@ -384,22 +502,45 @@ def read_logs(paths: Sequence[str | Path], params: Parameters | None = None) -> 
     """
     import json
 
+    from .outputs import check_manifest
     from .readers import read_run
 
-    logs = []
+    read = []
     for path in paths:
         path = Path(path)
         traj = read_run(path, params=params)
         zoh = True
         summary = path.with_name("summary.json")
         if path.name == "trajectory.csv" and summary.is_file():
+            for part in (path, summary):  # the summary's dt is taken for the CSV: both must be the same run's
+                check_manifest(part, StateError)
             try:
                 zoh = json.loads(summary.read_text(encoding="utf-8")).get("dt", 1) is not None
             except (OSError, ValueError):
                 pass
-        logs.append(Log(str(path), np.asarray(traj.t, float), np.asarray(traj.z[:, S.POS], float),
-                        np.asarray(traj.tau, float), zoh))
+        read.append((path, np.asarray(traj.t, float), np.asarray(traj.z[:, S.POS], float),
+                     np.asarray(traj.tau, float), zoh))
+    steps = [np.diff(t) for _, t, _, _, zoh in read if zoh and len(t) > 1]
+    step = float(np.median(np.concatenate(steps))) if steps else None  # one grid for every log
+    logs = []
+    for path, t, q, tau, zoh in read:
+        needed = samples_needed(equation_cutoff_hz, step) if step else MIN_SAMPLES
+        pieces = uniform_pieces(t, q, tau, step, min_samples=needed) if zoh else [(t, q, tau)]
+        for t, q, tau in pieces:
+            name = str(path) if len(pieces) == 1 else f"{path} ({t[0]:.3f}-{t[-1]:.3f} s)"
+            logs.append(Log(name, t, q, tau, zoh))
     return logs
+
+
+#: Lowest cut-off frequency of identification's filters, Hz (a filter slower than 100 s has no use on a log).
+MIN_CUTOFF_HZ = 0.01
+
+
+def _check_cutoff(name: str, cutoff_hz: float, dt: float) -> None:
+    """Refuse a cut-off frequency that is not a finite number in [MIN_CUTOFF_HZ, Nyquist) Hz (NaN included)."""
+    if not (isinstance(cutoff_hz, (int, float)) and MIN_CUTOFF_HZ <= cutoff_hz < 0.5 / dt):
+        raise IdentificationError(f"{name} must be in [{MIN_CUTOFF_HZ:g}, {0.5 / dt:g}) Hz (up to the Nyquist rate), "
+                                  f"got {cutoff_hz!r}")
 
 
 def _filtered(x: np.ndarray, dt: float, cutoff_hz: float | None) -> np.ndarray:
@@ -407,8 +548,7 @@ def _filtered(x: np.ndarray, dt: float, cutoff_hz: float | None) -> np.ndarray:
         return x
     from scipy.signal import butter, filtfilt
 
-    if not 0 < cutoff_hz < 0.5 / dt:
-        raise IdentificationError(f"cutoff_hz must be in (0, {0.5 / dt:g}) Hz (the Nyquist rate), got {cutoff_hz!r}")
+    _check_cutoff("cutoff_hz", cutoff_hz, dt)
     b, a = butter(4, cutoff_hz * 2 * dt)
     return filtfilt(b, a, x, axis=0)
 
@@ -902,8 +1042,8 @@ def _equation_filter(x: np.ndarray, cutoff_hz: float | None, dt: float) -> np.nd
     """
     if cutoff_hz is None:
         return x
-    cut = int(3.0 / (cutoff_hz * dt))
-    step = max(1, int(1.0 / (_DECIMATION * cutoff_hz * dt)))
+    _check_cutoff("equation_cutoff_hz", cutoff_hz, dt)
+    cut, step = _equation_trim(cutoff_hz, dt)
     if len(x) <= 2 * cut + 10 * step:
         raise StateError(f"a log of {len(x)} samples is too short for equation_cutoff_hz = {cutoff_hz:g} Hz "
                          f"(it trims {cut} samples at each end)")

@@ -159,6 +159,33 @@ def rk4_step(model: CasadiModel, substeps: int = 1):
     return ca.Function("F", [z, tau, p, h], [x], ["z", "tau", "p", "h"], ["z_next"])
 
 
+#: What the CasADi model serves, for the refusal of a rig it does not describe.
+USERS = "plan, TVLQR and the NMPC (the CasADi model of Table 1's terms)"
+
+
+def parameter_vector(params: Parameters) -> np.ndarray:
+    """``params.as_array()`` for the CasADi model, refusing a rig with terms the model does not carry.
+
+    The CasADi model is generated from Table 1's terms only; a rig with friction, rotor inertia or an
+    actuator lag would otherwise be planned and controlled as if it had none.
+
+    Parameters
+    ----------
+    params : Parameters
+
+    Returns
+    -------
+    numpy.ndarray, shape (18,)
+
+    Raises
+    ------
+    ParameterError
+        Naming the first extension that is not zero (``exc.names`` holds them all).
+    """
+    params.require_table_model(USERS)
+    return params.as_array()
+
+
 def linearize(z, tau, params: Parameters | None = None, branch: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """A = df/dz, B = df/dtau at (z, tau) by CasADi's AD (any state, not only equilibria).
 
@@ -169,7 +196,7 @@ def linearize(z, tau, params: Parameters | None = None, branch: int = 1) -> tupl
     tau : array_like, shape (2,)
         Torques, N m.
     params : Parameters, optional
-        Default Table 1.
+        Default Table 1; a rig with friction, rotors or a lag is refused (:func:`parameter_vector`).
     branch : {1, -1}
 
     Returns
@@ -177,6 +204,6 @@ def linearize(z, tau, params: Parameters | None = None, branch: int = 1) -> tupl
     A : numpy.ndarray, shape (8, 8)
     B : numpy.ndarray, shape (8, 2)
     """
-    p = (params or Parameters()).as_array()
+    p = parameter_vector(params or Parameters())
     A, B = casadi_model(branch).jacobians(np.asarray(z, float), np.asarray(tau, float), p)
     return np.array(A), np.array(B)

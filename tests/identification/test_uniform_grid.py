@@ -1,0 +1,62 @@
+"""A real loop's log on a uniform grid: jitter interpolated away, gaps cut, uniform logs untouched.
+
+``sipfbm run`` samples each cycle a little early or late (8-25 % of its steps more than 1 % off
+the period) and skips deadlines after an overrun; identification needs uniform samples.
+"""
+
+import numpy as np
+import pytest
+
+from sipfbm import identification as idn
+
+
+def _motion(t):
+    """A smooth excited motion (rad) and a held torque (N m)."""
+    q = np.column_stack([0.05 * np.sin(2 * np.pi * 1.3 * t), 0.02 * np.sin(2 * np.pi * 3.1 * t + 0.4),
+                         0.03 * np.cos(2 * np.pi * 0.7 * t), np.pi / 2 + 0.04 * np.sin(2 * np.pi * 2.2 * t)])
+    tau = np.column_stack([0.1 * np.sign(np.sin(2 * np.pi * 0.9 * t)), 0.05 * np.cos(2 * np.pi * 1.7 * t)])
+    return q, tau
+
+
+def test_a_uniform_log_is_returned_bit_for_bit():
+    t = np.arange(3000) * 1e-3
+    q, tau = _motion(t)
+    t2, q2, tau2 = idn.on_uniform_grid(t, q, tau)
+    assert t2 is t and q2 is q and tau2 is tau
+
+
+def test_a_jittered_log_is_interpolated_onto_the_grid_of_its_period():
+    rng = np.random.default_rng(3)
+    step = 1e-3
+    t = np.arange(4000) * step + rng.uniform(-0.25, 0.25, 4000) * step  # each sample up to 25 % early or late
+    t.sort()
+    q, tau = _motion(t)
+    grid, q_grid, tau_grid = idn.on_uniform_grid(t, q, tau, step=step)
+    assert np.allclose(np.diff(grid), step, rtol=1e-9, atol=0)
+    truth, _ = _motion(grid)
+    # linear interpolation: error at most h^2/8 max|q''| for the largest step h (1.5 periods here)
+    h = np.diff(t).max()
+    bound = h**2 / 8 * (0.05 * (2 * np.pi * 1.3) ** 2 + 0.04 * (2 * np.pi * 2.2) ** 2 + 0.03 * (2 * np.pi * 3.1) ** 2)
+    assert np.abs(q_grid - truth).max() <= bound
+    held = np.searchsorted(t, grid, side="right") - 1  # the command sent last at or before each grid time
+    assert np.array_equal(tau_grid, tau[held])
+
+
+def test_a_gap_of_skipped_deadlines_cuts_the_log_and_short_pieces_are_left_out():
+    step = 1e-3
+    t = np.concatenate([np.arange(2000) * step, 2.1 + np.arange(300) * step, 2.5 + np.arange(1500) * step])
+    q, tau = _motion(t)
+    pieces = idn.uniform_pieces(t, q, tau, step, min_samples=500)
+    assert [len(p[0]) for p in pieces] == [2000, 1500]  # the 300-sample piece between two gaps is too short
+    assert pieces[1][0][0] == pytest.approx(2.5)
+
+
+def test_pieces_are_long_enough_for_the_equation_filter():
+    assert idn.samples_needed(None, 1e-3) == idn.MIN_SAMPLES
+    n = idn.samples_needed(3.0, 1e-3)
+    t = np.arange(n) * 1e-3
+    q, tau = _motion(t)
+    x = np.column_stack([q, tau])
+    idn._equation_filter(x, 3.0, 1e-3)  # no "too short"
+    with pytest.raises(idn.StateError, match="too short"):
+        idn._equation_filter(x[:-1], 3.0, 1e-3)
