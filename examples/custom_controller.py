@@ -5,7 +5,7 @@ A controller is any object with ``reset()`` and ``__call__(t, y) -> tau``
 LQR whose output is faded in over the first half second (a soft start, so that
 a rig is not jerked when the drives come on) and clipped at 0.5 N m. The same
 object balances the simulated plant with `sipfbm.simulate` and then the
-simulated rig on the 1 kHz loop (UDP on loopback, in real time).
+simulated rig on the 1 kHz loop (a process of its own, in real time).
 
 Run: .venv/bin/python examples/custom_controller.py
 """

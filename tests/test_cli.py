@@ -111,7 +111,10 @@ def test_export_mjcf_writes_a_loadable_model(capsys, tmp_path):
     assert names == ["q1", "beta1", "phi", "theta", "q2", "beta2"] or sorted(names) == sorted(
         ["q1", "beta1", "phi", "theta", "q2", "beta2"])
     code, _, err = run(capsys, "export", "mjcf", "-o", str(tmp_path / "missing" / "rig.xml"))
-    assert code == 2 and err.count("\n") == 1
+    assert code == 0 and (tmp_path / "missing" / "rig.xml").is_file()  # its directory made, as every output's
+    (tmp_path / "a-file").write_text("")
+    code, _, err = run(capsys, "export", "mjcf", "-o", str(tmp_path / "a-file" / "rig.xml"))
+    assert code == 2 and err.count("\n") == 1  # a directory that cannot be made: one line
 
 
 def test_the_command_list_is_not_truncated(capsys):

@@ -204,3 +204,19 @@ def test_any_value_at_any_scenario_key_is_valid_or_named(top, z0, sensors, knock
     else:
         assert np.all(np.isfinite(s.z0)) and math.isfinite(s.t_final) and math.isfinite(s.fall_limit)
         assert all(math.isfinite(k.t) and math.isfinite(k.duration) for k in s.knocks)
+
+
+# ------------------------------------------------ a run's rows out of time order
+@pytest.mark.parametrize("order", ["reversed", "shuffled"])
+@pytest.mark.parametrize("command", ["plot", "animate"])
+def test_a_log_whose_rows_are_out_of_time_order_is_one_line(capsys, tmp_path, order, command):
+    import random
+
+    assert cli(capsys, "simulate", "--t-final", "0.1", "--no-figures", "--out", tmp_path / "run")[0] == 0
+    lines = (tmp_path / "run" / "trajectory.csv").read_text().splitlines(keepends=True)
+    rows = lines[1:][::-1] if order == "reversed" else random.Random(1).sample(lines[1:], len(lines) - 1)
+    bad = tmp_path / "bad.csv"
+    bad.write_text(lines[0] + "".join(rows))
+    args = ["plot", bad, "--out", tmp_path / "figs"] if command == "plot" else ["animate", bad, "-o", tmp_path / "a.html"]
+    code, _, err = cli(capsys, *args)
+    assert one_line(code, err) and "comes before the previous row's" in err, err

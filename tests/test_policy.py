@@ -211,3 +211,15 @@ def test_the_shipped_ppo_policy_loads_without_torch_and_balances_a_small_tilt():
     assert np.max(np.abs(traj.tau)) <= 1.0
     with pytest.raises(SettingsError, match="shipped"):
         sipfbm.control.policy.shipped_policy("nope")
+
+
+def test_a_policy_file_that_unpacks_to_gigabytes_is_refused(tmp_path):
+    import numpy as np
+
+    from sipfbm import SettingsError
+    from sipfbm.control.policy import MLPPolicy
+
+    bomb = tmp_path / "bomb.npz"
+    np.savez_compressed(bomb, W0=np.zeros(10_000_000))
+    with pytest.raises(SettingsError, match="bomb.npz"):
+        MLPPolicy.load(bomb)

@@ -144,3 +144,17 @@ def test_a_long_references_table_is_bounded_and_coarser():
     bound = 0.03 * (2 * math.pi / 4.0) ** 2 * h**2 / 8
     err = np.abs(np.array([table.at(x) for x in t]) - ref.position(t)).max()
     assert err <= bound * 1.01 and bound < 4e-6
+
+
+def test_a_move_shorter_than_the_checks_step_does_not_slip_between_its_samples(capsys):
+    # 50 mm in 1 ms (a 0.25 ms ramp): between two 1 ms samples the check saw nothing; it ran at 704 N m.
+    from sipfbm.cli import main
+    from sipfbm.references import InfeasibleReferenceError, Line, check_reference
+
+    fast = Line((0.100, 0.127), (0.150, 0.127), 0.001, start=0.5)
+    with pytest.raises(InfeasibleReferenceError, match="needs a lean of about"):
+        check_reference(fast, Parameters())
+    code = main(["track", "line", "--from-mm", "100", "127", "--to-mm", "150", "127", "--duration", "0.001",
+                 "--out", "/nonexistent/never-written"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "infeasible" in err, err

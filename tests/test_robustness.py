@@ -324,7 +324,7 @@ RUN_OPTION_RULES = {  # option: is this value acceptable?
     "--cutoff-hz": lambda v: math.isfinite(v) and v > 0,
     "--tau-limit": lambda v: math.isfinite(v) and v > 0,
     "--tilt-limit-deg": lambda v: math.isfinite(v) and math.radians(v) > 0,  # a subnormal deg is 0 rad
-    "--watchdog-ms": lambda v: math.isfinite(v) and v / 1e3 > 0,
+    "--watchdog-ms": lambda v: math.isfinite(v) and 0 < v / 1e3 <= 10.0,  # at most 10 s
     "--latency-us": lambda v: math.isfinite(v) and 0 <= v < 800,  # shorter than the read timeout, 0.8 periods
     "--spin-us": lambda v: math.isfinite(v) and 0 <= v < 1e3,  # under 1 ms: allowed with the default SCHED_FIFO
     "--loss": lambda v: 0 <= v < 1,

@@ -119,3 +119,16 @@ def test_a_scheduled_regulator_is_the_state_feedback_a_sweep_runs(schedule):
     assert result.summary()["balanced"] == 1 and alone.status == "completed"
     with pytest.raises(sipfbm.SettingsError, match="plan"):
         ScheduledLQRController(schedule, plan=sipfbm.feedforward.feedforward(R.Hold((0.127, 0.127)), P)).as_lqr()
+
+
+def test_a_schedule_file_that_unpacks_to_gigabytes_is_refused_before_it_is_unpacked(tmp_path):
+    # 80 MB of zeros compress to about 80 kB: the file's size on disk says nothing of what it unpacks to
+    import numpy as np
+
+    from sipfbm.control.schedule import GainSchedule, ScheduleError
+
+    bomb = tmp_path / "bomb.npz"
+    np.savez_compressed(bomb, K=np.zeros(10_000_000))
+    assert bomb.stat().st_size < 1 << 20
+    with pytest.raises(ScheduleError, match="bomb.npz"):
+        GainSchedule.load(bomb)

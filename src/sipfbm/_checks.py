@@ -1,13 +1,16 @@
 """The one place where the API checks that a value is a real number.
 
-Two functions, used by every validator of numbers in the package
+Three functions, used by every validator of numbers in the package
 (:class:`~sipfbm.params.Parameters`, the calibration of the real-time rig,
 scenario files, the settings of the simulator and of the controllers):
 
 * :func:`is_real` -- a predicate, for checks that build their own message;
 * :func:`real` -- a checker that returns the value as a ``float`` (or an
   ``int``) and otherwise raises the caller's error class with a message that
-  names the key.
+  names the key;
+* :func:`setting` -- :func:`real` for an argument of a computation: it raises
+  :class:`~sipfbm.errors.SettingsError` naming the argument in ``exc.settings``,
+  which the CLI turns into its option's name.
 
 The rule, written once: a real number is an instance of
 :class:`numbers.Real` (Python ``int`` and ``float``, NumPy integer and floating
@@ -24,7 +27,7 @@ import numbers
 from collections.abc import Callable
 from typing import Any, Literal, overload
 
-__all__ = ["ErrorFactory", "is_real", "real"]
+__all__ = ["ErrorFactory", "is_real", "real", "setting"]
 
 #: A callable ``(name, detail) -> exception`` that :func:`real` raises, for
 #: error classes that carry the key in an attribute (e.g.
@@ -146,3 +149,38 @@ def real(value: Any, name: str, *, error: type[BaseException] | ErrorFactory = V
     if maximum is not None and exact > maximum:
         raise _raise(error, name, f"must be <= {maximum:g}{u}, got {value!r}")
     return exact
+
+
+def _settings_error(name: str, detail: str) -> BaseException:
+    from .errors import SettingsError
+
+    return SettingsError(f"{name} {detail}", (name,))
+
+
+def setting(value: Any, name: str, *, unit: str | None = None, positive: bool = False, integer: bool = False,
+            minimum: float | None = None, maximum: float | None = None) -> float | int:
+    """:func:`real` raising :class:`~sipfbm.errors.SettingsError` with ``settings == (name,)``.
+
+    Parameters
+    ----------
+    value : object
+    name : str
+        The argument's name, as the caller's signature spells it (the CLI maps it to an option).
+    unit : str, optional
+        As :func:`real`.
+    positive : bool, optional
+        As :func:`real`.
+    integer : bool, optional
+        As :func:`real`.
+    minimum : float, optional
+        As :func:`real`.
+    maximum : float, optional
+        As :func:`real`.
+
+    Returns
+    -------
+    float or int
+    """
+    return real(value, name, error=_settings_error, unit=unit, positive=positive, integer=integer, minimum=minimum,
+                maximum=maximum)
+

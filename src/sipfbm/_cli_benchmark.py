@@ -11,9 +11,27 @@ import sys
 
 import click
 
+from ._cli_output import error_line, progress
 from .errors import SettingsError
 
-_SCHEDULER_HELP = "Run on the Dask scheduler at this address (tcp://HOST:PORT)."
+_SCHEDULER_HELP = ("Run on the Dask scheduler at this address: tcp://HOST:PORT, or tls://HOST:PORT with the "
+                   "client's TLS credentials in the Dask configuration.")
+
+
+def _executor_options(command):
+    """``--workers``, ``--scheduler`` and ``--dask-local``: where the runs of ``benchmark`` and ``roa`` go."""
+    from .benchmark.engine import MAX_LOCAL_WORKERS
+
+    for option in reversed([
+        click.option("--workers", type=click.IntRange(1, 1024), default=None,
+                     help="Local threads (default: all CPUs)."),
+        click.option("--scheduler", default=None, help=_SCHEDULER_HELP),
+        click.option("--dask-local", "dask_local", type=click.IntRange(1, MAX_LOCAL_WORKERS), default=None,
+                     help="Start a local Dask cluster of N worker processes (on 127.0.0.1, TLS with credentials "
+                          "made for this run, no dashboard)."),
+    ]):
+        command = option(command)
+    return command
 
 
 @click.command(short_help="Score controllers on the robustness criteria.")
@@ -27,10 +45,7 @@ _SCHEDULER_HELP = "Run on the Dask scheduler at this address (tcp://HOST:PORT)."
               help="A plan.npz of 'sipfbm plan': runs start at its start and must end within 1 mm of its goal; "
                    "controller 'tvlqr' (the default) follows it.")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--workers", type=int, default=None, help="Local threads (default: all CPUs).")
-@click.option("--scheduler", default=None, help=_SCHEDULER_HELP)
-@click.option("--dask-local", "dask_local", type=int, default=None,
-              help="Start a local Dask cluster of N worker processes (127.0.0.1).")
+@_executor_options
 @click.option("--resume", "resume", type=click.Path(file_okay=False), default=None,
               help="Finish the benchmark in DIR (same options as when it started).")
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False), default=None,
@@ -47,7 +62,7 @@ def benchmark(controllers, runs_per_criterion, criteria, t_final, plan_file, see
     from dataclasses import asdict
 
     from .benchmark import Plan, run_benchmark
-    from .benchmark.report import write_report
+    from .benchmark.report import check_report_targets, write_report
     from .params import Parameters
 
     directory = _directory(out_dir, resume)
@@ -67,8 +82,12 @@ def benchmark(controllers, runs_per_criterion, criteria, t_final, plan_file, see
     if directory is not None:
         from .benchmark.store import ChunkStore
 
+        check_report_targets(directory)
         store = ChunkStore(directory, plan, resume=resume is not None)
-    with click.progressbar(length=plan.total_runs, label="benchmark", file=sys.stderr) as bar:
+
+        for line in store.damaged:  # before the bar: each chunk named, then run again
+            click.echo(error_line(line), err=True)
+    with executor, progress(plan.total_runs, "benchmark") as bar:  # connected before the bar is drawn
         result = run_benchmark(plan, executor, store, progress=bar.update)
     files = write_report(result, directory, figure=not no_figure) if directory is not None else []
     if as_json:
@@ -108,10 +127,6 @@ def _executor(workers, scheduler, dask_local):
         raise SettingsError("give --scheduler or --dask-local, not both", ("scheduler",))
     if (scheduler is not None or dask_local is not None) and workers is not None:
         raise SettingsError("--workers is for local threads; a Dask cluster has its own workers", ("workers",))
-    if dask_local is not None and dask_local < 1:
-        raise SettingsError(f"--dask-local must be a positive number of workers, got {dask_local}", ("dask_local",))
-    if workers is not None and workers < 1:
-        raise SettingsError(f"--workers must be a positive integer, got {workers}", ("workers",))
     if scheduler is not None or dask_local is not None:
         return DaskExecutor(scheduler, dask_local)
     return LocalExecutor(workers)
@@ -125,10 +140,7 @@ def _executor(workers, scheduler, dask_local):
 @click.option("--samples", type=int, default=4000, show_default=True, help="Random full-state starts.")
 @click.option("--t-final", "t_final", type=float, default=5.0, show_default=True, help="Duration of a run, s.")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--workers", type=int, default=None, help="Local threads (default: all CPUs).")
-@click.option("--scheduler", default=None, help=_SCHEDULER_HELP)
-@click.option("--dask-local", "dask_local", type=int, default=None,
-              help="Start a local Dask cluster of N worker processes (127.0.0.1).")
+@_executor_options
 @click.option("-o", "--out", "out_dir", type=click.Path(file_okay=False), default=None,
               help="Write roa.json and roa.png here.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,

@@ -21,6 +21,10 @@ controller_option = click.option(
          "[optimal]) or package.module:factory (factory(params, dt) -> controller); overrides the scenario's "
          "choice (a continuous scenario runs it at 1 ms ZOH). --gains NAME is the same as --controller NAME; "
          "not both.")
+allow_code_option = click.option(
+    "--allow-scenario-code", "allow_code", is_flag=True,
+    help="Let the scenario file name a controller as package.module:factory (importing runs that module's "
+         "code); without it such a file is refused, since a data file must not run code.")
 plan_option = click.option(
     "--plan", "plan_file", type=click.Path(dir_okay=False), default=None, metavar="PLAN.npz",
     help="Run a plan of `sipfbm plan` with TVLQR (needs [optimal]) from the plan's start state, holding its "

@@ -5,7 +5,10 @@ Every error the user can cause prints one line on stderr and exits with status 2
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
+import traceback
 from pathlib import Path
 
 import click
@@ -13,6 +16,7 @@ import numpy as np
 
 from . import state as S
 from . import _cli_controller
+from ._cli_output import error_line, progress
 from .errors import SipfbmError
 from .outputs import dumps, prepare_directory
 from .params import Parameters
@@ -198,6 +202,7 @@ def _print_summary(summary: dict, files: list[str]) -> None:
               help="Override the scenario's gains: the paper's printed K, or designed by sipfbm.")
 @_cli_controller.controller_option
 @_cli_controller.plan_option
+@_cli_controller.allow_code_option
 @click.option("--t-final", "t_final", type=float, default=None, help="Override the duration, s.")
 @click.option("--no-figures", is_flag=True, help="Write only the CSV and the summary.")
 @click.option("--excite", default=None, help="Add an excitation torque for identification, e.g. "
@@ -206,7 +211,7 @@ def _print_summary(summary: dict, files: list[str]) -> None:
 @_json_option
 def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | None, no_figures: bool,
              excite: str | None, as_json: bool, controller_spec: str | None = None,
-             plan_file: str | None = None) -> None:
+             plan_file: str | None = None, allow_code: bool = False) -> None:
     """Run a SCENARIO (a shipped name, see `sipfbm scenarios`, or a TOML file).
 
     Writes DIR/trajectory.csv, DIR/summary.json and PNG figures in the style of
@@ -217,7 +222,7 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
     from .painter import Painter
 
     with _options_named(_cli_controller.OPTION_NAMES):  # an infeasible reference is refused before anything is written
-        chosen = sc.with_controller(sc.load(scenario), gains=gains, controller=controller_spec, plan=plan_file)
+        chosen = sc.with_controller(sc.load(scenario, allow_code=allow_code), gains=gains, controller=controller_spec, plan=plan_file)
     sc_obj, controller = chosen.scenario, chosen.controller
     if excite is not None:
         from .excitation import Excited, parse_spec
@@ -292,7 +297,7 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
         model = SIPFBM(params)
         z0s = sw.random_tilts(runs, math.radians(max_tilt_deg), seed)
         sw.sweep(model, controller, z0s[:1], t_final, dt, dry_run=True)
-    with click.progressbar(length=runs, label="sweep", file=sys.stderr) as bar:
+    with progress(runs, "sweep") as bar:
         result = sw.sweep(model, controller, z0s, t_final, dt, workers=workers, progress=bar.update)
     summary = result.summary()
     summary.update({"t_final_s": t_final, "dt_s": dt, "max_tilt_deg": max_tilt_deg, "gains": gains, "seed": seed})
@@ -305,12 +310,14 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
 
 @cli.command("run", short_help="Balance the rig in real time at 1 kHz (sim or comedi).")
 @click.option("--plant", "plant_kind", type=click.Choice(["sim", "comedi"]), default="sim", show_default=True,
-              help="sim: a simulated rig in its own process on UDP loopback; comedi: a Sensoray 626 board.")
+              help="sim: a simulated rig in its own process, on a socket pair it inherits (no port); "
+                   "comedi: a Sensoray 626 board.")
 @click.option("--duration", type=float, default=10.0, show_default=True, help="Length of the run, s.")
 @click.option("--gains", type=click.Choice(["paper", "lqr", "dlqr"]), default=None,
               help="The LQR gains (default paper, unless the scenario's file names a controller).")
 @_cli_controller.controller_option
 @_cli_controller.plan_option
+@_cli_controller.allow_code_option
 @click.option("--scenario", "scenario_name", default="paper-experiment", show_default=True,
               help="Start, encoders and knocks of the simulated rig (a shipped name or a TOML file).")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
@@ -348,7 +355,7 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
 def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff_hz, tau_limit, tilt_limit_deg,
             watchdog_ms, latency_us, loss, seed, calibration, rt_priority, as_json, overwrite=False,
             spin_us=300.0, lock_memory=False, params_file=None, tracking_limit_mm=10.0, live_port=None,
-            live_host="127.0.0.1", controller_spec=None, plan_file=None, excite=None) -> None:
+            live_host="127.0.0.1", controller_spec=None, plan_file=None, excite=None, allow_code=False) -> None:
     """Balance the pendulum in real time at 1 kHz (the paper's experiment, Sec. 4.3.2).
 
     Exit status: 0 when the run completed, 1 when the supervisor, the watchdog,
@@ -371,7 +378,7 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
         with _options_named(_RUN_OPTIONS):
             config = run_config(
                 controller=controller_spec, plan=plan_file,
-                scenario=sc.load(scenario_name), plant=plant_kind, duration_s=duration, period_s=period, gains=gains,
+                scenario=sc.load(scenario_name, allow_code=allow_code), plant=plant_kind, duration_s=duration, period_s=period, gains=gains,
                 params=None if params_file is None else Parameters.from_toml(params_file), cutoff_hz=cutoff_hz,
                 tau_limit=tau_limit, tilt_limit=math.radians(tilt_limit_deg), watchdog_s=watchdog_ms * 1e-3,
                 latency_s=latency_us * 1e-6, loss=loss, seed=seed, calibration=calibration, rt_priority=rt_priority,
@@ -474,6 +481,8 @@ def _print_run(summary: dict, warning: str | None) -> None:
         click.echo(f"log error         {summary['log_error']}")
     if warning:
         click.echo(f"warning           {warning}")
+    if summary.get("hint"):
+        click.echo(f"hint              {summary['hint']}")
 
 
 @cli.command(short_help="Figures of a run log or a trajectory.csv.")
@@ -518,8 +527,9 @@ def _size(text: str | None) -> tuple[int, int] | None:
 @click.option("--hold", type=float, default=1.0, show_default=True, help="Seconds the last frame is held.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
               help="The rig's parameters (TOML) for a run file (default: a run log's own, else Table 1).")
+@_cli_controller.allow_code_option
 def animate(run: str, output: str, speed: float, fps: float | None, size: str | None, hold: float,
-            params_file: str | None) -> None:
+            params_file: str | None, allow_code: bool = False) -> None:
     """Show RUN (a trajectory.csv, a run log, or a scenario, simulated first) moving in 3-D.
 
     MP4 and GIF need the [viz] extra (MuJoCo, imageio-ffmpeg, Pillow); HTML needs nothing more.
@@ -530,7 +540,8 @@ def animate(run: str, output: str, speed: float, fps: float | None, size: str | 
              "hold": "--hold"}
     with _options_named(names):
         output_kind(output)  # a bad extension is found before a run is simulated
-        traj, params = load_source(run, None if params_file is None else Parameters.from_toml(params_file))
+        traj, params = load_source(run, None if params_file is None else Parameters.from_toml(params_file),
+                                   allow_code=allow_code)
         result = write_animation(traj, output, params=params, speed=speed, fps=fps, size=_size(size), hold=hold,
                                  title=Path(run).stem)
     click.echo(f"wrote {result.path} ({result.frames} frames, {result.duration:.2f} s, "
@@ -559,10 +570,9 @@ def export_mjcf(params_file: str | None, output: str | None, timestep: float) ->
     if output is None:
         click.echo(text, nl=not text.endswith("\n"))
         return
-    try:
-        Path(output).write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise CLIError(f"cannot write {output!r}: {exc.strerror or exc}") from None
+    from .outputs import write_text
+
+    write_text(output, text)
     click.echo(f"wrote {output}")
 
 
@@ -772,18 +782,6 @@ from ._cli_benchmark import benchmark as _benchmark_cmd, roa as _roa_cmd; cli.ad
 from ._cli_plan import plan as _plan_cmd; cli.add_command(_plan_cmd)  # noqa: E402,E702
 from ._cli_identify import identify as _identify_cmd; cli.add_command(_identify_cmd)  # noqa: E402,E702
 
-#: Longest error line the CLI prints, characters (a 5 MB value in a file would otherwise be one 5 MB line).
-MESSAGE_MAX = 500
-
-
-def _error_line(text: str) -> str:
-    """``sipfbm: <text>`` on one line of at most about :data:`MESSAGE_MAX` characters."""
-    text = " ".join(str(text).split())
-    if len(text) > MESSAGE_MAX:
-        text = text[: MESSAGE_MAX - 40] + f" ... [{len(text) - MESSAGE_MAX + 40} characters cut]"
-    return f"sipfbm: {text}"
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``sipfbm`` console script; returns the exit status.
 
@@ -792,20 +790,33 @@ def main(argv: list[str] | None = None) -> int:
     argv : list of str, optional
         The arguments (default: ``sys.argv[1:]``).
     """
+    from .realtime.scheduling import abort_on_signals
+
+    # The first Ctrl-C or SIGTERM ends the command through every `finally` (outputs discarded, children reaped);
+    # the later ones are ignored, so that they cannot interrupt that clean-up or the exit.
+    with abort_on_signals() as signals:
+        return _run_cli(argv, signals)
+
+
+def _run_cli(argv: list[str] | None, signals) -> int:
+    """:func:`main`'s body: the command's exit status, an error as one line (``signals``: :func:`abort_on_signals`'s)."""
     try:
         cli.main(args=argv, prog_name="sipfbm", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except SystemExit as exc:  # a command that ends with sys.exit(status), e.g. a run the supervisor stopped
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-    except click.exceptions.Abort:
-        click.echo("sipfbm: aborted", err=True)
+    except (click.exceptions.Abort, KeyboardInterrupt):
+        by = "" if signals.first in (None, signal.SIGINT) else f" by {signal.Signals(signals.first).name}"
+        click.echo(f"sipfbm: aborted{by}", err=True)
         return 2
     except click.ClickException as exc:  # usage errors included
-        click.echo(_error_line(exc.format_message()), err=True)
+        click.echo(error_line(exc.format_message()), err=True)
         return 2
     except (SipfbmError, OSError) as exc:
-        click.echo(_error_line(str(exc)), err=True)
+        if os.environ.get("SIPFBM_DEBUG"):  # the whole story (a plug-in's own traceback is the cause)
+            traceback.print_exception(exc, file=sys.stderr)
+        click.echo(error_line(str(exc)), err=True)
         return 2
     return 0
 

@@ -1,4 +1,4 @@
-"""Excitation signals for identification in closed loop (issue 16, item 2).
+"""Excitation signals for identification in closed loop.
 
 The pendulum is unstable, so identification data come from a balancing run: an
 excitation torque is added to the controller's (:class:`Excited`), and the
@@ -75,6 +75,8 @@ class ExcitationSpec:
                 self.period)
         if self.phases not in ("schroeder", "random"):
             bad("phases", "'schroeder' or 'random'", self.phases)
+        if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and 0 <= self.seed < 2**63):
+            bad("seed", "an integer in [0, 2**63)", self.seed)
 
     def to_dict(self) -> dict:
         """The spec as a plain dict (for ``summary.json`` and run descriptions)."""

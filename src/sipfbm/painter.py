@@ -13,9 +13,13 @@ available (not POSIX), where it fails, or where the child dies or answers with
 anything but PNG bytes, :meth:`Painter.draw` draws in this process
 (:func:`png_figures`), and the figures are the same bytes (tested).
 
-The child never outlives its parent: it only ever waits on its pipe from the
-parent, and a parent that exits or dies closes that pipe; it is also a daemon
-process, terminated at the parent's exit.
+The child never outlives its parent: the kernel kills it (and its grandchild)
+when the parent ends, SIGKILL included (:func:`sipfbm._children.die_with_parent`);
+it is a daemon process, terminated at the parent's exit, ended at once when the
+``with`` block of its :class:`Painter` ends on an exception (Ctrl-C), and it waits
+on its pipe from the parent, which a parent that exits or dies closes. Signals are
+the parent's to handle: the child ignores SIGINT (the terminal's Ctrl-C reaches the
+whole process group) and dies on SIGTERM.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ import multiprocessing
 import os
 import pickle
 from typing import Any
+
+from ._children import forked_child, signals_held
 
 __all__ = ["ANSWER_TIMEOUT", "Painter", "png_figures"]
 
@@ -72,10 +78,12 @@ def _draw_halves(run: Any, title: str | None) -> dict[str, bytes]:
     keys = tuple(plots.figure_keys(run))
     first, second = keys[: (len(keys) + 1) // 2], keys[(len(keys) + 1) // 2:]
     read_end, write_end = os.pipe()
+    parent = os.getpid()
     pid = os.fork()
     if pid == 0:  # the grandchild
         status = 1
         try:
+            forked_child(parent)
             os.close(read_end)
             with os.fdopen(write_end, "wb") as fh:
                 pickle.dump(png_figures(run, title, second), fh)
@@ -95,12 +103,14 @@ def _draw_halves(run: Any, title: str | None) -> dict[str, bytes]:
     return {key: (drawn | other)[key] for key in keys}
 
 
-def _serve(conn, parent_end) -> None:
+def _serve(conn, parent_end, parent_pid: int) -> None:
     """The child: import matplotlib at once, then draw the one run it is sent.
 
     ``parent_end`` is the parent's end of the pipe, which a forked child holds
     too: closed here, so that the parent's closing it is an end of file here.
+    ``parent_pid`` is the parent's process id: the child dies with it.
     """
+    forked_child(parent_pid)
     parent_end.close()
     import matplotlib.figure  # noqa: F401  (the point: imported while the parent computes)
     import matplotlib.backends.backend_agg  # noqa: F401
@@ -151,8 +161,10 @@ class Painter:
         try:
             ctx = multiprocessing.get_context("fork")
             self._conn, child_end = ctx.Pipe()
-            self._child = ctx.Process(target=_serve, args=(child_end, self._conn), daemon=True, name="sipfbm-painter")
-            self._child.start()
+            self._child = ctx.Process(target=_serve, args=(child_end, self._conn, os.getpid()), daemon=True,
+                                      name="sipfbm-painter")
+            with signals_held():  # until the child has its own handlers (forked_child)
+                self._child.start()
             child_end.close()
         except (OSError, ValueError):
             self.close()
@@ -189,12 +201,19 @@ class Painter:
         self.answered = _is_png_dict(result, keys)
         return result if self.answered else png_figures(run, title)
 
-    def close(self) -> None:
-        """End the child (if any); idempotent."""
+    def close(self, *, at_once: bool = False) -> None:
+        """End the child (if any) and reap it; idempotent.
+
+        Parameters
+        ----------
+        at_once : bool
+            Terminate the child now rather than let it finish what it draws
+            (the caller is giving up, e.g. on Ctrl-C).
+        """
         if self._conn is not None:
             self._conn.close()
         if self._child is not None:
-            self._child.join(timeout=5.0)
+            self._child.join(timeout=0.0 if at_once else 5.0)
             if self._child.is_alive():
                 self._child.terminate()
                 self._child.join()
@@ -203,5 +222,5 @@ class Painter:
     def __enter__(self) -> "Painter":
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, kind, exc, tb) -> None:
+        self.close(at_once=kind is not None)

@@ -311,9 +311,16 @@ class Parameters:
         Parameters
         ----------
         path : str or pathlib.Path
-            The file, overwritten (UTF-8).
+            The file, replaced through a temporary file and a rename (UTF-8).
+
+        Raises
+        ------
+        sipfbm.outputs.OutputError
+            ``path`` is not a regular file, or cannot be written (the file there before is intact).
         """
-        Path(path).write_text(self.to_toml(), encoding="utf-8")
+        from .outputs import write_text
+
+        write_text(path, self.to_toml())
 
 
 def _kind(name: str) -> str:

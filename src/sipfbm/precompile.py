@@ -14,9 +14,12 @@ the installed package's ``__pycache__``, or where ``NUMBA_CACHE_DIR`` says).
 
 from __future__ import annotations
 
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
+
+from ._children import die_with_parent
 
 __all__ = ["TASKS", "precompile"]
 
@@ -130,5 +133,6 @@ def precompile(jobs: int = 2, tasks: tuple[str, ...] | None = None) -> dict[str,
         raise SettingsError(f"jobs must be a positive integer, got {jobs!r}", ("jobs",))
     if jobs == 1:
         return dict(_timed(n) for n in names)
-    with ProcessPoolExecutor(max_workers=min(jobs, len(names)), mp_context=get_context("spawn")) as pool:
+    with ProcessPoolExecutor(max_workers=min(jobs, len(names)), mp_context=get_context("spawn"),
+                             initializer=die_with_parent, initargs=(os.getpid(),)) as pool:  # they die with us
         return dict(pool.map(_timed, names))

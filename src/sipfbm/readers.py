@@ -84,7 +84,7 @@ def read_log(path: str | Path, params=None, z_eq=None) -> Trajectory:
     from . import state as S
     from ._files import MAX_CSV_BYTES, check_regular
     from .dynamics import SIPFBM
-    from .trajectory import read_numeric_rows
+    from .trajectory import check_times, read_numeric_rows
 
     path = check_regular(path, MAX_CSV_BYTES, StateError, "the run log")
     with path.open(encoding="utf-8-sig", errors="replace") as fh:
@@ -92,7 +92,8 @@ def read_log(path: str | Path, params=None, z_eq=None) -> Trajectory:
     missing = [c for c in ("t",) + S.Q_NAMES + ("tau1", "tau2") if c not in header]
     if missing:
         raise StateError(f"{path} is not a sipfbm run log: no column {missing[0]!r}")
-    data, dropped = read_numeric_rows(path, len(header), cut_tail=True)
+    commanded = tuple(i for i, name in enumerate(header) if name in ("tau1_cmd", "tau2_cmd"))  # NaN: a bad command
+    data, dropped = read_numeric_rows(path, len(header), cut_tail=True, any_value=commanded)
     col = {name: i for i, name in enumerate(header)}
     z = np.zeros((data.shape[0], S.N_STATE))
     for i, name in enumerate(S.STATE_NAMES):
@@ -100,6 +101,7 @@ def read_log(path: str | Path, params=None, z_eq=None) -> Trajectory:
         if key in col:
             z[:, i] = data[:, col[key]]
     t = data[:, col["t"]]
+    check_times(t, path)
     meta, status, message, t_event, recorded = _description(path, t)
     meta["rows_dropped"] = dropped
     if dropped:

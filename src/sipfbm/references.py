@@ -122,9 +122,18 @@ def _point(value: Any, name: str) -> np.ndarray:
                      for i, v in enumerate(value)], dtype=float)
 
 
+#: Shortest time of a reference (a duration, period or ramp), s; a ramp may also be 0. Shorter ones only
+#: overflow (1e-320 s) and no rig follows them.
+MIN_TIME = 1e-6
+
+
 def _time(value: Any, name: str, *, positive: bool = True) -> float:
-    return real(value, name, error=SettingsError, unit="s", positive=positive, minimum=None if positive else 0.0,
-                maximum=1e6)
+    value = real(value, name, error=SettingsError, unit="s", positive=positive, minimum=None if positive else 0.0,
+                 maximum=1e6)
+    if 0.0 < value < MIN_TIME or (positive and value < MIN_TIME):
+        raise SettingsError(f"{name} must be {'' if positive else '0 or '}at least {MIN_TIME:g} s, got {value!r}",
+                            (name,))
+    return value
 
 
 def _times(t: npt.ArrayLike) -> np.ndarray:
@@ -588,8 +597,14 @@ def read_csv(path: str | Path) -> SplinePath:
 
 
 # ------------------------------------------------------------------------- feasibility
+#: A reference is checked at this many samples at least, however short its move: a move shorter than the
+#: check's step (50 mm in 1 ms) must not slip between two samples.
+MIN_CHECK_SAMPLES = 200
+
+
 def sample_times(reference: Reference, step: float = 1e-3) -> np.ndarray:
-    """Times at which a reference is checked: ``start`` to ``end`` every ``step`` s, both ends included.
+    """Times at which a reference is checked: ``start`` to ``end`` every ``step`` s (at least
+    :data:`MIN_CHECK_SAMPLES` intervals), both ends included.
 
     Parameters
     ----------
@@ -602,7 +617,8 @@ def sample_times(reference: Reference, step: float = 1e-3) -> np.ndarray:
     -------
     numpy.ndarray, shape (n,)
     """
-    n = max(1, int(math.ceil((reference.end - reference.start) / step)))
+    span = reference.end - reference.start
+    n = max(MIN_CHECK_SAMPLES if span > 0 else 1, int(math.ceil(span / step)))
     return np.linspace(reference.start, reference.end, n + 1)
 
 

@@ -77,7 +77,8 @@ def read_numeric_csv(path: str | Path, columns: int) -> np.ndarray:
     return read_numeric_rows(path, columns)[0]
 
 
-def read_numeric_rows(path: str | Path, columns: int, *, cut_tail: bool = False) -> tuple[np.ndarray, int]:
+def read_numeric_rows(path: str | Path, columns: int, *, cut_tail: bool = False,
+                      any_value: tuple[int, ...] = ()) -> tuple[np.ndarray, int]:
     """Like :func:`read_numeric_csv`, optionally forgiving a last line cut short.
 
     Parameters
@@ -89,6 +90,9 @@ def read_numeric_rows(path: str | Path, columns: int, *, cut_tail: bool = False)
         A log whose writer stopped mid-line (a full disk, a killed process) ends
         in an incomplete line without a newline: with ``cut_tail``, that one line
         is dropped instead of refused.
+    any_value : tuple of int
+        Columns where NaN and infinities are accepted (a run log's commanded torques: what a
+        faulty controller asked for, which the supervisor refused).
 
     Returns
     -------
@@ -117,10 +121,10 @@ def read_numeric_rows(path: str | Path, columns: int, *, cut_tail: bool = False)
                 if not row:
                     continue
                 if last is not None:
-                    rows.append(_numbers(last[1], columns, path, last[0]))
+                    rows.append(_numbers(last[1], columns, path, last[0], any_value))
                 last = (line, row)
             if last is not None and not drop_last:
-                rows.append(_numbers(last[1], columns, path, last[0]))
+                rows.append(_numbers(last[1], columns, path, last[0], any_value))
     except csv.Error as exc:
         raise StateError(f"{path}: line {line + 1} is not CSV ({exc})") from None
     except UnicodeDecodeError as exc:
@@ -137,7 +141,7 @@ def read_numeric_rows(path: str | Path, columns: int, *, cut_tail: bool = False)
 CSV_VALUE_MAX = 1e12
 
 
-def _numbers(row: list[str], columns: int, path: Path, line: int) -> list[float]:
+def _numbers(row: list[str], columns: int, path: Path, line: int, any_value: tuple[int, ...] = ()) -> list[float]:
     from .errors import StateError
 
     if len(row) != columns:
@@ -147,11 +151,37 @@ def _numbers(row: list[str], columns: int, path: Path, line: int) -> list[float]
     except ValueError:
         bad = next(v for v in row if not _is_number(v))
         raise StateError(f"{path}: line {line}: {bad[:20]!r} is not a number") from None
-    for v, text in zip(values, row):
-        if not (math.isfinite(v) and abs(v) <= CSV_VALUE_MAX):
+    for i, (v, text) in enumerate(zip(values, row)):
+        if not (math.isfinite(v) and abs(v) <= CSV_VALUE_MAX) and i not in any_value:
             raise StateError(f"{path}: line {line}: {text[:20]!r} is not a finite number of at most "
                              f"{CSV_VALUE_MAX:g} in magnitude")
     return values
+
+
+def check_times(t: np.ndarray, path) -> None:
+    """Refuse a run whose times go back (rows reversed, shuffled or spliced), naming the first such row.
+
+    Equal times are allowed (two readings of one state of a rig's tick).
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (n,)
+        The first column, s.
+    path : str or Path
+        The file, for the message.
+
+    Raises
+    ------
+    StateError
+        ``FILE: line 7: t = 0.004 s comes before the previous row's 0.005 s (a run's rows are in time order)``.
+    """
+    from .errors import StateError
+
+    back = np.flatnonzero(np.diff(t) < 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise StateError(f"{path}: line {i + 2}: t = {t[i]:.6g} s comes before the previous row's {t[i - 1]:.6g} s "
+                         "(a run's rows are in time order)")
 
 
 def _is_number(text: str) -> bool:
@@ -404,7 +434,7 @@ class Trajectory:
         keys = plots.figure_keys(self)
         names = ["trajectory.csv", "summary.json"] + ([f"{k}.png" for k in keys] if figures else [])
         summary["files"] = [str(Path(outdir) / n) for n in names]
-        with Staged(outdir) as staged:
+        with Staged(outdir, manifest=True) as staged:
             staged.write("trajectory.csv", self._write_csv)
             staged.write_text("summary.json", dumps({k: v for k, v in summary.items() if k != "files"},
                                                     indent=2) + "\n")
@@ -449,6 +479,7 @@ class Trajectory:
         data = read_numeric_csv(path, len(TRACKING_CSV_COLUMNS if tracking else CSV_COLUMNS))
         n = data.shape[0]
         t = data[:, 0]
+        check_times(t, path)
         z = data[:, 1:9]
         return cls(t=t, z=z, beta=data[:, 9:11], tau=data[:, 11:13], base=data[:, 13:15],
                    energy=np.full(n, np.nan), closure=np.full(n, np.nan),

@@ -174,15 +174,17 @@ def test_a_controllers_summary_is_read_back_on_a_resume(tmp_path):
     assert json.dumps(again.to_dict()["controllers"]) == json.dumps(first.to_dict()["controllers"])
 
 
-def test_a_chunk_file_from_before_plans_is_read_back_without_a_goal_distance(tmp_path):
-    from sipfbm.benchmark.plan import Chunk
+def test_a_chunk_file_from_before_checksums_is_recomputed_and_named(tmp_path):
     from sipfbm.benchmark.store import ChunkStore
 
     plan = Plan(controllers=("paper",), criteria=("tilt",), runs_per_criterion=2, t_final=0.2)
-    store = ChunkStore(tmp_path, plan, resume=False)
+    fresh = run_benchmark(plan, LocalExecutor(1))
+    ChunkStore(tmp_path, plan, resume=False)
     old = {"code": np.zeros(2, np.int64), "done": np.full(2, 200), "peak_tilt": np.full(2, 0.01),
-           "peak_tau": np.full(2, 0.1), "last_out": np.full(2, -1)}
+           "peak_tau": np.full(2, 0.1), "last_out": np.full(2, -1)}  # as written before plans and checksums
     np.savez(tmp_path / "chunks" / "c0-k0-0000000.npz", **old)
-    rec = store.load(Chunk(0, 0, 0, 2))
-    assert np.isnan(rec["goal_distance"]).all() and rec["done"].tolist() == [200, 200]
-    assert success(plan, rec).all()
+    store = ChunkStore(tmp_path, plan, resume=True)
+    assert len(store.damaged) == 1 and "carries no checksum" in store.damaged[0]
+    again = run_benchmark(plan, LocalExecutor(1), store)
+    assert json.dumps(again.to_dict()["controllers"]) == json.dumps(fresh.to_dict()["controllers"])
+    assert ChunkStore(tmp_path, plan, resume=True).damaged == []  # the new chunk file replaced it

@@ -1,5 +1,5 @@
 """``sipfbm run --plant sim --controller SPEC``: the learned policy, a module's factory and the NMPC on the
-simulated rig (a separate process on UDP loopback), and bad input refused before anything is touched.
+simulated rig (a separate process, on a socket pair), and bad input refused before anything is touched.
 
 The loop runs with ordinary scheduling (``--rt-priority 0``) on a shared machine, where a cycle can start
 20 ms late (the default watchdog trips on that): the runs here give the watchdog 200 ms, and the physical
@@ -94,10 +94,21 @@ def test_run_takes_the_scenario_files_controller_and_the_command_line_overrides_
     path = tmp_path / "mine.toml"
     path.write_text(f't_final = 2.0\ndt = 0.001\ncontroller = "{FACTORY}"\n'
                     'z0_deg = [0.0, 1.0, 0.0, 90.0, 0.0, 0.0, 0.0, 0.0]\n')
-    _, summary, log = _run(tmp_path, capsys, "--scenario", str(path), duration="1")
+    _, summary, log = _run(tmp_path, capsys, "--scenario", str(path), "--allow-scenario-code", duration="1")
     assert summary["controller"] == FACTORY and summary["controller_summary"]["calls"] == summary["cycles"]
     assert _tilts_deg(log)[0] == pytest.approx(1.0, abs=0.1)  # the rig started at the file's 1 deg
     log.unlink()
     log.with_name(log.name + ".json").unlink()
-    _, summary, _ = _run(tmp_path, capsys, "--scenario", str(path), "--gains", "lqr", duration="1")
+    _, summary, _ = _run(tmp_path, capsys, "--scenario", str(path), "--allow-scenario-code", "--gains", "lqr",
+                        duration="1")
     assert summary["controller"] == "lqr" and "controller_summary" not in summary
+
+
+def test_run_takes_the_scenario_files_gains_as_simulate_does(tmp_path, capsys):
+    path = tmp_path / "lqr.toml"
+    path.write_text('dt = 0.001\ngains = "lqr"\nz0_deg = [0.0, 1.0, 0.0, 90.0, 0.0, 0.0, 0.0, 0.0]\n')
+    _, summary, _ = _run(tmp_path, capsys, "--scenario", str(path), duration="0.3")
+    assert summary["controller"] == "lqr"  # was the paper's K, whatever the file said
+    _, summary, _ = _run(tmp_path, capsys, "--scenario", str(path), "--gains", "dlqr", "--overwrite",
+                         duration="0.3")
+    assert summary["controller"] == "dlqr"  # the command line still overrides the file

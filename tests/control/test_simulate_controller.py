@@ -77,11 +77,12 @@ def _scenario(tmp_path, extra: str) -> str:
 
 def test_a_scenario_names_its_controller_and_the_command_line_overrides_it(tmp_path, capsys):
     path = _scenario(tmp_path, f'controller = "{FACTORY}"\n')
-    assert _simulate(tmp_path, "file", path)[0] == 0
+    allow = "--allow-scenario-code"  # the file names code to import (tests/test_scenario_code.py)
+    assert _simulate(tmp_path, "file", path, allow)[0] == 0
     assert _summary(tmp_path / "file")["controller"] == FACTORY
-    assert _simulate(tmp_path, "cli", path, "--controller", "ppo")[0] == 0
+    assert _simulate(tmp_path, "cli", path, allow, "--controller", "ppo")[0] == 0
     assert _summary(tmp_path / "cli")["controller"] == "ppo"
-    assert _simulate(tmp_path, "gains", path, "--gains", "paper")[0] == 0
+    assert _simulate(tmp_path, "gains", path, allow, "--gains", "paper")[0] == 0
     assert _summary(tmp_path / "gains")["controller"] == "paper"
 
 
@@ -90,7 +91,7 @@ def test_a_scenario_clips_a_built_controller_to_its_torque_limit(tmp_path, capsy
     path = tmp_path / "clip.toml"
     path.write_text(f't_final = 0.3\ndt = 0.001\ntau_limit = 0.05\ncontroller = "{FACTORY}"\n'
                     'z0_deg = [0.0, 15.0, 0.0, 90.0, 0.0, 0.0, 0.0, 0.0]\n')
-    code, out = _simulate(tmp_path, "clip", str(path))
+    code, out = _simulate(tmp_path, "clip", str(path), "--allow-scenario-code")
     assert code == 0
     tau = Trajectory.from_csv(out / "trajectory.csv").tau
     assert np.abs(tau).max() == pytest.approx(0.05, abs=1e-12)

@@ -1,7 +1,8 @@
 """The loop and the simulated rig under a hostile or careless user (issue 9, findings 12-18), in real processes.
 
-A killed loop (SIGKILL), a terminal's Ctrl-C to the whole process group, Ctrl-C hammered, datagrams from
-other processes, a rig whose model fails, a disk that fills up. What is checked in every attempt is what
+A killed loop (SIGKILL), a terminal's Ctrl-C to the whole process group, Ctrl-C hammered, other processes
+flooding whatever UDP port they find (there is none: the loop and the rig talk over a socket pair), junk on
+the loop's own channel, a rig whose model fails, a disk that fills up. What is checked in every attempt is what
 must hold whatever the machine's load (the rig ends at zero torque and disabled, nothing foreign is
 applied, the report is printed); bounds on times are decided by :func:`in_one_of` as in test_runtime.py.
 Each test stops by itself: bounded counts of signals and datagrams, and timeouts on every wait.
@@ -35,6 +36,7 @@ from .test_runtime import DISTURBED, PARAMS, PAPER, PATIENT, Z0, Recording, afte
     stats_at_close
 
 CHILD = Path(__file__).with_name("loop_child.py")
+FLOODER = Path(__file__).with_name("flood_child.py")
 PATIENT_RIG = dict(z0=Z0, watchdog_s=PATIENT.read_timeout)
 
 
@@ -45,13 +47,16 @@ def readline_within(stream, timeout_s):
     return stream.readline()
 
 
-def ask_stats(port, token, timeout_s=0.5):
-    """The rig's statistics, asked from this process (a monitor with the token, from another address)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.connect(("127.0.0.1", port))
-        s.settimeout(timeout_s)
-        s.send(P.request(P.STATS, token))
-        return json.loads(s.recv(65536)[1:])
+def ask_stats(sock, token, timeout_s=0.5):
+    """The rig's statistics, asked from this process on ``sock``: a copy of the loop's end of the socket pair,
+    passed by the loop (a monitor with the token; only while no one else reads that end)."""
+    sock.setblocking(True)
+    sock.settimeout(timeout_s)
+    sock.send(P.request(P.STATS, token))
+    while True:
+        data = sock.recv(65536)
+        if data[:1] == P.JSON:
+            return json.loads(data[1:])
 
 
 def process_gone(pid):
@@ -63,9 +68,14 @@ def process_gone(pid):
         return True
 
 
-def start_child(duration_s=10.0, grace_s=0.0, **popen):
-    proc = subprocess.Popen([sys.executable, str(CHILD), str(duration_s), str(grace_s)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **popen)
+def start_child(duration_s=10.0, grace_s=0.0, monitor=None, **popen):
+    """The loop process, and what it said when it enabled the drives; with ``monitor`` (one end of a socket pair
+    of this process), the loop sends a copy of its end of the rig's socket pair on its other end."""
+    args = [sys.executable, str(CHILD), str(duration_s), str(grace_s)]
+    if monitor is not None:
+        args.append(str(monitor.fileno()))
+        popen["pass_fds"] = (monitor.fileno(),)
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
     line = readline_within(proc.stdout, 120)
     assert line, proc.stderr.read()
     return proc, json.loads(line)["enabled"]
@@ -76,21 +86,26 @@ def test_a_sigkilled_loop_leaves_the_rig_at_zero_torque_disabled_and_the_rig_exi
     """The rig sees its parent's end when the kernel closes the killed process's files (the end of the rig's
     stdin), which comes after it has torn down the process's memory: measured 5.8-12.5 ms after the kill here
     (the rig itself gone 11-44 ms after it, with no grace). The bound, 50 ms, is the issue's; the rig's exit
-    is bounded by its grace (1 s here, so that its statistics can be seen) plus 2 s."""
+    is bounded by its grace (1 s here, so that its statistics can be seen) plus 2 s. The test holds a copy of
+    the loop's end of the socket pair (to ask for the statistics), so the rig sees the end of its stdin, not
+    of its socket (test_the_end_of_the_loops_socket_ends_the_rigs_process is the other way)."""
 
     def attempt(i):
-        proc, rig = start_child(grace_s=1.0)
+        mine, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+        proc, rig = start_child(grace_s=1.0, monitor=theirs)
+        theirs.close()
         token = bytes.fromhex(rig["token"])
+        _, fds, _, _ = socket.recv_fds(mine, 64, 1)
+        loop_end = socket.socket(fileno=fds[0])
         try:
-            time.sleep(0.5)  # balancing
-            before = ask_stats(rig["port"], token)
+            before = json.loads(readline_within(proc.stdout, 60))["balancing"]
             assert before["enabled"] and before["fault"] is None and before["commands"] > 0
             t_kill = time.monotonic_ns()
             os.kill(proc.pid, signal.SIGKILL)
             proc.wait(timeout=10)
             deadline = time.monotonic() + 0.8
             while True:
-                after = ask_stats(rig["port"], token)
+                after = ask_stats(loop_end, token)
                 if not after["enabled"] or time.monotonic() > deadline:
                     break
                 time.sleep(0.005)
@@ -102,12 +117,30 @@ def test_a_sigkilled_loop_leaves_the_rig_at_zero_torque_disabled_and_the_rig_exi
                 time.sleep(0.01)
             assert process_gone(rig["rig_pid"]), "the orphaned rig is still running"
         finally:
+            loop_end.close()
+            mine.close()
             if proc.poll() is None:
                 proc.kill()
             proc.communicate(timeout=10)
         return [] if 0 <= delay_ms < 50 else [("stopped after the kill, ms", delay_ms)]
 
     in_one_of(attempt)
+
+
+def test_the_end_of_the_loops_socket_ends_the_rigs_process():
+    """The loop's end of the socket pair closed (its stdin still open, its parent alive): the rig stops and exits."""
+    sim = SimPlant(RigConfig(**PATIENT_RIG))
+    sim.open()
+    try:
+        sim.enable()
+        sim.write(np.array([0.05, 0.0]))
+        sim.sock.close()
+        sim.sock = None
+        sim.proc.wait(timeout=30)  # generous: only that it ends, on a loaded machine
+        assert sim._fate() == ("it exited with status 0: sipfbm rig: the loop's end of its socket pair is closed; "
+                               "torque zeroed, drives disabled")
+    finally:
+        sim.close()
 
 
 def test_the_rigs_own_watchdog_stops_it_when_the_loop_falls_silent():
@@ -219,16 +252,90 @@ def test_cli_sigint_every_2_ms_stops_once_and_reports(tmp_path):
 
 
 # ------------------------------------------------------------ 16: datagrams from other processes
-def flood(port, n, stop_after_s):
-    """``n`` datagrams to the rig from another socket: half random bytes, half well-formed requests with a
-    wrong token (torques of 0.9 N m, disables, quits, tilts of 0.5 rad); ten per ms; returns how many went."""
+def rig_sockets(pid):
+    """A process's sockets: ``{inode: (type, path)}`` of those in /proc/net/unix, and the inodes of the others."""
+    from .flood_child import socket_inodes
+
+    inodes = socket_inodes(pid)
+    with open("/proc/net/unix") as f:
+        rows = [row.split() for row in f.read().splitlines()[1:]]
+    unix = {int(row[6]): (int(row[4], 16), row[7] if len(row) > 7 else "") for row in rows if int(row[6]) in inodes}
+    return unix, inodes - set(unix)
+
+
+def test_the_rig_holds_one_unnamed_socket_pair_end_and_no_inet_socket():
+    """The rig's only socket is its end of the pair (SOCK_SEQPACKET, no path); none of its descriptors is in any
+    table of inet sockets (UDP, TCP, raw; IPv4 and IPv6): nothing listens, there is no port to flood."""
+    from .flood_child import INET_TABLES, table
+
+    sim = SimPlant(RigConfig(z0=Z0))
+    sim.open()
+    try:
+        unix, others = rig_sockets(sim.proc.pid)
+        inet = set().union(*(table(path) for path in INET_TABLES))
+        assert list(unix.values()) == [(socket.SOCK_SEQPACKET, "")] and not others, (unix, others)
+        assert not (set(unix) | others) & inet
+        assert sim.sock.family == socket.AF_UNIX and sim.sock.getpeername() == ""
+        sim.enable()
+        sim.read(1.0)  # and it serves on that socket
+    finally:
+        sim.close()
+
+
+def test_the_flooder_finds_and_floods_a_udp_port_of_this_process():
+    """The check of the test below can fail: a UDP socket bound on 127.0.0.1 here is found and flooded."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as bait:
+        bait.bind(("127.0.0.1", 0))
+        bait.settimeout(60)
+        port = bait.getsockname()[1]
+        flooder = subprocess.Popen([sys.executable, str(FLOODER), str(os.getpid())], stdin=subprocess.PIPE,
+                                   stdout=subprocess.PIPE, text=True)
+        try:
+            bait.recv(512)  # junk arrived (or socket.timeout)
+        finally:
+            out, _ = flooder.communicate(timeout=60)  # its stdin closed: it stops and reports
+    report = json.loads(out)
+    assert report["ports"] == {str(port): [os.getpid()]} and report["sent"] > 0
+
+
+def test_a_cli_run_on_the_sim_plant_leaves_nothing_to_flood(tmp_path):
+    """`sipfbm run --plant sim` for 1 s while another process floods, at full rate, every UDP port of this test's
+    process tree (flood_child.py): the run's processes hold none (the rig was on one, and such a flood stopped a
+    run within 3 s: "no reading from the plant for 20.0 ms"), so the flood is a no-op and the run completes."""
+
+    def attempt(i):
+        flooder = subprocess.Popen([sys.executable, str(FLOODER), str(os.getpid())], stdin=subprocess.PIPE,
+                                   stdout=subprocess.PIPE, text=True)
+        try:
+            run = subprocess.run([sys.executable, "-m", "sipfbm.cli", "run", "--plant", "sim", "--duration", "1",
+                                  "--json", "--log", str(tmp_path / f"r{i}.csv"), "--rt-priority", "0",
+                                  "--watchdog-ms", "200"],  # patient: see PATIENT
+                                 capture_output=True, text=True, timeout=300)
+        finally:
+            out, _ = flooder.communicate(timeout=60)
+        report = json.loads(out)
+        rigs = [pid for pid, cmdline in report["pids"].items() if "sipfbm.realtime.simrig" in cmdline]
+        assert rigs and report["scans"] > 1, report  # the flooder looked while the rig ran
+        assert {port: pids for port, pids in report["ports"].items() if set(pids) - {os.getpid()}} == {}, report
+        assert "Traceback" not in run.stderr, run.stderr
+        summary = json.loads(run.stdout)
+        return [] if run.returncode == 0 and summary["stop_reason"] == "completed" else \
+            [("stop", run.returncode, summary["stop_reason"])]
+
+    in_one_of(attempt)
+
+
+def flood(sock, n, stop_after_s):
+    """``n`` datagrams to the rig on ``sock`` (a copy of the loop's own end: no other socket reaches the rig):
+    half random bytes, half well-formed requests with a wrong token (torques of 0.9 N m, disables, quits, tilts
+    of 0.5 rad); ten per ms; returns how many went."""
     rng = random.Random(16)
     kinds = P.REQUESTS + (b"?", b"")
     foreign = [(P.WRITE, (1, 0.9, -0.9)), (P.DISABLE, ()), (P.QUIT, ()), (P.TILT, (0.5, 0.5)), (P.ENABLE, ()),
                (P.READ, (1,)), (P.STATS, ())]
     sent = 0
     end = time.monotonic() + stop_after_s
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+    with socket.socket(fileno=os.dup(sock.fileno())) as s:
         for j in range(n):
             if time.monotonic() > end:
                 break
@@ -237,20 +344,25 @@ def flood(port, n, stop_after_s):
             else:
                 kind, fields = rng.choice(foreign)
                 data = P.request(kind, rng.randbytes(P.TOKEN_BYTES), *fields)
-            s.sendto(data, ("127.0.0.1", port))
-            sent += 1
+            try:
+                s.send(data)
+                sent += 1
+            except BlockingIOError:
+                pass  # the rig's queue is full (it shares the loop's end's non-blocking mode): not sent
             if j % 10 == 9:
                 time.sleep(0.001)
     return sent
 
 
 def test_a_flood_of_foreign_datagrams_neither_crashes_nor_moves_the_rig():
+    """Junk on the loop's own channel (what a bug in the loop's process could send): no other process can."""
+
     def attempt(i):
         sim = SimPlant(RigConfig(**PATIENT_RIG))
         plant = Recording(sim)
         stats = stats_at_close(sim)
         sent = []
-        after_enable(plant, 0.3, lambda: sent.append(flood(sim.port, 3000, 3.0)))
+        after_enable(plant, 0.3, lambda: sent.append(flood(sim.sock, 3000, 3.0)))
         result = run_loop(plant, PAPER, patient(), duration_s=1.5)
         assert sent and stats, result.stop_reason
         dropped = stats["malformed"] + stats["foreign"]
@@ -272,9 +384,8 @@ def test_the_three_datagrams_that_crashed_the_rig_leave_it_standing():
     sim = SimPlant(RigConfig(z0=Z0))
     sim.open()
     try:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            for data in (b"R", b"W12", b"T1"):
-                s.sendto(data, ("127.0.0.1", sim.port))
+        for data in (b"R", b"W12", b"T1"):
+            sim.sock.send(data)
         time.sleep(0.05)
         stats = sim.stats()
         assert stats["malformed"] == 3 and stats["fault"] is None and sim.proc.poll() is None
@@ -306,8 +417,8 @@ def test_a_rig_that_dies_says_why_in_the_stop_reason():
         said = "sipfbm rig: stopped by SIGTERM; torque zeroed, drives disabled"
         if reason.startswith("plant failed: the simulated rig stopped: stopped by SIGTERM"):
             return []  # a read answered between its stop and its exit
-        if reason.startswith("plant failed: the simulated rig is not answering (Connection refused); "
-                             "it exited with status 0: " + said):
+        if reason.startswith("plant failed: the simulated rig is not answering (its end of the socket pair is "
+                             "closed); it exited with status 0: " + said):
             return []
         return [("stop", reason)]
 

@@ -86,11 +86,12 @@ def test_the_summary_keeps_its_keys_and_adds_the_honest_figures():
     old = ("balanced", "max_tilt_deg", "final_tilt_deg", "stop_reason", "cycles", "duration_s", "period_p50_us",
            "period_p99_us", "period_error_p99_us", "worst_late_us", "late_p99_us", "overruns", "compute_p50_us",
            "compute_p99_us", "packets_lost", "torque_clipped_cycles", "scheduler", "log")
-    new = ("elapsed_s", "deadlines_missed", "deadlines_skipped", "effective_rate_hz", "timing_warning", "log_error")
+    new = ("elapsed_s", "deadlines_missed", "deadlines_skipped", "effective_rate_hz", "timing_warning", "log_error",
+           "hint")
     assert set(summary) == set(old + new)
     assert (summary["elapsed_s"], summary["deadlines_missed"], summary["effective_rate_hz"]) == (
         result.elapsed_s, 0, pytest.approx(1000.0))
-    assert summary["timing_warning"] is None and summary["log_error"] is None
+    assert summary["timing_warning"] is None and summary["log_error"] is None and summary["hint"] is None
 
 
 def test_deadlines_stay_absolute_when_every_wake_up_is_late():
@@ -228,6 +229,7 @@ def test_the_watchdog_stops_a_silent_plant_after_its_timeout():
     result = run(plant, lambda t, y: [0.1, -0.1], supervisor(read_timeout=8e-3, max_late_periods=200),
                  duration_s=1.0)
     assert result.stop_reason == "watchdog: no reading from the plant for 8.8 ms"
+    assert "--rt-priority 0" in result.hint() and result.summary()["hint"] == result.hint()  # what to try
     assert result.cycles == 50 and result.packets_lost == 8 and result.deadlines_missed == 8
     last_answer = plant.t_enable + 49 * MS  # the 50th read returned at its deadline
     assert 8 * MS < result.stopped_at_ns - last_answer <= 8 * MS + MS  # the timeout plus at most a period

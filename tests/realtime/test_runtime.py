@@ -247,7 +247,7 @@ def test_the_rig_applies_a_knock_shorter_than_its_tick(tmp_path):
 
 
 # ------------------------------------------------------------ faults on the real plant
-def test_a_killed_rig_is_detected_within_10_ms_and_the_log_survives(tmp_path):
+def test_a_killed_rig_is_detected_at_the_next_read_and_the_log_survives(tmp_path):
     def attempt(i):
         log = tmp_path / f"run{i}.csv"
         plant = Recording(SimPlant(RigConfig(z0=Z0, watchdog_s=PATIENT.read_timeout)))
@@ -258,18 +258,20 @@ def test_a_killed_rig_is_detected_within_10_ms_and_the_log_survives(tmp_path):
             plant.plant.kill()
 
         after_enable(plant, 1.0, kill)
-        # A killed rig's port refuses the next read: detected by the plant, not by the
-        # watchdog's timeout (a silent plant is the watchdog's test, with the fake clock).
+        # A killed rig's end of the socket pair closes, which the next read sees: detected by the plant, not by
+        # the watchdog's timeout (a silent plant is the watchdog's test, with the fake clock).
         result = run_loop(plant, PAPER, patient(), duration_s=3.0, log=LogWriter(log))
         assert plant.kinds()[-2:] == ["disable", "close"]  # drives disabled (the disable zeroes the outputs first)
         rows = read_log(log, params=PARAMS)
         assert len(rows.t) == result.cycles and np.all(np.isfinite(rows.z[:, :4]))  # every cycle's row, flushed
         if not result.stop_reason.startswith("plant failed"):
             return [("stop", result.stop_reason)]
-        # Seen at the next cycle's read: within 10 ms on an idle machine (11-14 ms measured under load),
-        # either way long before the watchdog's 200 ms.
+        # Seen at the first read after the rig's end of the socket pair closes ("plant failed", not the
+        # watchdog's 200 ms). The kernel closes a killed process's descriptors only after it has torn down
+        # its memory: 8-16 ms measured here from the kill (7-11 ms with the former UDP port), on an idle
+        # machine too, so the bound leaves room for that, not for the loop.
         delay_ms = (result.stopped_at_ns - killed["t"]) / 1e6
-        bound = 10.0 if result.missed_share < DISTURBED else 50.0
+        bound = 25.0 if result.missed_share < DISTURBED else 50.0
         miss = [] if 0 <= delay_ms < bound else [("delay ms", delay_ms, result.timing_warning())]
         if not 0.95 < result.elapsed_s < 1.3:  # about a second of run before the kill
             miss.append(("elapsed", result.elapsed_s))

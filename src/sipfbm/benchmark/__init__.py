@@ -30,9 +30,10 @@ def run_benchmark(plan: Plan, executor=None, store=None, progress=None) -> Bench
     ----------
     plan : Plan
     executor : LocalExecutor or DaskExecutor, optional
-        Default: :class:`~sipfbm.benchmark.engine.LocalExecutor` on every CPU. Entered here.
+        Default: :class:`~sipfbm.benchmark.engine.LocalExecutor` on every CPU. Entered here (one the
+        caller entered already stays as it is: the CLI connects before it draws its progress bar).
     store : ChunkStore, optional
-        Chunk files (read back and written).
+        Chunk files (read back and written); its damaged chunks (:attr:`ChunkStore.damaged`) run again.
     progress : callable, optional
         Called with the number of runs finished.
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import base64
 import hashlib
-import io
 import math
 from functools import lru_cache
 from pathlib import Path
@@ -54,16 +53,17 @@ def move_data(path: str | Path, params: Parameters) -> dict:
     Raises
     ------
     SettingsError
-        Naming ``plan``: unreadable, not a plan, or a plan for other parameters or the other branch.
+        Naming ``plan``: unreadable (missing, a directory, a FIFO, a device, over
+        :data:`sipfbm.optimal._planio.MAX_PLAN_BYTES`), not a plan, or a plan for other parameters or
+        the other branch. The file is read once: the bytes checked are the bytes carried.
     """
-    from ..optimal.execute import load_plan
+    from ..optimal import _planio
+    from ..optimal.execute import check_plan
+    from ..optimal.plan import Plan
 
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise SettingsError(f"cannot read the plan {str(path)!r}: {exc.strerror or exc}", ("plan",)) from None
-    load_plan(path, params)
+    raw = _planio.read(path)
+    check_plan(_planio.load(Plan, raw, str(path)), params, repr(str(path)))
     return {"file": path.name, "sha256": hashlib.sha256(raw).hexdigest(), "npz": base64.b64encode(raw).decode()}
 
 
@@ -100,7 +100,7 @@ def _decode(name: str, sha256: str, npz: str):
         raise SettingsError(f"the plan {name!r} in the benchmark is not base64", ("plan",)) from None
     if hashlib.sha256(raw).hexdigest() != sha256:
         raise SettingsError(f"the plan {name!r} in the benchmark does not match its sha256", ("plan",))
-    return _planio.load(Plan, io.BytesIO(raw))
+    return _planio.load(Plan, raw, name)
 
 
 def describe(move: dict) -> dict:

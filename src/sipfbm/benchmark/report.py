@@ -7,7 +7,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..outputs import Staged, dumps
+from ..outputs import Staged, check_replaceable, dumps
+
+#: The files of a report, in the order they are written.
+REPORT_FILES = ("benchmark.json", "scores.csv", "comparison.png")
 
 
 def scores_csv(result) -> str:
@@ -26,6 +29,22 @@ def scores_csv(result) -> str:
     return "\n".join(lines) + "\n"
 
 
+def check_report_targets(directory: str | Path) -> None:
+    """Refuse, before the runs, a report file in ``directory`` that exists and is not a regular file.
+
+    Parameters
+    ----------
+    directory : str or Path
+
+    Raises
+    ------
+    sipfbm.outputs.OutputError
+        Naming the file (see :func:`sipfbm.outputs.check_replaceable`).
+    """
+    for name in REPORT_FILES:
+        check_replaceable(Path(directory) / name)
+
+
 def write_report(result, directory: str | Path, *, figure: bool = True) -> list[Path]:
     """Write the benchmark's JSON, CSV and (``figure``) comparison figure into ``directory``.
 
@@ -42,11 +61,11 @@ def write_report(result, directory: str | Path, *, figure: bool = True) -> list[
         The files written.
     """
     with Staged(directory) as staged:
-        staged.write_text("benchmark.json", dumps(result.to_dict(), indent=2) + "\n")
-        staged.write_text("scores.csv", scores_csv(result))
+        staged.write_text(REPORT_FILES[0], dumps(result.to_dict(), indent=2) + "\n")
+        staged.write_text(REPORT_FILES[1], scores_csv(result))
         if figure:
             from .plots import plot_comparison
 
             fig = plot_comparison(result).figure
-            staged.write("comparison.png", lambda fh: fig.savefig(fh, format="png", dpi=120), binary=True)
+            staged.write(REPORT_FILES[2], lambda fh: fig.savefig(fh, format="png", dpi=120), binary=True)
         return staged.commit()

@@ -296,6 +296,7 @@ def estimate(spec: str = "lqr", params=None, *, grid: int = 41, samples: int = 4
     """
     from dataclasses import asdict
 
+    from .._checks import setting
     from ..dynamics import SIPFBM
     from ..errors import SettingsError
     from ..params import Parameters
@@ -305,8 +306,11 @@ def estimate(spec: str = "lqr", params=None, *, grid: int = 41, samples: int = 4
 
     if not (isinstance(grid, int) and 3 <= grid <= 401):
         raise SettingsError(f"grid must be an integer in [3, 401], got {grid!r}", ("grid",))
-    if not (isinstance(samples, int) and 0 <= samples <= 10**6):
-        raise SettingsError(f"samples must be an integer in [0, 1e6], got {samples!r}", ("samples",))
+    if not (isinstance(samples, int) and 1 <= samples <= 10**6):
+        raise SettingsError(f"samples must be an integer in [1, 1e6], got {samples!r}", ("samples",))
+    dt = setting(dt, "dt", unit="s", positive=True, maximum=0.1)
+    t_final = setting(t_final, "t_final", unit="s", minimum=dt, maximum=3600.0)
+    seed = setting(seed, "seed", integer=True, minimum=0, maximum=2**63 - 1)
     params = params or Parameters()
     controller = build(spec, params, dt)
     P = lyapunov_P(*SIPFBM(params).linearize(), controller.K) if is_linear(controller) else None

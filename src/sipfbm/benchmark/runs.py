@@ -279,6 +279,86 @@ def success(plan: Plan, rec: dict[str, np.ndarray]) -> np.ndarray:
     return ok
 
 
+#: The integer records (int64); the others are float64.
+_INTEGER_RECORDS = ("code", "done", "last_out")
+_STOP_CODES = np.array(sorted(int(c) for c in StopCode))
+
+
+def check_records(plan: Plan, chunk: Chunk, rec: dict[str, np.ndarray]) -> None:
+    """Refuse records that no run of ``chunk`` can have (a chunk file read back must pass this).
+
+    The rules of :data:`RECORDS`, for each run: ``code`` is a :class:`~sipfbm.stops.StopCode`;
+    ``0 <= done <= plan.samples``; ``-1 <= last_out <= done``; ``peak_tilt`` (rad) and ``peak_tau``
+    (N m) are finite and >= 0; ``goal_distance`` (m) is NaN without a move, else NaN or finite and
+    >= 0. A run that completed (``code == OK``) ran every sample, never passed the tilt limit, and
+    (with a move) ended at a finite distance. ``summary``, where present, is JSON text of one object.
+
+    Parameters
+    ----------
+    plan : Plan
+    chunk : Chunk
+    rec : dict of numpy.ndarray
+        :data:`RECORDS`, int64 or float64 arrays of the chunk's length, and optionally ``"summary"``.
+
+    Raises
+    ------
+    StateError
+        Naming the first record at fault (and its run).
+    """
+    from ..errors import StateError
+
+    extra = sorted(set(rec) - set(RECORDS) - {"summary"})
+    missing = [name for name in RECORDS if name not in rec]
+    if extra or missing:
+        raise StateError(f"records {', '.join(missing) or 'none'} missing, {', '.join(extra) or 'none'} unknown")
+    runs = chunk.hi - chunk.lo
+    for name in RECORDS:
+        kind = np.int64 if name in _INTEGER_RECORDS else np.float64
+        if rec[name].dtype != kind or rec[name].shape != (runs,):
+            raise StateError(f"record {name!r} is {rec[name].dtype} of shape {rec[name].shape}, not "
+                             f"{np.dtype(kind)} of shape ({runs},)")
+    for name, ok in _allowed(plan, rec).items():
+        if not ok.all():
+            i = int(np.flatnonzero(~ok)[0])
+            raise StateError(f"record {name!r} of run {chunk.lo + i} is impossible: {rec[name][i].item()!r} "
+                             f"(code {int(rec['code'][i])}, {int(rec['done'][i])} of {plan.samples} samples done)")
+    if "summary" in rec:
+        _check_summary(rec["summary"])
+
+
+def _allowed(plan: Plan, rec: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """For each record, which runs hold a value the rules of :func:`check_records` allow."""
+    code, done, last = rec["code"], rec["done"], rec["last_out"]
+    completed = code == StopCode.OK
+    tilt, tau, goal = rec["peak_tilt"], rec["peak_tau"], rec["goal_distance"]
+    with np.errstate(invalid="ignore"):
+        reached = (goal >= 0) & (goal < np.inf)
+        goal_ok = np.isnan(goal) if plan.move is None else reached | (np.isnan(goal) & ~completed)
+        return {"code": np.isin(code, _STOP_CODES),
+                "done": (done >= 0) & (done <= plan.samples) & (~completed | (done == plan.samples)),
+                "last_out": (last >= -1) & (last <= done),
+                "peak_tilt": np.isfinite(tilt) & (tilt >= 0) & (~completed | (tilt <= plan.tilt_limit)),
+                "peak_tau": np.isfinite(tau) & (tau >= 0),
+                "goal_distance": goal_ok}
+
+
+def _check_summary(summary: np.ndarray) -> None:
+    import json
+
+    from ..errors import StateError
+
+    if summary.shape != () or summary.dtype.kind != "U":
+        raise StateError(f"record 'summary' is {summary.dtype} of shape {summary.shape}, not one text")
+    try:
+        value = json.loads(str(summary))
+    except ValueError as exc:
+        raise StateError(f"record 'summary' is not JSON: {exc}") from None
+    except RecursionError:
+        raise StateError("record 'summary' is nested too deeply") from None
+    if not isinstance(value, dict):
+        raise StateError(f"record 'summary' is JSON of a {type(value).__name__}, not of an object")
+
+
 
 
 def run_starts(spec: str, params_data: dict, z0: np.ndarray, dt: float, n: int, fall_limit: float,

@@ -136,7 +136,12 @@ def check_torque(tau, t: float, controller) -> np.ndarray:
     StateError
         Wrong shape or non-finite entries.
     """
-    arr = np.asarray(tau, dtype=float)
+    try:
+        arr = np.asarray(tau, dtype=float)
+    except (TypeError, ValueError):  # a string, a dict, a ragged list: no torque at all
+        text = repr(tau)
+        raise StateError(f"controller {controller!r} returned {text if len(text) <= 80 else text[:77] + '...'} "
+                         f"at t = {t:g} s, not a torque of shape (2,), N m") from None
     if arr.shape != (S.N_INPUT,):
         raise StateError(f"controller {controller!r} returned shape {arr.shape} at t = {t:g} s; expected (2,)")
     if not (math.isfinite(arr[0]) and math.isfinite(arr[1])):

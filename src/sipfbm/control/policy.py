@@ -41,6 +41,9 @@ N_REFERENCE = 4
 #: Observation sizes a policy may take: the measured state, or the state and the reference (``sipfbm/Track-v0``).
 OBSERVATION_SIZES = (S.N_STATE, S.N_STATE + N_REFERENCE)
 
+#: Largest policy file, and its arrays once unpacked, bytes (the shipped one is 19 kB).
+MAX_POLICY_BYTES = 64 << 20
+
 
 def _bounds(value: Any, name: str, default: float, n: int = S.N_STATE) -> np.ndarray:
     """An observation bound: None (``default`` everywhere) or ``n`` numbers (inf allowed)."""
@@ -325,11 +328,13 @@ class MLPPolicy:
         SettingsError
             A missing file, or one that is not such a policy (naming what is wrong).
         """
-        try:
-            with np.load(Path(path), allow_pickle=False) as data:
-                d = {k: data[k] for k in data.files}
-        except (OSError, ValueError) as exc:
-            raise SettingsError(f"cannot read the policy file {str(path)!r}: {exc}", ("policy",)) from exc
+        from .._files import npz_arrays, read_bytes
+
+        def refused(why: str) -> SettingsError:
+            return SettingsError(f"cannot read the policy file {str(path)!r}: {why}", ("policy",))
+
+        raw = read_bytes(path, MAX_POLICY_BYTES, lambda m: SettingsError(m, ("policy",)), "policy file")
+        d = npz_arrays(raw, MAX_POLICY_BYTES, refused)
         if int(d.get("format", -1)) != MLP_FORMAT or "layers" not in d:
             raise SettingsError(f"{str(path)!r} is not a sipfbm MLP policy (format {MLP_FORMAT})", ("policy",))
         n = int(d["layers"])

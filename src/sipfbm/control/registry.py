@@ -26,6 +26,7 @@ from typing import Callable, Iterator
 
 from .controllers import LQRController
 from .design import GAINS, design_controller
+from .plugin import BUILD_LIMIT_S, ControllerError, PluginController, guarded
 from ..errors import SettingsError
 from ..params import Parameters
 
@@ -85,18 +86,6 @@ CONTROLLERS: dict[str, Factory] = {"paper": _paper, "lqr": _lqr, "dlqr": _dlqr, 
                                    "nmpc": _nmpc}
 
 
-class ControllerError(SettingsError):
-    """A controller name that is not built in, a ``module:factory`` that fails, or a result that is no controller.
-
-    Parameters
-    ----------
-    message : str
-        One line naming what is wrong.
-    settings : tuple of str
-        The settings at fault (as :class:`sipfbm.errors.SettingsError`).
-    """
-
-
 def factory_of(spec: str) -> Factory:
     """The factory of a built-in name or of ``module:factory`` (imported).
 
@@ -122,11 +111,9 @@ def factory_of(spec: str) -> Factory:
                                   "or give module:factory)", ("controller",))
         return CONTROLLERS[spec]
     module, _, name = spec.partition(":")
-    try:
-        mod = importlib.import_module(module)
-    except Exception as exc:  # a user's module may fail in any way: one line naming it
-        raise ControllerError(f"controller {spec!r}: cannot import {module!r}: {type(exc).__name__}: {exc}",
-                              ("controller",)) from None
+    with _stdout_to_stderr():  # a module that prints when imported keeps off the command's output
+        mod = guarded(spec, f"cannot import {module!r}", importlib.import_module, module, limit_s=BUILD_LIMIT_S,
+                      failed="")
     factory = getattr(mod, name, None)
     if not callable(factory):
         raise ControllerError(f"controller {spec!r}: {module!r} has no callable {name!r}", ("controller",))
@@ -153,16 +140,21 @@ def build(spec: str, params: Parameters, dt: float):
     Raises
     ------
     ControllerError
-        As :func:`factory_of`, or the factory fails or returns something that is not a controller.
+        As :func:`factory_of`, or the factory fails in any way (:func:`sipfbm.control.plugin.guarded`) or
+        returns something that is not a controller. A ``module:factory``'s controller is returned
+        wrapped in :class:`~sipfbm.control.plugin.PluginController` (its failures are one line too),
+        unless it is an :class:`LQRController` (evaluated by the compiled loops).
     """
     factory = factory_of(spec)
-    try:
-        controller = factory(params, dt)
-    except SettingsError:
-        raise
-    except Exception as exc:
-        raise ControllerError(f"controller {spec!r}: the factory failed: {type(exc).__name__}: {exc}",
-                              ("controller",)) from None
+    if ":" not in spec:
+        return _checked(spec, factory(params, dt))
+    with _stdout_to_stderr():
+        controller = _checked(spec, guarded(spec, "the factory", factory, params, dt, limit_s=BUILD_LIMIT_S))
+    # an LQRController is evaluated by the compiled loops (no plug-in code runs); anything else is guarded
+    return controller if is_linear(controller) else PluginController(controller, spec)
+
+
+def _checked(spec: str, controller):
     if not (callable(controller) and callable(getattr(controller, "reset", None))):
         raise ControllerError(f"controller {spec!r}: the factory returned {type(controller).__name__}, not a "
                               "controller (needs reset() and __call__(t, y) -> tau)", ("controller",))

@@ -296,15 +296,11 @@ class GainSchedule:
         ScheduleError
             Unreadable, not a schedule, another format version, or another rig's.
         """
-        from .._files import check_regular
+        from .._files import npz_arrays, read_bytes
 
-        path = check_regular(path, MAX_NPZ_BYTES, lambda m: ScheduleError(m, ("schedule",)), "schedule file")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-        except Exception as exc:  # zipfile, OSError, ValueError: not an .npz of plain arrays
-            raise ScheduleError(f"cannot read the schedule file {str(path)!r}: {type(exc).__name__}: {exc}",
-                                ("schedule",)) from None
+        raw = read_bytes(path, MAX_NPZ_BYTES, lambda m: ScheduleError(m, ("schedule",)), "schedule file")
+        arrays = npz_arrays(raw, MAX_NPZ_BYTES, lambda why: ScheduleError(
+            f"cannot read the schedule file {str(path)!r}: {why}", ("schedule",)))
         schedule = _from_arrays(arrays, str(path))
         if params is not None:
             schedule.check_params(params)

@@ -13,7 +13,7 @@ from .. import state as S
 from ..disturbances import force_schedule, knock_arm
 from ..errors import SettingsError
 from ..stops import SINGULARITY_LIMIT, StopCode
-from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, initial_state, make_config,
+from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, initial_state, config_of,
                      reward, sample_params)
 from ._rows import measure_rows, stop_rows
 
@@ -116,7 +116,7 @@ class BalanceEnv(gymnasium.Env):
         if render_mode not in (None, "rgb_array"):
             raise SettingsError(f"render_mode must be None or 'rgb_array', got {render_mode!r}", ("render_mode",))
         self.render_mode = render_mode
-        self.config = make_config(**kwargs)
+        self.config = config_of(kwargs)
         low, high = self.config.observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (S.N_INPUT,), dtype=np.float32)

@@ -375,6 +375,32 @@ def reward(config: EnvConfig, z: np.ndarray, tau: np.ndarray) -> np.ndarray:
     return out[0] if single else out
 
 
+def config_of(options: Mapping[str, Any]) -> EnvConfig:
+    """:func:`make_config` of an environment's keyword options, an unknown one refused by name.
+
+    Parameters
+    ----------
+    options : mapping
+        The options given to ``gymnasium.make`` (or an environment's constructor).
+
+    Returns
+    -------
+    EnvConfig
+
+    Raises
+    ------
+    SettingsError
+        ``unknown option 'foo' (the options are: scenario, sensors, ...)``, or as :func:`make_config`.
+    """
+    import inspect
+
+    known = list(inspect.signature(make_config).parameters)
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise SettingsError(f"unknown option {unknown[0]!r} (the options are: {', '.join(known)})", (unknown[0],))
+    return make_config(**options)
+
+
 def make_config(*, scenario: str | None = None, sensors: Any = None, control_dt: float = 0.01,
                 physics_dt: float = 0.001, torque_limit: float | None = None, time_limit: float = 5.0,
                 fall_limit: float | None = None, init_tilt: float = math.radians(3.0),

@@ -30,7 +30,10 @@ from ..stops import SINGULARITY_LIMIT, StopCode
 from ._lanes import observe_envs, settings, step_envs, step_envs_pushed
 from .balance import BRANCH, BalanceEnv, _start
 from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, initial_state,
-                     make_config, sample_param_array)
+                     config_of, sample_param_array)
+
+#: Most copies one vector env may hold (about 1 kB of state each).
+MAX_NUM_ENVS = 2**20
 
 #: The autoreset modes the native vector env offers.
 AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
@@ -85,13 +88,14 @@ class BalanceVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **kwargs: Any) -> None:
-        if not (isinstance(num_envs, int) and not isinstance(num_envs, bool) and num_envs >= 1):
-            raise SettingsError(f"num_envs must be a positive integer, got {num_envs!r}", ("num_envs",))
+        if not (isinstance(num_envs, int) and not isinstance(num_envs, bool) and 1 <= num_envs <= MAX_NUM_ENVS):
+            raise SettingsError(f"num_envs must be an integer from 1 to {MAX_NUM_ENVS} (about 1 kB of state each), "
+                                f"got {num_envs!r}", ("num_envs",))
         if render_mode is not None:
             raise SettingsError("the native vector env does not render; use single environments", ("render_mode",))
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
-        self.config = make_config(**kwargs)
+        self.config = config_of(kwargs)
         self.num_envs, self.render_mode = num_envs, None
         single = BalanceEnv(**kwargs)
         self.single_observation_space, self.single_action_space = single.observation_space, single.action_space

@@ -209,8 +209,9 @@ def mjcf(
     if not isinstance(params, Parameters):
         raise TypeError(f"params must be a sipfbm.Parameters, got {type(params).__name__}")
     p = params
-    if not (is_real(timestep) and timestep > 0):
-        raise SettingsError(f"timestep must be a positive number of seconds, got {timestep!r}")
+    if not (is_real(timestep) and 1e-7 <= timestep <= 0.1):
+        raise SettingsError(f"timestep must be a number of seconds from 1e-07 to 0.1, got {timestep!r}",
+                            ("timestep",))
     link_izz = {"link1": p.I1, "link2": p.I2, "link3": p.I3, "link4": p.I4}
     if planar_inertia is None:
         ixy = {name: izz / 2 for name, izz in link_izz.items()}

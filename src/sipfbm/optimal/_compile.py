@@ -22,6 +22,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from .._children import preexec
 from .deps import require_casadi
 
 
@@ -45,7 +46,7 @@ def _build(source: Path, target: Path, compiler: str) -> bool:
     os.close(fd)
     try:
         proc = subprocess.run([compiler, "-O1", "-fPIC", "-shared", str(source), "-o", tmp, "-lm"],
-                              capture_output=True, timeout=600)
+                              capture_output=True, timeout=600, preexec_fn=preexec())
         if proc.returncode != 0:
             return False
         os.replace(tmp, target)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import state as S
-from .deps import require_casadi
+from .deps import call_solver, require_casadi
 from .model import casadi_model, rk4_step
 
 _NX, _NU = S.N_STATE, S.N_INPUT
@@ -76,7 +76,7 @@ class FullNMPC:
                 "ubx": self.ubx, "lbg": self.lbg, "ubg": self.ubg}
         if self._lam_x is not None:
             args.update(lam_x0=self._lam_x, lam_g0=self._lam_g)
-        sol = self.solver(**args)
+        sol = call_solver(self.solver, **args)
         if self.solver.stats()["return_status"] not in USABLE:
             self.reset()
             return None

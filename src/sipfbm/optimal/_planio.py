@@ -1,4 +1,8 @@
-"""A :class:`~sipfbm.optimal.plan.Plan` as ``.npz``, written atomically through :mod:`sipfbm.outputs`."""
+"""A :class:`~sipfbm.optimal.plan.Plan` as ``.npz``, written atomically through :mod:`sipfbm.outputs`.
+
+Read back safely: a regular file of bounded size, read once, its arrays without pickles
+(:mod:`sipfbm._files`); any other file is one :class:`~sipfbm.errors.SettingsError` naming it.
+"""
 
 from __future__ import annotations
 
@@ -9,11 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from .. import state as S
+from .._files import npz_arrays, read_bytes
 from ..errors import SettingsError
 from ..outputs import Staged
 
 #: Format tag stored in every plan file.
 FORMAT = "sipfbm-plan-1"
+#: Largest plan file, bytes (a plan of 2000 intervals, the most :class:`PlanOptions` allows, is about 200 kB).
+MAX_PLAN_BYTES = 16 << 20
 
 
 def save(plan, path: Path) -> Path:
@@ -35,34 +42,83 @@ def save(plan, path: Path) -> Path:
     return path
 
 
-def load(cls, path: Path):
-    """Read a plan file written by :func:`save`.
+def read(path: Path) -> bytes:
+    """The bytes of the plan file at ``path``: a regular file of at most :data:`MAX_PLAN_BYTES`.
 
     Parameters
     ----------
-    cls : type
-        :class:`~sipfbm.optimal.plan.Plan`.
     path : pathlib.Path
 
     Raises
     ------
     SettingsError
-        Not a readable plan file.
+        Naming ``plan``: missing, a directory, a FIFO, a device, or too large.
     """
-    from .plan_options import PlanOptions
+    return read_bytes(path, MAX_PLAN_BYTES, _refusal(repr(str(path))), "file")
 
+
+def load(cls, source: Path | bytes, name: str | None = None):
+    """Read a plan file written by :func:`save`, from its path or its bytes.
+
+    Parameters
+    ----------
+    cls : type
+        :class:`~sipfbm.optimal.plan.Plan`.
+    source : pathlib.Path or bytes
+        The file (:func:`read`), or its content.
+    name : str, optional
+        How the messages name ``source`` (default: its path).
+
+    Raises
+    ------
+    SettingsError
+        Naming ``plan``: not a readable plan file (as :func:`read`; not an ``.npz`` of plain arrays, arrays
+        of the wrong kind or shape, non-finite values, a description that is not a plan's).
+    """
+    where = repr(str(source) if name is None else name)
+    refuse = _refusal(where)
+    raw = source if isinstance(source, bytes) else read(source)
+    arrays = npz_arrays(raw, MAX_PLAN_BYTES, refuse)
+    missing = [k for k in ("t", "z", "tau", "params", "meta") if k not in arrays]
+    if missing:
+        raise refuse(f"KeyError: {missing[0]!r}")
+    numeric = [arrays[k] for k in ("t", "z", "tau", "params")]
+    if not all(a.dtype.kind in "fi" for a in numeric) or arrays["meta"].dtype.kind != "U":
+        raise refuse("arrays of the wrong kind")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            t, z, tau, params = (np.array(data[k], dtype=float) for k in ("t", "z", "tau", "params"))
-            meta = json.loads(str(data["meta"]))
-    except (OSError, KeyError, ValueError, TypeError) as exc:
-        raise SettingsError(f"{str(path)!r} is not a sipfbm plan file ({exc})", ("plan",)) from None
-    n = len(t) - 1
-    ok = (meta.get("format") == FORMAT and n >= 1 and z.shape == (n + 1, S.N_STATE)
+        t, z, tau, params = (np.array(a, dtype=float) for a in numeric)
+        meta = json.loads(str(arrays["meta"]))
+    except (KeyError, ValueError, TypeError) as exc:
+        raise refuse(f"{type(exc).__name__}: {exc}") from None
+    except RecursionError:
+        raise refuse("its description is nested too deeply") from None
+    n = len(t) - 1 if t.ndim == 1 else 0
+    ok = (isinstance(meta, dict) and meta.get("format") == FORMAT and n >= 1 and z.shape == (n + 1, S.N_STATE)
           and tau.shape == (n, S.N_INPUT) and params.shape == (18,)
           and all(np.all(np.isfinite(a)) for a in (t, z, tau, params)) and np.all(np.diff(t) > 0))
     if not ok:
-        raise SettingsError(f"{str(path)!r} is not a valid sipfbm plan file (format, shapes or values)", ("plan",))
-    return cls(t, z, tau, meta["status"], meta["objective"], float(meta["cost"]), tuple(meta["start"]),
-               tuple(meta["goal"]), PlanOptions(**meta["options"]), int(meta["branch"]), params,
-               int(meta["iterations"]), float(meta["wall_time_s"]))
+        raise SettingsError(f"{where} is not a valid sipfbm plan file (format, shapes or values)", ("plan",))
+    return _plan(cls, t, z, tau, params, meta, where)
+
+
+def _plan(cls, t, z, tau, params, meta: dict, where: str):
+    """The plan of checked arrays and a description (its entries checked by the plan's constructor)."""
+    from .plan_options import PlanOptions
+
+    try:
+        return cls(t, z, tau, meta["status"], meta["objective"], float(meta["cost"]), tuple(meta["start"]),
+                   tuple(meta["goal"]), PlanOptions(**meta["options"]), int(meta["branch"]), params,
+                   int(meta["iterations"]), float(meta["wall_time_s"]))
+    except SettingsError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:  # arrays right, description not
+        raise SettingsError(f"{where} is not a valid sipfbm plan file ({type(exc).__name__}: {exc})",
+                            ("plan",)) from None
+
+
+def _refusal(where: str):
+    """``reason -> SettingsError`` for the plan file named ``where``."""
+    def refuse(reason: str) -> SettingsError:
+        return SettingsError(f"{where} is not a sipfbm plan file ({reason})", ("plan",))
+
+    return refuse

@@ -13,7 +13,7 @@ from functools import lru_cache
 import numpy as np
 
 from .. import state as S
-from .deps import require_casadi
+from .deps import call_solver, require_casadi
 from .model import casadi_model, rk4_step
 
 _NX = S.N_STATE
@@ -91,7 +91,7 @@ def solve(z0, zN, guess, p, options, branch: int, ipopt_options: dict) -> dict:
     zg, ug = guess
     x0 = np.concatenate([zg.T.ravel(order="F"), ug.T.ravel(order="F"), [options.duration]])
     x0 = np.clip(x0, lbx, ubx)
-    sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    sol = call_solver(solver, x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     stats = solver.stats()
     x = np.array(sol["x"]).ravel()
     nz = _NX * (n + 1)

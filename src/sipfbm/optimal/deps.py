@@ -1,9 +1,14 @@
-"""CasADi, the optional dependency of :mod:`sipfbm.optimal`, imported only when needed."""
+"""CasADi, the optional dependency of :mod:`sipfbm.optimal`, imported only when needed, and its solvers' calls."""
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import io
+import sys
+import threading
 from types import ModuleType
+from typing import Any
 
 from ..errors import SipfbmError
 
@@ -37,3 +42,50 @@ def require_casadi(purpose: str = "optimal control") -> ModuleType:
         return importlib.import_module("casadi")
     except ImportError:
         raise OptionalDependencyError(f"{purpose} needs CasADi, which is not installed: {INSTALL_HINT}") from None
+
+
+#: What CasADi writes on stderr when a Ctrl-C interrupted one of its solvers.
+_INTERRUPTED = "KeyboardInterruptException"
+
+
+def call_solver(solver: Any, **args: Any) -> Any:
+    """``solver(**args)`` for a CasADi solver, a Ctrl-C during it raised as ``KeyboardInterrupt``.
+
+    CasADi checks for signals while it solves, and turns the ``KeyboardInterrupt``
+    of a Ctrl-C (or the CLI's SIGTERM) into a failed solve: a warning line on
+    stderr (``CasADi - ... WARNING("KeyboardInterruptException")``) and a status such as
+    ``NonIpopt_Exception_Thrown``, so that the caller would report an infeasible
+    problem, or fall back and go on, and the interrupt would be lost. Here, in
+    the main thread (the only one a signal interrupts), what CasADi writes on
+    ``sys.stderr`` during the solve is held back: a solve it says was
+    interrupted raises ``KeyboardInterrupt`` (its warning dropped); any other
+    message is written out after the solve.
+
+    Parameters
+    ----------
+    solver : casadi.Function
+        An ``nlpsol`` or ``qpsol``.
+    **args : Any
+        Its inputs (``x0``, ``p``, ``lbx``, ...).
+
+    Returns
+    -------
+    dict
+        The solver's outputs.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        A signal interrupted the solve.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return solver(**args)
+    held = io.StringIO()
+    with contextlib.redirect_stderr(held):
+        sol = solver(**args)
+    said = held.getvalue()
+    if _INTERRUPTED in said:
+        raise KeyboardInterrupt
+    if said:
+        sys.stderr.write(said)
+    return sol

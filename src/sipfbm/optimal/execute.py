@@ -22,6 +22,7 @@ from .. import kinematics as kin
 from .. import state as S
 from ..errors import SettingsError
 from ..params import Parameters
+from .model import parameter_vector
 
 #: A plan's rig and the run's rig agree when every parameter agrees to this relative tolerance.
 PARAMS_RTOL = 1e-12
@@ -85,7 +86,7 @@ def check_plan(plan, params: Parameters, source: str = "the plan"):
         other assembly branch.
     """
     names = tuple(Parameters.__dataclass_fields__)
-    mine = params.as_array()
+    mine = parameter_vector(params)  # TVLQR along the plan is designed on the CasADi model: Table 1's terms
     for name, a, b in zip(names, plan.params, mine):
         if not math.isclose(float(a), float(b), rel_tol=PARAMS_RTOL, abs_tol=0.0):
             raise SettingsError(f"the plan {source} is for other parameters than this rig's ({name} = {a:.9g} "

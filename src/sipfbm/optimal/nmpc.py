@@ -45,7 +45,8 @@ from .._checks import real
 from ..control.lqr import PAPER_G, PAPER_Q
 from ..errors import SettingsError, StateError
 from ..params import Parameters
-from .model import casadi_model, linearize, rk4_step
+from .deps import call_solver
+from .model import casadi_model, linearize, parameter_vector, rk4_step
 
 #: NMPC variants.
 VARIANTS = ("rti", "full")
@@ -162,7 +163,7 @@ class NMPCController:
         self.z_ref = S.PAPER_EQUILIBRIUM.copy() if z_ref is None else np.array(z_ref, dtype=float)
         if self.z_ref.shape != (S.N_STATE,) or not np.all(np.isfinite(self.z_ref)):
             raise SettingsError(f"z_ref must be a finite (8,) state, got {z_ref!r}", ("z_ref",))
-        self._p = self.params.as_array()
+        self._p = parameter_vector(self.params)  # a rig the CasADi model does not describe is refused
         self.Q, self.G = PAPER_Q.copy(), PAPER_G.copy()
         self.P, self.K = self._terminal()
         opts = self.options
@@ -257,7 +258,7 @@ class NMPCController:
         c, Su = condense(y - self._xbar[0], Fk, A, B, self._xbar)
         qp = qp_matrices(c, Su, self._xbar, self._ubar, self.z_ref, self.Q, self.G, self.P, m, C,
                          (o.tau_limit, o.tilt_limit, o.margin))
-        sol = self._solver.qp(**qp)
+        sol = call_solver(self._solver.qp, **qp)
         if not self._solver.qp.stats().get("success", False):
             return None
         du = np.array(sol["x"]).ravel()

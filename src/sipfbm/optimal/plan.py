@@ -31,6 +31,7 @@ from .. import kinematics as kin
 from .. import state as S
 from ..errors import SettingsError, SingularityError, SipfbmError
 from ..params import Parameters
+from .model import parameter_vector
 from .plan_options import MARGIN, OBJECTIVES, SOLVED, TAU_LIMIT, TILT_LIMIT, TIME_EFFORT_WEIGHT, PlanOptions
 
 __all__ = ["MARGIN", "OBJECTIVES", "SOLVED", "TAU_LIMIT", "TILT_LIMIT", "TIME_EFFORT_WEIGHT", "Plan", "PlanError",
@@ -231,6 +232,7 @@ def plan_move(start, goal, params: Parameters | None = None, options: PlanOption
     from ._transcription import solve
 
     params = params or Parameters()
+    p = parameter_vector(params)  # a rig the CasADi model does not describe is refused, not planned as Table 1
     options = options or PlanOptions()
     q_start = _check_point(start, "start", params, options.margin, branch)
     q_goal = _check_point(goal, "goal", params, options.margin, branch)
@@ -239,7 +241,7 @@ def plan_move(start, goal, params: Parameters | None = None, options: PlanOption
     guess = _initial_guess(tuple(map(float, start)), tuple(map(float, goal)), params, options.intervals,
                            options.duration)
     t0 = time.perf_counter()
-    sol = solve(z0, zN, guess, params.as_array(), options, branch, ipopt_options or {})
+    sol = solve(z0, zN, guess, p, options, branch, ipopt_options or {})
     wall = time.perf_counter() - t0
     what = (f"plan from ({1e3 * float(start[0]):.1f}, {1e3 * float(start[1]):.1f}) mm to "
             f"({1e3 * float(goal[0]):.1f}, {1e3 * float(goal[1]):.1f}) mm")
@@ -250,4 +252,4 @@ def plan_move(start, goal, params: Parameters | None = None, options: PlanOption
     t = np.linspace(0.0, sol["T"], options.intervals + 1)
     return Plan(t, sol["z"], sol["tau"], sol["status"], options.objective, sol["cost"],
                 (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1])), options, branch,
-                params.as_array(), sol["iterations"], wall)
+                p, sol["iterations"], wall)

@@ -59,13 +59,13 @@ class PlanOptions:
 
         if self.objective not in OBJECTIVES:
             raise SettingsError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}", ("objective",))
-        real(self.duration, "duration", error=err, unit="s", positive=True, maximum=600.0)
+        real(self.duration, "duration", error=err, unit="s", minimum=1e-3, maximum=600.0)
         real(self.intervals, "intervals", error=err, integer=True, minimum=2, maximum=2000)
         real(self.substeps, "substeps", error=err, integer=True, minimum=1, maximum=100)
         real(self.tau_limit, "tau_limit", error=err, unit="N m", positive=True, maximum=1e3)
         real(self.tilt_limit, "tilt_limit", error=err, unit="rad", positive=True, maximum=math.pi / 2)
         real(self.margin, "margin", error=err, minimum=0.0, maximum=0.99)
-        real(self.t_min, "t_min", error=err, unit="s", positive=True, maximum=600.0)
-        real(self.t_max, "t_max", error=err, unit="s", positive=True, maximum=600.0)
+        real(self.t_min, "t_min", error=err, unit="s", minimum=1e-3, maximum=600.0)
+        real(self.t_max, "t_max", error=err, unit="s", minimum=1e-3, maximum=600.0)
         if self.t_min >= self.t_max:
             raise SettingsError(f"t_min ({self.t_min} s) must be below t_max ({self.t_max} s)", ("t_min", "t_max"))

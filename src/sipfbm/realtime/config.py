@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import stat
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,10 +21,13 @@ from ..disturbances import knock_arm
 from ..errors import SettingsError
 from ..params import Parameters
 from ..scenario import Scenario
+from ..outputs import OutputError, check_replaceable
 from .log import LogWriter, sidecar_path
 from .runner import check_spin, check_timing
 from .supervisor import DEFAULT_TRACKING_LIMIT, Limits, Supervisor
 
+#: Longest watchdog accepted, s: beyond it a silent plant or a stuck loop would go unnoticed for minutes.
+MAX_WATCHDOG_S = 10.0
 #: Longest spin before a deadline, s: the longest period (a spin of at least the period never sleeps).
 MAX_SPIN_S = 1.0
 #: The plants a run can drive.
@@ -125,6 +126,9 @@ class RunConfig:
         for name, unit in (("duration_s", "s"), ("period_s", "s"), ("cutoff_hz", "Hz"), ("tau_limit", "N m"),
                            ("tilt_limit", "rad"), ("watchdog_s", "s"), ("tracking_limit", "m")):
             _positive(getattr(self, name), name, unit)
+        if self.watchdog_s > MAX_WATCHDOG_S:
+            raise SettingsError(f"watchdog_s must be at most {MAX_WATCHDOG_S:g} s (a rig left uncommanded longer is "
+                                f"no longer watched), got {self.watchdog_s!r}", ("watchdog_s",))
         check_timing(self.duration_s, self.period_s)
         if not (_non_negative(self.spin_s) and self.spin_s <= MAX_SPIN_S):
             raise SettingsError(f"spin_s must be in [0, {MAX_SPIN_S:g}] s (at least the period: never sleep), got "
@@ -253,15 +257,10 @@ class RunConfig:
         path = self.resolved_log_path()
         for existing in (path, sidecar_path(path)):
             try:
-                mode = os.stat(existing).st_mode
-            except FileNotFoundError:
-                continue
-            except OSError as exc:
-                raise SettingsError(f"cannot use {str(existing)!r} as a log: {exc.strerror or exc}",
-                                    ("log_path",)) from None
-            if not stat.S_ISREG(mode):
-                raise SettingsError(f"{str(existing)!r} is not a regular file; a run log must be one",
-                                    ("log_path",))
+                if not check_replaceable(existing).exists():
+                    continue
+            except OutputError as exc:
+                raise SettingsError(str(exc), ("log_path",)) from None
             if not self.overwrite:
                 raise SettingsError(f"{str(existing)!r} exists (a run log is not overwritten; pass --overwrite)",
                                     ("log_path",))

@@ -52,8 +52,8 @@ def run_config(*, gains: str | None = None, controller: str | None = None, plan=
     """
     spec = choose(gains, controller, plan=plan)
     scenario = settings.get("scenario")
-    if spec is None and plan is None:
-        spec = getattr(scenario, "controller", None)
+    if spec is None and plan is None:  # the scenario's own choice, as simulate takes it: controller, else gains
+        spec = getattr(scenario, "controller", None) or getattr(scenario, "gains", None)
     lqr = spec if spec is None or is_gains(spec) else None
     return ControlledRunConfig(gains=lqr or "paper", controller_spec=None if lqr or spec is None else spec,
                                plan=plan, **settings)

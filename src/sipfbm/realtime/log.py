@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from .. import state as S
-from ..outputs import dumps
+from ..outputs import check_replaceable, dumps
 
 #: Columns of a run log. ``t`` is the plant's clock (s since the drives were
 #: enabled), the angles are the (quantized) readings, the rates the estimates;
@@ -89,6 +89,8 @@ class LogWriter:
         self.info = dict(info or {})
         self.columns = TRACKING_LOG_COLUMNS if tracking else LOG_COLUMNS
         self.error: OSError | None = None
+        for target in (self.path, sidecar_path(self.path)):  # a FIFO would block the run; a device be replaced
+            check_replaceable(target)
         self._fh: io.TextIOWrapper = self.path.open("w", newline="", encoding="utf-8")
         self._w = csv.writer(self._fh)
         self._w.writerow(self.columns)

@@ -150,6 +150,19 @@ class RunResult:
         total = self.cycles + self.deadlines_missed
         return self.deadlines_missed / total if total else 0.0
 
+    def hint(self) -> str | None:
+        """What to try after a stop the machine, not the rig, caused (a watchdog or an overrun), else None.
+
+        Returns
+        -------
+        str or None
+        """
+        if not self.stop_reason.startswith("watchdog"):
+            return None
+        return ("the loop or the rig did not get a core in time; on a machine shared with other work, try "
+                "--rt-priority 0 (ordinary scheduling, which let every such run complete there) or a longer "
+                "--watchdog-ms")
+
     def timing_warning(self, max_missed_share: float = MAX_MISSED_SHARE) -> str | None:
         """One line on the run's timing when it missed more than ``max_missed_share`` of its deadlines, else None.
 
@@ -215,6 +228,7 @@ class RunResult:
             "scheduler": self.scheduler,
             "log": self.log,
             "timing_warning": self.timing_warning(),
+            "hint": self.hint(),
             "log_error": self.log_error,
             **({"tracking": self.tracking} if self.tracking is not None else {}),
         }
@@ -284,6 +298,14 @@ def _two_floats(tau) -> tuple[float, float]:
         return (float(a[0]), float(a[1])) if a.size == 2 else (math.nan, math.nan)
     except (TypeError, ValueError):
         return math.nan, math.nan
+
+
+def _controller_failure(exc: Exception) -> str:
+    """The stop reason for a controller that raised ``exc``: sipfbm's own message (a plug-in's failure, named
+    by :mod:`sipfbm.control.plugin`), else the exception's type and message."""
+    from ..errors import SipfbmError
+
+    return str(exc) if isinstance(exc, SipfbmError) else f"controller raised {type(exc).__name__}: {exc}"
 
 
 def _warm_up(controller, supervisor: Supervisor) -> None:
@@ -404,7 +426,7 @@ class _Loop:
         try:
             tau_cmd = self.controller(t, self.y.copy())
         except Exception as exc:  # a user's controller failed: stop safely, say why
-            self.trip(f"controller raised {type(exc).__name__}: {exc}")
+            self.trip(_controller_failure(exc))
             return None
         self.computes.append((self.clock.now_ns() - c0) / 1e3)
         verdict = self.supervisor.check(t, self.y, tau_cmd)  # before the write, always
@@ -576,7 +598,10 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
                  n_max=int(round(duration_s / period_s)), cutoff_hz=cutoff_hz, spin_s=spin_s, tap=tap)
     _warm_up(controller, supervisor)
     if hasattr(controller, "reset"):
-        controller.reset()
+        try:
+            controller.reset()
+        except Exception as exc:  # noqa: BLE001 - the run stops before the plant is opened, and says why
+            loop.trip(_controller_failure(exc))
     with ExitStack() as signals:  # the handlers stay until the summary is written: the shutdown is not interrupted
         if stop is None:
             stop = signals.enter_context(stop_on_signals())
@@ -601,13 +626,14 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
 
 def _run_plant(loop: _Loop, plant: Plant, stop: StopFlag, stack: ExitStack) -> None:
     """Open the plant (closed by ``stack``), enable it and run the cycles, unless a stop came first."""
+    failed = loop.stop_reason != "completed"  # the controller's reset failed: nothing is opened
     try:
-        if stop.reason is None:  # a stop asked during the start (Ctrl-C) opens nothing
+        if stop.reason is None and not failed:  # a stop asked during the start (Ctrl-C) opens nothing
             stack.enter_context(_plant_session(plant))
-        if stop.reason is None:  # nor enables the drives
+        if stop.reason is None and not failed:  # nor enables the drives
             plant.enable()
             loop.run(stop)
-        else:
+        elif not failed:
             loop.stop_reason = stop.reason
     except PlantError as exc:
         loop.trip(f"plant failed: {exc}")

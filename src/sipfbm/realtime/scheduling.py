@@ -9,6 +9,8 @@ gives it back on every way out, so that the runner can stack them in a
 :func:`locked_memory`      ``mlockall(MCL_CURRENT | MCL_FUTURE)`` when permitted; unlocked
 :func:`collector_paused`   a full collection, then the garbage collector off; back on after
 :func:`stop_on_signals`    SIGINT and SIGTERM set a :class:`StopFlag`; old handlers restored
+:func:`abort_on_signals`   for a whole command: the first SIGINT or SIGTERM raises
+                           ``KeyboardInterrupt``, the later ones are ignored
 =========================  ==============================================================
 
 A refusal by the OS (no privilege, not Linux) is described, not raised: the
@@ -19,14 +21,18 @@ kernel's RT throttling (:func:`rt_throttling`) would punish.
 
 from __future__ import annotations
 
+import functools
 import gc
 import os
 import signal
+import sys
 import threading
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 from .._checks import is_real
+from .._children import libc as _libc
 from ..errors import SettingsError
 from .clock import SYSTEM_CLOCK, Clock
 
@@ -130,13 +136,6 @@ def check_spin(spin_s: float, period_s: float, rt_priority: int | None) -> None:
 
 
 # ------------------------------------------------------------------ memory
-def _libc():
-    import ctypes
-    import ctypes.util
-
-    return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-
-
 @contextmanager
 def locked_memory(lock: bool) -> Iterator[str]:
     """Lock the process's memory (``mlockall(MCL_CURRENT | MCL_FUTURE)``) for the body when asked and permitted.
@@ -238,12 +237,13 @@ class StopFlag:
 
 @contextmanager
 def stop_on_signals(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM), *,
-                    ignore_after_a_signal: bool = False) -> Iterator[StopFlag]:
+                    ignore_after_a_signal: bool = False, flag: StopFlag | None = None) -> Iterator[StopFlag]:
     """Turn ``signals`` into a :class:`StopFlag` for the body (Ctrl-C and SIGTERM stop the loop cleanly).
 
     Inside the body a signal only sets the flag, however many come (a user
     hammering Ctrl-C interrupts neither the loop nor its shutdown). The
-    previous handlers are restored afterwards. Outside the main thread (where
+    previous handlers are restored afterwards (those the body replaced are
+    left as the body set them). Outside the main thread (where
     Python cannot install handlers) the flag is returned without handlers;
     :meth:`StopFlag.request` still works.
 
@@ -256,12 +256,14 @@ def stop_on_signals(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM), 
         came, the signals are ignored afterwards instead of restored, so that
         the next Ctrl-C cannot interrupt the exit (a ``KeyboardInterrupt``
         in the interpreter's shutdown, a wrong exit status).
+    flag : StopFlag, optional
+        The flag whose :meth:`~StopFlag.handle_signal` is installed (default a new one).
 
     Yields
     ------
     StopFlag
     """
-    flag = StopFlag()
+    flag = StopFlag() if flag is None else flag
     old = {}
     try:
         if threading.current_thread() is threading.main_thread():
@@ -271,7 +273,165 @@ def stop_on_signals(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM), 
     finally:
         keep_ignoring = ignore_after_a_signal and flag.signals > 0
         for sig, handler in old.items():
+            if signal.getsignal(sig) != flag.handle_signal:  # replaced in the body (a command inside that
+                continue  # ignores the signals after one came, as this one would): left as it is
             signal.signal(sig, signal.SIG_IGN if keep_ignoring else handler)
+
+
+def _handling_an_interrupt() -> bool:
+    """Whether the exception being handled here (in an ``except``, ``finally`` or ``__exit__``) is, or comes of,
+    a ``KeyboardInterrupt`` (click's ``Abort`` raised from one, an error raised in a clean-up it started)."""
+    exc, seen = sys.exc_info()[1], 0
+    while exc is not None and seen < 16:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
+
+
+class CommandInterrupted(KeyboardInterrupt):
+    """The ``KeyboardInterrupt`` that :func:`abort_on_signals` raises for a signal (one that can be watched)."""
+
+
+class _AbortFlag(StopFlag):
+    """A :class:`StopFlag` whose first signal raises :class:`CommandInterrupted` (see :func:`abort_on_signals`).
+
+    The interrupt is watched (a weak reference): if it is freed while the
+    command runs, something swallowed it (CasADi, C code that clears Python's
+    error, Python itself in a ``__del__``), and it is raised again a moment
+    later (the signal again, sent to the main thread by a timer) where nothing else is
+    interrupted (not while a ``KeyboardInterrupt`` is being handled, which is
+    the clean-up it started).
+
+    Attributes
+    ----------
+    first : int or None
+        The first signal's number (None until one came).
+    active : bool
+        True while the command runs (a swallowed interrupt is raised again only then).
+    """
+
+    __slots__ = ("first", "active", "_owed", "_in_hook", "_watch")
+
+    #: How soon a swallowed interrupt is raised again, s.
+    RETRY_S = 0.005
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.first: int | None = None
+        self.active = True  # False once the command is over: nothing is raised again then
+        self._owed = False  # the interrupt was swallowed: the next call of the handler raises it again
+        self._in_hook = False
+        self._watch = None
+
+    def handle_signal(self, signum: int, frame=None) -> None:
+        """Count the signal; raise :class:`CommandInterrupted` for the first (or for one that was swallowed).
+
+        Parameters
+        ----------
+        signum : int
+            The signal's number.
+        frame : frame or None
+            The interrupted frame (unused).
+        """
+        super().handle_signal(signum, frame)
+        if self.first is None:
+            self.first = signum
+        elif not self._owed:
+            return  # a later signal: ignored
+        elif _handling_an_interrupt():  # one is on its way already (this is its clean-up): enough
+            self._owed = False
+            return
+        if self._in_hook:  # raised in the hook it would be lost again: once out of it
+            self._owed = True
+            self._retry()
+            return
+        self._owed = False
+        raise self._watched()  # (not held in a local: the frame in its traceback would keep it alive)
+
+    def _watched(self) -> CommandInterrupted:
+        interrupt = CommandInterrupted()
+        self._watch = weakref.ref(interrupt, self._swallowed)
+        return interrupt
+
+    def _swallowed(self, ref) -> None:
+        """The interrupt was freed: caught and dropped, or delivered (then the command is over: nothing to do)."""
+        if self.active:
+            self._owed = True
+            self._retry()
+
+    def unraisable(self, info, previous) -> None:
+        """A ``sys.unraisablehook`` that keeps our interrupt, raised in a ``__del__``, off the terminal.
+
+        Python prints an exception raised in a finalizer ("Exception ignored
+        in: <function ObjectRef.__del__ ...>") and goes on; ours is not printed
+        (being freed, it is raised again: :meth:`_swallowed`).
+
+        Parameters
+        ----------
+        info : UnraisableHookArgs
+            What Python could not raise.
+        previous : callable
+            The hook in place before, for every other exception.
+        """
+        self._in_hook = True
+        try:
+            if not isinstance(info.exc_value, CommandInterrupted):
+                previous(info)
+        finally:
+            self._in_hook = False
+
+    def _retry(self) -> None:
+        if not self.active or sys.is_finalizing():
+            return
+        # a signal again, to the main thread: it also wakes a blocking call there (interrupt_main would not)
+        timer = threading.Timer(self.RETRY_S, signal.pthread_kill, (threading.main_thread().ident, self.first))
+        timer.daemon = True
+        try:
+            timer.start()
+        except RuntimeError:  # no new threads in the interpreter's shutdown: the process is ending anyway
+            pass
+
+
+@contextmanager
+def abort_on_signals(signals: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[StopFlag]:
+    """For a whole command: the first of ``signals`` raises ``KeyboardInterrupt``; the later ones are ignored.
+
+    Python's own SIGINT handler raises ``KeyboardInterrupt`` at every Ctrl-C:
+    a second one interrupts the clean-up that the first started (a child being
+    reaped, a thread pool being joined at exit: "Exception ignored in: <module
+    'threading'>"), and SIGTERM kills the process without any clean-up at
+    all. Inside this context the first signal (SIGTERM too) interrupts the
+    body like a Ctrl-C, so that every ``finally`` and ``__exit__`` runs (the
+    staged outputs removed, the children ended and reaped); the later ones
+    only count, and stay ignored after the body when one came, so that the
+    process's exit is not interrupted either. An interrupt that something
+    swallows (CasADi, a ``__del__``, C code) is raised again at once, so that the first
+    signal does stop the command. :func:`stop_on_signals` inside it (the
+    real-time loop's) takes the signals over for its own body. Outside the main
+    thread no handler is installed.
+
+    Parameters
+    ----------
+    signals : tuple of int
+        The signals (default SIGINT and SIGTERM).
+
+    Yields
+    ------
+    StopFlag
+        ``signals`` counts them; ``first`` is the first one's number (None when none came).
+    """
+    flag = _AbortFlag()
+    previous = sys.unraisablehook
+    sys.unraisablehook = functools.partial(flag.unraisable, previous=previous)
+    try:
+        with stop_on_signals(signals, ignore_after_a_signal=True, flag=flag):
+            try:
+                yield flag
+            finally:
+                flag.active = False
+    finally:
+        sys.unraisablehook = previous
 
 
 # ------------------------------------------------------------------ waiting for a deadline

@@ -1,4 +1,4 @@
-"""The SIP+FBM's dynamics written linear in its parameters: the regressor (identification, issue 16).
+"""The SIP+FBM's dynamics written linear in its parameters: the regressor (for identification).
 
 The equations of motion in the full coordinates rho (Sec. 3.2),
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..errors import SettingsError
 from ..params import Parameters
-from .frames import Animation
+from .frames import Animation, check_speed
 
 #: Output kinds by extension.
 FORMATS = (".mp4", ".gif", ".html")
@@ -80,7 +80,7 @@ def output_kind(path: str | Path) -> str:
     return ext
 
 
-def load_source(source: str | Path, params: Parameters | None = None):
+def load_source(source: str | Path, params: Parameters | None = None, *, allow_code: bool = False):
     """The run to show: a shipped scenario's name or a scenario ``.toml`` (simulated), else a run file.
 
     Parameters
@@ -91,6 +91,8 @@ def load_source(source: str | Path, params: Parameters | None = None):
     params : Parameters, optional
         The rig, for a file (a scenario carries its own). Default: what a run log's
         description records, else Table 1.
+    allow_code : bool
+        Let a scenario file name a ``package.module:factory`` controller (:func:`sipfbm.scenario.load`).
 
     Returns
     -------
@@ -107,7 +109,7 @@ def load_source(source: str | Path, params: Parameters | None = None):
 
     text = str(source)
     if text.endswith(".toml") or ("/" not in text and not Path(text).exists() and "." not in Path(text).name):
-        scen = sc.load(source)
+        scen = sc.load(source, allow_code=allow_code)
         return sc.run(scen), scen.params
     traj = read_run(Path(source), params=params)
     if params is not None:
@@ -157,6 +159,7 @@ def animate(traj, path: str | Path, *, params: Parameters | None = None, speed: 
         The file cannot be written (nothing is left half-written).
     """
     kind = output_kind(path)
+    check_speed(speed)
     params = Parameters() if params is None else params
     (width, height), default_fps = DEFAULTS[kind]
     width, height = size or (width, height)
@@ -202,13 +205,11 @@ def _video(kind, traj, path, params, speed, fps, width, height, hold) -> Animate
 
 def _html(traj, path, params, speed, fps, title) -> AnimateResult:
     from ..outputs import write_text
-    from .video import _readable
     from .viewer import viewer_html
 
     t0 = time.perf_counter()
     anim = Animation.from_trajectory(traj, params, fps=fps, speed=1.0, hold=0.0)
-    written = write_text(path, viewer_html(anim, title=title, speed=speed))
-    _readable(written)  # a page to share, not a private file
+    written = write_text(path, viewer_html(anim, title=title, speed=speed))  # with the usual mode: a page to share
     dt = time.perf_counter() - t0
     return AnimateResult(Path(written), len(anim), anim.duration / speed, written.stat().st_size, 0.0,
                          1e3 * dt / max(len(anim), 1), "")

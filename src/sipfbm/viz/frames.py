@@ -219,7 +219,7 @@ class Animation:
             The run has fewer than one sample, or no sample whose pose can be assembled.
         """
         _check("fps", fps, 1.0, 240.0)
-        _check("speed", speed, SPEED_MIN, SPEED_MAX)
+        check_speed(speed)
         _check("hold", hold, 0.0, 60.0)
         t_run = np.asarray(traj.t, dtype=float)
         if t_run.ndim != 1 or len(t_run) < 1 or not np.all(np.isfinite(t_run)):
@@ -244,6 +244,21 @@ class Animation:
                    fps=float(fps), speed=float(speed), knocks=_knocks(traj.meta), status=traj.status,
                    message=traj.message, t_event=t_event, t_run=t_run,
                    signals={"tilt": tilt, "tau": tau, "base": base})
+
+
+def check_speed(speed: float) -> None:
+    """Refuse a playback ``speed`` (times real time) that is not a number in [:data:`SPEED_MIN`, :data:`SPEED_MAX`].
+
+    Parameters
+    ----------
+    speed : float
+
+    Raises
+    ------
+    SettingsError
+        Naming ``speed``.
+    """
+    _check("speed", speed, SPEED_MIN, SPEED_MAX)
 
 
 def _check(name: str, value: float, lo: float, hi: float) -> None:

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .. import state as S
+from .._children import preexec
 from ..errors import SettingsError
 from ..params import Parameters
 from .deps import VizError, require
@@ -53,7 +54,8 @@ _chosen: str | None = None
 def _works(backend: str) -> bool:
     env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
     try:
-        done = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, timeout=60)
+        done = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, timeout=60,
+                              preexec_fn=preexec())
     except (OSError, subprocess.TimeoutExpired):
         return False
     return done.returncode == 0

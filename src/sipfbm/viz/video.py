@@ -1,23 +1,32 @@
-"""Frames to files: MP4 through imageio-ffmpeg (its wheel carries ffmpeg) and GIF through Pillow.
+"""Frames to files: MP4 through the ffmpeg of imageio-ffmpeg (its wheel carries it) and GIF through Pillow.
 
 Both write to a temporary file beside the target and rename it into place only when
-the last frame is in (:func:`staged_path`), so a failure (a full disk, an exception
+the last frame is in (:func:`sipfbm.outputs.staged_path`), so a failure (a full disk, an exception
 while rendering, Ctrl-C) leaves no half-written video and an older file intact.
+
+The MP4 encoder is an ffmpeg process that this one starts and owns (:func:`_start_ffmpeg`): in
+its own process group (the terminal's Ctrl-C is this process's to handle), killed by the
+kernel if this process dies (:mod:`sipfbm._children`), killed and reaped if the frames fail,
+and its exit status checked: a failure (a full disk) is one :class:`~sipfbm.outputs.OutputError`
+naming the file and ffmpeg's reason, its messages kept out of the terminal.
 """
 
 from __future__ import annotations
 
-import contextlib
+import errno
 import os
+import subprocess
 import tempfile
 import time
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import IO, Iterable, Iterator
 
 import numpy as np
 
-from ..outputs import OutputError, prepare_directory
+from .._children import preexec
+from ..outputs import OutputError, staged_path
 from .deps import require
 
 #: GIF frame delays are whole hundredths of a second; these rates are exact.
@@ -47,52 +56,6 @@ class EncodeStats:
     seconds: float
     encode_seconds: float
     size: int
-
-
-def _readable(path: Path) -> None:
-    """Give ``path`` the permissions of a newly created file (mkstemp makes it private, 0600)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)
-
-
-@contextlib.contextmanager
-def staged_path(target: str | Path, suffix: str) -> Iterator[Path]:
-    """A temporary path beside ``target``, renamed to ``target`` if the ``with`` block succeeds.
-
-    Parameters
-    ----------
-    target : str or Path
-        The file to write.
-    suffix : str
-        Suffix of the temporary file (tools choose the format by it, e.g. ``".mp4"``).
-
-    Yields
-    ------
-    Path
-        Write the file here.
-
-    Raises
-    ------
-    OutputError
-        The directory cannot be written, or the rename fails (naming ``target``).
-    """
-    target = Path(target)
-    directory = prepare_directory(target.parent if str(target.parent) else ".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=directory)
-    os.close(fd)
-    tmp = Path(tmp)
-    _readable(tmp)
-    try:
-        yield tmp
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except OSError as exc:
-        raise OutputError(f"cannot write {str(target)!r}: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
 
 
 def _timed(frames: Iterable[np.ndarray], clock: list[float]) -> Iterator[np.ndarray]:
@@ -129,21 +92,75 @@ def write_mp4(frames: Iterable[np.ndarray], path: str | Path, *, fps: float, wid
     -------
     EncodeStats
     """
-    iio = require("imageio_ffmpeg", "MP4 output")
+    exe = require("imageio_ffmpeg", "MP4 output").get_ffmpeg_exe()
     produce, n, t_all = [0.0], 0, time.perf_counter()
-    with staged_path(path, ".mp4") as tmp:
-        writer = iio.write_frames(str(tmp), (width, height), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
-                                  quality=quality, macro_block_size=2, ffmpeg_log_level="error",
-                                  output_params=["-movflags", "+faststart", "-f", "mp4"])
-        writer.send(None)
+    with staged_path(path, ".mp4") as tmp, tempfile.TemporaryFile() as said:
+        proc = _start_ffmpeg(_ffmpeg_command(exe, tmp, fps=fps, width=width, height=height, quality=quality), said)
         try:
             for frame in _timed(frames, produce):
-                writer.send(np.ascontiguousarray(frame))
+                proc.stdin.write(memoryview(np.ascontiguousarray(frame)).cast("B"))
                 n += 1
+            proc.stdin.close()
+        except BrokenPipeError:  # ffmpeg ended early (a full disk): its status and message say why
+            pass
+        except BaseException:  # a failed frame, Ctrl-C: the video is abandoned
+            proc.kill()
+            raise
         finally:
-            writer.close()
+            status = _reap(proc)
+        if status != 0:
+            raise OutputError(f"cannot write {str(path)!r}: {_ffmpeg_reason(said, status)}")
     total = time.perf_counter() - t_all
     return EncodeStats(Path(path), n, produce[0], total - produce[0], Path(path).stat().st_size)
+
+
+def _ffmpeg_command(exe: str, tmp: Path, *, fps: float, width: int, height: int, quality: float) -> list[str]:
+    """ffmpeg's arguments: raw RGB frames on stdin to H.264 (yuv420p, CRF from ``quality``) in ``tmp``."""
+    crf = int((1 - quality / 10.0) * 51)  # imageio-ffmpeg's scale: quality 10 is CRF 0, quality 0 is CRF 51
+    return [exe, "-y", "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{width}x{height}", "-pix_fmt", "rgb24",
+            "-r", str(Fraction(fps).limit_denominator()), "-i", "-", "-an", "-vcodec", "libx264",
+            "-pix_fmt", "yuv420p", "-crf", str(crf), "-v", "error", "-movflags", "+faststart", "-f", "mp4",
+            str(tmp)]
+
+
+def _start_ffmpeg(command: list[str], said: IO[bytes]) -> subprocess.Popen:
+    """ffmpeg reading frames on its stdin, its messages into ``said``, dying with this process."""
+    try:
+        return subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=said,
+                                process_group=0, preexec_fn=preexec())
+    except OSError as exc:
+        raise OutputError(f"cannot start ffmpeg ({command[0]!r}): {exc.strerror or exc}") from None
+
+
+def _reap(proc: subprocess.Popen) -> int:
+    """Wait for ffmpeg to end (killed if this wait is interrupted) and return its exit status."""
+    try:
+        if proc.stdin is not None and not proc.stdin.closed:
+            try:
+                proc.stdin.close()
+            except BrokenPipeError:
+                pass
+        return proc.wait()
+    finally:
+        if proc.poll() is None:  # the wait was interrupted (the only Ctrl-C is the first: the later are ignored)
+            proc.kill()
+            proc.wait()
+
+
+#: The operating system's error messages (ffmpeg ends its own with one, e.g. "...: No space left on device").
+_OS_REASONS = frozenset(os.strerror(code) for code in errno.errorcode)
+
+
+def _ffmpeg_reason(said: IO[bytes], status: int) -> str:
+    """Why ffmpeg failed, in a few words: the OS's reason it gave (its last), else its status and last line."""
+    said.seek(max(0, said.seek(0, os.SEEK_END) - (1 << 16)))  # its last messages
+    lines = [line.strip() for line in said.read().decode(errors="replace").splitlines() if line.strip()]
+    for line in reversed(lines):
+        reason = line.rsplit(": ", 1)[-1]
+        if reason in _OS_REASONS:
+            return reason
+    what = f"killed by signal {-status}" if status < 0 else f"exit status {status}"
+    return f"ffmpeg failed ({what})" + (f": {lines[-1]}" if lines else "")
 
 
 def _with_swatch(frame: np.ndarray, colours) -> np.ndarray:
