@@ -6,7 +6,7 @@ import numpy as np
 
 from .. import state as S
 from .deps import call_solver, require_casadi
-from .model import casadi_model, rk4_step
+from .model import model_for, rk4_step
 
 _NX, _NU = S.N_STATE, S.N_INPUT
 #: IPOPT statuses whose solution is used.
@@ -20,7 +20,7 @@ class FullNMPC:
     ----------
     options : NMPCOptions
     branch : int
-    p : numpy.ndarray, shape (18,)
+    p : numpy.ndarray, shape (18,) or (34,)
     Q, G, P : numpy.ndarray
         Stage and terminal weights.
     """
@@ -28,7 +28,7 @@ class FullNMPC:
     def __init__(self, options, branch: int, p: np.ndarray, Q, G, P) -> None:
         ca = require_casadi("NMPC")
         n, h = options.horizon, options.period
-        model = casadi_model(branch)
+        model = model_for(p, branch)
         F = rk4_step(model, options.substeps)
         X = ca.MX.sym("X", _NX, n + 1)
         U = ca.MX.sym("U", _NU, n)

@@ -16,6 +16,7 @@ from .. import state as S
 from .._files import npz_arrays, read_bytes
 from ..errors import SettingsError
 from ..outputs import Staged
+from .model import N_EXTENDED, N_TABLE
 
 #: Format tag stored in every plan file.
 FORMAT = "sipfbm-plan-1"
@@ -94,7 +95,7 @@ def load(cls, source: Path | bytes, name: str | None = None):
         raise refuse("its description is nested too deeply") from None
     n = len(t) - 1 if t.ndim == 1 else 0
     ok = (isinstance(meta, dict) and meta.get("format") == FORMAT and n >= 1 and z.shape == (n + 1, S.N_STATE)
-          and tau.shape == (n, S.N_INPUT) and params.shape == (18,)
+          and tau.shape == (n, S.N_INPUT) and params.shape in ((N_TABLE,), (N_EXTENDED,))
           and all(np.all(np.isfinite(a)) for a in (t, z, tau, params)) and np.all(np.diff(t) > 0))
     if not ok:
         raise SettingsError(f"{where} is not a valid sipfbm plan file (format, shapes or values)", ("plan",))

@@ -18,7 +18,7 @@ import numpy as np
 
 from .. import state as S
 from .deps import require_casadi
-from .model import casadi_model, rk4_step
+from .model import model_for, rk4_step
 
 _NX, _NU, _NM = S.N_STATE, S.N_INPUT, 3
 
@@ -35,8 +35,8 @@ class RTIStep:
     substeps : int
         RK4 steps per interval.
     branch : int
-    p : numpy.ndarray, shape (18,)
-        Parameters.
+    p : numpy.ndarray, shape (18,) or (34,)
+        The CasADi model's parameters (:func:`sipfbm.optimal.model.parameter_vector`).
     compile : bool
         Compile the linearization to C (cached, :mod:`sipfbm.optimal._compile`); else CasADi's VM.
 
@@ -50,7 +50,7 @@ class RTIStep:
         ca = require_casadi("NMPC")
         from ._compile import compiled
 
-        model = casadi_model(branch)
+        model = model_for(p, branch)
         F = rk4_step(model, substeps)
         z, u = ca.SX.sym("z", _NX), ca.SX.sym("u", _NU)
         x = F(z, u, p, h)

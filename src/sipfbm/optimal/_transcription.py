@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import state as S
 from .deps import call_solver, require_casadi
-from .model import casadi_model, rk4_step
+from .model import N_EXTENDED, casadi_model, rk4_step
 
 _NX = S.N_STATE
 _NU = S.N_INPUT
@@ -22,16 +22,16 @@ _NM = 3  # singularity measures
 
 
 @lru_cache(maxsize=8)
-def _solver(objective: str, n: int, substeps: int, branch: int, ipopt_items: tuple):
+def _solver(objective: str, n: int, substeps: int, branch: int, n_p: int, ipopt_items: tuple):
     ca = require_casadi("trajectory optimization")
     from .plan_options import TIME_EFFORT_WEIGHT
 
-    model = casadi_model(branch)
+    model = casadi_model(branch, extended=n_p == N_EXTENDED)
     F = rk4_step(model, substeps).map(n)
     Z = ca.MX.sym("Z", _NX, n + 1)
     U = ca.MX.sym("U", _NU, n)
     T = ca.MX.sym("T")
-    p = ca.MX.sym("p", 18)
+    p = ca.MX.sym("p", n_p)
     h = T / n
     defects = F(Z[:, :n], U, ca.repmat(p, 1, n), ca.repmat(h, 1, n)) - Z[:, 1:]
     measures = model.measures.map(n + 1)(Z, ca.repmat(p, 1, n + 1))
@@ -73,8 +73,8 @@ def solve(z0, zN, guess, p, options, branch: int, ipopt_options: dict) -> dict:
         Boundary states.
     guess : (numpy.ndarray (N + 1, 8), numpy.ndarray (N, 2))
         Initial guess of the node states and torques.
-    p : numpy.ndarray, shape (18,)
-        Parameters.
+    p : numpy.ndarray, shape (18,) or (34,)
+        The CasADi model's parameters (:func:`sipfbm.optimal.model.parameter_vector`).
     options : PlanOptions
     branch : int
     ipopt_options : dict
@@ -86,7 +86,7 @@ def solve(z0, zN, guess, p, options, branch: int, ipopt_options: dict) -> dict:
         ``z`` (N + 1, 8), ``tau`` (N, 2), ``T`` (s), ``cost``, ``status`` (str), ``iterations``.
     """
     n = options.intervals
-    solver = _solver(options.objective, n, options.substeps, branch, tuple(sorted(ipopt_options.items())))
+    solver = _solver(options.objective, n, options.substeps, branch, len(p), tuple(sorted(ipopt_options.items())))
     lbx, ubx, lbg, ubg = _bounds(z0, zN, options, n)
     zg, ug = guess
     x0 = np.concatenate([zg.T.ravel(order="F"), ug.T.ravel(order="F"), [options.duration]])

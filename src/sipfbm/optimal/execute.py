@@ -22,7 +22,8 @@ from .. import kinematics as kin
 from .. import state as S
 from ..errors import SettingsError
 from ..params import Parameters
-from .model import parameter_vector
+from ..params import COULOMB_NAMES
+from .model import parameter_vector, parameters_of
 
 #: A plan's rig and the run's rig agree when every parameter agrees to this relative tolerance.
 PARAMS_RTOL = 1e-12
@@ -85,9 +86,13 @@ def check_plan(plan, params: Parameters, source: str = "the plan"):
         Naming ``plan``: a plan for other parameters (the first differing field is named), or on the
         other assembly branch.
     """
-    names = tuple(Parameters.__dataclass_fields__)
-    mine = parameter_vector(params)  # TVLQR along the plan is designed on the CasADi model: Table 1's terms
-    for name, a, b in zip(names, plan.params, mine):
+    parameter_vector(params)  # TVLQR along the plan runs on the CasADi model: a rig it cannot carry is refused
+    planned = parameters_of(plan.params)
+    coulomb = any(getattr(r, n) for r in (planned, params) for n in COULOMB_NAMES)
+    for name in Parameters.__dataclass_fields__:
+        a, b = getattr(planned, name), getattr(params, name)
+        if name == "v_s" and not coulomb:
+            continue  # the Coulomb terms' smoothing, of no effect without them
         if not math.isclose(float(a), float(b), rel_tol=PARAMS_RTOL, abs_tol=0.0):
             raise SettingsError(f"the plan {source} is for other parameters than this rig's ({name} = {a:.9g} "
                                 f"in the plan, {b:.9g} here); plan again with this rig's --params", ("plan",))

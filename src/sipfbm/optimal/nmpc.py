@@ -46,7 +46,7 @@ from ..control.lqr import PAPER_G, PAPER_Q
 from ..errors import SettingsError, StateError
 from ..params import Parameters
 from .deps import call_solver
-from .model import casadi_model, linearize, parameter_vector, rk4_step
+from .model import linearize, model_for, parameter_vector, rk4_step
 
 #: NMPC variants.
 VARIANTS = ("rti", "full")
@@ -167,7 +167,7 @@ class NMPCController:
         self.Q, self.G = PAPER_Q.copy(), PAPER_G.copy()
         self.P, self.K = self._terminal()
         opts = self.options
-        self._step = rk4_step(casadi_model(branch), opts.substeps)
+        self._step = rk4_step(model_for(self._p, branch), opts.substeps)
         self._solver = self._make_solver()
         self.reset()
 

@@ -76,8 +76,9 @@ class Plan:
     options : PlanOptions
     branch : int
         Assembly branch of the model.
-    params : numpy.ndarray, shape (18,)
-        The rig's parameters (:meth:`sipfbm.Parameters.as_array`).
+    params : numpy.ndarray, shape (18,) or (34,)
+        The rig's parameters as the CasADi model takes them (:func:`sipfbm.optimal.model.parameter_vector`:
+        Table 1's 18, then the friction and rotor terms for a rig that has them).
     iterations : int
         IPOPT iterations.
     wall_time_s : float

@@ -29,13 +29,12 @@ from ..control.controllers import _real_array
 from ..control.lqr import PAPER_G, PAPER_Q
 from ..errors import SettingsError, StateError
 from .deps import require_casadi
-from .model import casadi_model, rk4_step
+from .model import model_for, parameters_of, rk4_step
 
 
 def _nominal(plan, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Nominal states (J + 1, 8) and torques (J, 2) at the samples j dt, j < J = ceil(T / dt)."""
-    model = casadi_model(plan.branch)
-    step = rk4_step(model, 1)
+    step = rk4_step(model_for(plan.params, plan.branch), 1)
     J = int(math.ceil(plan.duration / dt - 1e-9))
     t = np.arange(J) * dt
     tau = np.array([plan.torque_at(tj) for tj in t])
@@ -109,7 +108,7 @@ class TVLQRController:
 
     def _sampled_jacobians(self) -> tuple[np.ndarray, np.ndarray]:
         ca = require_casadi("TVLQR")
-        step = rk4_step(casadi_model(self.plan.branch), 1)
+        step = rk4_step(model_for(self.plan.params, self.plan.branch), 1)
         z, u = ca.SX.sym("z", S.N_STATE), ca.SX.sym("u", S.N_INPUT)
         x = step(z, u, self.plan.params, self.dt)
         jac = ca.Function("AB", [z, u], [ca.jacobian(x, z), ca.jacobian(x, u)])
@@ -122,10 +121,8 @@ class TVLQRController:
     def _stationary(self, z_eq) -> tuple[np.ndarray, np.ndarray]:
         from .model import linearize
         from ..control.lqr import dlqr
-        from ..params import Parameters
 
-        names = Parameters.__dataclass_fields__
-        params = Parameters(**dict(zip(names, (float(v) for v in self.plan.params))))
+        params = parameters_of(self.plan.params)
         design = dlqr(*linearize(z_eq, np.zeros(S.N_INPUT), params, self.plan.branch), self.dt, self.Q, self.G,
                       z_eq=z_eq)
         return design.P, design.K

@@ -30,8 +30,9 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from ..params import PARAM_NAMES
+from ..params import EXTENSION_NAMES, PARAM_NAMES
 from ..state import RHO_NAMES, RHO_OF_Q
+from . import extensions as ext
 from . import model as mdl
 from .codegen import check_generated, code_of, write_generated
 
@@ -40,6 +41,7 @@ _SOURCES = (
     Path(__file__).resolve(),
     Path(mdl.__file__).resolve(),
     Path(mdl.cc.__file__).resolve(),
+    Path(ext.__file__).resolve(),
 )
 #: The assembly-branch symbol of the passive angles (+1 or -1, the sign of sin(psi2 - psi1)).
 BRANCH = sp.Symbol("branch", real=True)
@@ -95,6 +97,9 @@ FUNCTIONS = (
     ("constraint", "gamma(rho) (2,): tip of link 2 minus tip of link 3, m.", ("rho",), lambda: (mdl.constraints(),)),
     ("passive_angles", "[beta1, beta2] from q1 = q[0], q2 = q[1] on the assembly branch ``branch`` (+1/-1), rad.",
      ("q", "branch"), lambda: (sp.Matrix(passive_angle_expressions()),)),
+    ("extension_terms", "The model extensions at rho: the friction force f (6,), N m, and the diagonal of the "
+     "rotors' part of M (6,), kg m^2 (Parameters.extensions(), Sec. 'model extensions' of the docs).",
+     ("rhod",), ext.extension_terms, "x"),
 )
 
 
@@ -116,7 +121,7 @@ def source_hash(sources: tuple[Path, ...] = _SOURCES) -> str:
     for path in sources:
         h.update(path.name.encode())
         h.update(code_of(path.read_text(encoding="utf-8")).encode())
-    h.update(repr((PARAM_NAMES, RHO_NAMES, RHO_OF_Q)).encode())
+    h.update(repr((PARAM_NAMES, EXTENSION_NAMES, RHO_NAMES, RHO_OF_Q)).encode())
     return h.hexdigest()
 
 
@@ -127,6 +132,8 @@ _ARG_DOCS = {
     "q": ("casadi.SX or casadi.MX, shape (2,)", "Actuated angles [q1, q2], rad."),
     "branch": ("int", "Assembly branch, +1 or -1 (the sign of sin(psi2 - psi1))."),
     "p": ("casadi.SX, casadi.MX or array, shape (18,)", f"Parameters {list(PARAM_NAMES)}, SI units."),
+    "x": ("casadi.SX, casadi.MX or array, shape (16,)",
+          f"Model extensions {list(EXTENSION_NAMES + ('v_s',))} (``Parameters.extensions()``), SI units."),
 }
 
 
@@ -155,14 +162,14 @@ class _CasadiPrinter(PythonCodePrinter):
         return super()._print_Pow(expr, rational=rational)
 
 
-def _function_source(name: str, doc: str, args: tuple[str, ...], build) -> str:
+def _function_source(name: str, doc: str, args: tuple[str, ...], build, last: str = "p") -> str:
     mats = [sp.Matrix(m) for m in build()]
     flat = [e for m in mats for e in m]
     printer = _CasadiPrinter({"fully_qualified_modules": True, "standard": "python3"})
     subexprs, (reduced,) = sp.cse(sp.Matrix(flat), symbols=sp.numbered_symbols("x"), optimizations="basic")
     used = set().union(*(e.free_symbols for e in flat))
-    lines = [f"def {name}({', '.join(args + ('p',))}):", f'    """{doc}', "", "    Parameters", "    ----------"]
-    for arg in args + ("p",):
+    lines = [f"def {name}({', '.join(args + (last,))}):", f'    """{doc}', "", "    Parameters", "    ----------"]
+    for arg in args + (last,):
         lines += [f"    {arg} : {_ARG_DOCS[arg][0]}", f"        {_ARG_DOCS[arg][1]}"]
     lines += ["", "    Returns", "    -------", "    tuple of list", "        CasADi expressions, row-major.",
               '    """']
@@ -171,9 +178,14 @@ def _function_source(name: str, doc: str, args: tuple[str, ...], build) -> str:
         for i, n in enumerate(names.get(arg, ())):
             if sp.Symbol(n, real=True) in used:
                 lines.append(f"    {n} = {arg}[{i}]")
-    for i, n in enumerate(PARAM_NAMES):
-        if sp.Symbol(n, positive=True) in used:
-            lines.append(f"    {n} = p[{i}]")
+    if last == "p":
+        for i, n in enumerate(PARAM_NAMES):
+            if sp.Symbol(n, positive=True) in used:
+                lines.append(f"    {n} = p[{i}]")
+    else:
+        for i, sym in enumerate(ext.ext):
+            if sym in used:
+                lines.append(f"    {sym.name} = x[{i}]")
     lines.extend(f"    {sym} = {printer.doprint(sub)}" for sym, sub in subexprs)
     out, idx = [], 0
     for m in mats:
@@ -205,6 +217,7 @@ def generate() -> str:
 #   rhod (6,)  their rates, rad/s (only where the function takes it)
 #   q    (2,)  [q1, q2], rad, and branch (+1/-1), for passive_angles only
 #   p    (18,) parameters {list(PARAM_NAMES)}, SI units
+#   x    (16,) model extensions {list(EXTENSION_NAMES + ("v_s",))}, for extension_terms only
 # Every function returns a tuple of flat (row-major) lists of CasADi expressions.
 """Generated CasADi expressions of the SIP+FBM (see the header; do not edit)."""
 {_BODY_MARK}'''
