@@ -304,17 +304,29 @@ class SIPFBM:
         if status:
             _raise_status(int(status), z, tau)
 
-    def _table_model_only(self) -> None:
-        """Refuse a rig with model extensions: these kernels are Table 1's terms (the simulator has the others)."""
-        if self._extended:
-            self.params.require_table_model("SIPFBM.forward_dynamics's kernels (Table 1's terms)")
+    def _extended_entry(self):
+        """``f(z, tau, out) -> status`` of the extended model (friction, rotors), ``tau`` the applied torque.
+
+        The simulator's own compiled step (:func:`sipfbm._simloop.forward_ext`) with no force on the
+        pendulum: one model for ``forward_dynamics`` and every simulated path. The actuator lag acts
+        between command and applied torque, so it has no place here.
+        """
+        from . import _simloop
+
+        x = np.array(self.params.extensions())
+        no_force = np.zeros(3)
+
+        def entry(z, tau, out):
+            return _simloop.forward_ext(z, tau, no_force, 0.0, self._p, x, self.branch, out)
+
+        return entry
 
     def _forward_one(self, z: np.ndarray, tau: np.ndarray, out: np.ndarray | None) -> np.ndarray:
         """z, tau: C-contiguous float64 (8,) and (2,) arrays."""
         fast = self._fast
         if fast is None:
-            self._table_model_only()
-            fast = self._fast = functools.partial(_k().forward_one_entry(), self._p, self.branch)
+            fast = self._fast = (self._extended_entry() if self._extended
+                                 else functools.partial(_k().forward_one_entry(), self._p, self.branch))
         if out is None:
             out = np.empty(S.N_STATE)
         elif not (type(out) is np.ndarray and out.dtype is _F8 and out.shape == _SHAPE_Z and out.strides == _STRIDE
@@ -326,7 +338,6 @@ class SIPFBM:
         return out
 
     def _forward_batch(self, z, tau, tau_single, out) -> np.ndarray:
-        self._table_model_only()
         if tau_single:
             tau = np.broadcast_to(tau, (z.shape[0], S.N_INPUT))
         if tau.shape[0] != z.shape[0]:
@@ -339,9 +350,14 @@ class SIPFBM:
             _bad_out(out, z.shape)
         result = np.empty_like(z)  # a given out is left as it was if a row fails
         status = np.zeros(z.shape[0], dtype=np.int64)
-        from . import _lockstep  # the batch in SIMD lanes: the numbers of k.forward_dynamics_batch (tested)
+        if self._extended:  # row by row on the extended model's compiled step
+            entry = self._fast = self._fast or self._extended_entry()
+            for row in range(z.shape[0]):
+                status[row] = entry(z[row], tau[row], result[row])
+        else:
+            from . import _lockstep  # the batch in SIMD lanes: the numbers of k.forward_dynamics_batch (tested)
 
-        _lockstep.derivative_lanes(z, tau, self._p, self.branch, result, status)
+            _lockstep.derivative_lanes(z, tau, self._p, self.branch, result, status)
         bad = np.flatnonzero(status)
         if bad.size:
             row = int(bad[0])
@@ -385,6 +401,8 @@ class SIPFBM:
         base = np.empty((n, 2))
         status = np.zeros(n, dtype=np.int64)
         _k().observables_batch(zz, self._p, self.branch, rr, energy, closure, base, status)
+        if self._extended:  # the rotors' kinetic energy (friction stores none)
+            energy += 0.5 * (self._rotor_diagonal() * rr[:, S.N_RHO:] ** 2).sum(axis=1)
         bad = np.flatnonzero(status)
         if bad.size and strict:
             row = int(bad[0])
@@ -460,7 +478,15 @@ class SIPFBM:
             full = None
         if full is None or not all(np.all(np.isfinite(m)) for m in full):
             raise StateError(_nonfinite_result(np.asarray(z, dtype=float), None, "", "the model matrices overflow"))
+        if self._extended:  # the rotors turn with q1 and q2: their inertia on M's diagonal
+            full = full._replace(M=full.M + np.diag(self._rotor_diagonal()))
         return full
+
+    def _rotor_diagonal(self) -> np.ndarray:
+        """The rotors' part of M at rho, its diagonal (6,), kg m^2 (constant; zero for Table 1's rig)."""
+        from . import _generated as gen
+
+        return np.array(gen.extension_terms_s(*np.zeros(S.N_RHO), self.params.extensions())[S.N_RHO:])
 
     @staticmethod
     def _full_matrices(gen, rho, rhod, p) -> FullMatrices:

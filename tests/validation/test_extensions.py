@@ -52,8 +52,10 @@ def friction_closed_form(params, rhod):
 
 
 def full_coordinate_accelerations(params, z, tau):
-    """qdd from the full-coordinate matrices (NumPy), the extensions added at rho."""
-    model = sipfbm.SIPFBM(params)
+    """qdd from the full-coordinate matrices (NumPy) of Table 1's terms, the extensions added at rho here."""
+    from sipfbm.params import PARAM_NAMES
+
+    model = sipfbm.SIPFBM(Parameters(**{n: getattr(params, n) for n in PARAM_NAMES}))
     f = model.full_matrices(z)
     rhod = model.full_coordinates(z)[6:]
     M = f.M.copy()

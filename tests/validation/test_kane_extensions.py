@@ -37,7 +37,7 @@ def test_kane_with_rotors_and_joint_friction_equals_forward_dynamics(kane_ext, r
         want = np.linalg.solve(Mred, Fred)
         got = compiled(rig, zi, ti)
         worst_a = max(worst_a, np.abs(got - want).max() / np.abs(want).max())
-        Mbar = model.reduced_matrices(zi).Mbar + np.diag([rig.Jr1, 0.0, 0.0, rig.Jr2])
+        Mbar = model.reduced_matrices(zi).Mbar  # the rig's, rotors included
         worst_M = max(worst_M, np.abs(Mred - Mbar).max() / np.abs(Mbar).max())
     print(f"\n[kane extensions] qdd vs Kane {worst_a:.1e}, Mbar + rotors vs Kane {worst_M:.1e}")
     assert worst_a < 1e-9 and worst_M < 1e-12

@@ -41,9 +41,7 @@ def test_armature_and_damping_equal_the_model(rng):
         f = model.full_matrices(z)
         rr = model.full_coordinates(z)
         rig.set_rho(rr[:6], rr[6:])
-        M = f.M.copy()
-        M[S.RHO_Q1, S.RHO_Q1] += VISCOUS_ROTORS.Jr1
-        M[S.RHO_Q2, S.RHO_Q2] += VISCOUS_ROTORS.Jr2
+        M = f.M  # the rig's: the rotors on the diagonal at q1, q2 (MuJoCo's armature)
         worst_M = max(worst_M, np.abs(rig.mass_matrix() - M).max() / np.abs(M).max())
         want = friction_closed_form(VISCOUS_ROTORS, rr[6:])
         got = rig.d.qfrc_passive[rig.vadr]
