@@ -5,6 +5,8 @@ Every error the user can cause prints one line on stderr and exits with status 2
 
 from __future__ import annotations
 
+import dataclasses
+
 import os
 import signal
 import sys
@@ -203,6 +205,9 @@ def _print_summary(summary: dict, files: list[str]) -> None:
 @_cli_controller.controller_option
 @_cli_controller.plan_option
 @_cli_controller.allow_code_option
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML file of the rig's parameters (what `sipfbm identify -o` writes; fields it omits keep "
+                   "Table 1's values); replaces the scenario's rig.")
 @click.option("--t-final", "t_final", type=float, default=None, help="Override the duration, s.")
 @click.option("--no-figures", is_flag=True, help="Write only the CSV and the summary.")
 @click.option("--excite", default=None, help="Add an excitation torque for identification, e.g. "
@@ -211,7 +216,7 @@ def _print_summary(summary: dict, files: list[str]) -> None:
 @_json_option
 def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | None, no_figures: bool,
              excite: str | None, as_json: bool, controller_spec: str | None = None,
-             plan_file: str | None = None, allow_code: bool = False) -> None:
+             plan_file: str | None = None, allow_code: bool = False, params_file: str | None = None) -> None:
     """Run a SCENARIO (a shipped name, see `sipfbm scenarios`, or a TOML file).
 
     Writes DIR/trajectory.csv, DIR/summary.json and PNG figures in the style of
@@ -221,8 +226,12 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
     from . import scenario as sc
     from .painter import Painter
 
-    with _options_named(_cli_controller.OPTION_NAMES):  # an infeasible reference is refused before anything is written
-        chosen = sc.with_controller(sc.load(scenario, allow_code=allow_code), gains=gains, controller=controller_spec, plan=plan_file)
+    with _options_named({**_cli_controller.OPTION_NAMES, "params": "--params"}):
+        loaded = sc.load(scenario, allow_code=allow_code)
+        if params_file is not None:
+            loaded = dataclasses.replace(loaded, params=Parameters.from_toml(params_file))
+        # an infeasible reference is refused before anything is written
+        chosen = sc.with_controller(loaded, gains=gains, controller=controller_spec, plan=plan_file)
     sc_obj, controller = chosen.scenario, chosen.controller
     if excite is not None:
         from .excitation import Excited, parse_spec
@@ -234,7 +243,8 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
         summary, files = traj.save(out_dir, figures=not no_figures, title=Path(sc_obj.name).stem, painter=painter,
                                    extra={"scenario": sc_obj.name, "gains": _cli_controller.gains_of(chosen),
                                           "dt": sc_obj.dt, **chosen.extra(traj.t, traj.z, traj.tau),
-                                          **({"excitation": controller.spec.to_dict()} if excite else {})})
+                                          **({"excitation": controller.spec.to_dict()} if excite else {}),
+                                          **({"params_file": str(Path(params_file).resolve())} if params_file else {})})
     if as_json:
         click.echo(dumps(summary, indent=2))
     else:
