@@ -389,7 +389,7 @@ def test_plot_of_a_log_without_the_rigs_parameters_names_the_option(capsys, tmp_
 
 @pytest.mark.parametrize("call, error, words", [
     (lambda: MODEL.forward_dynamics(np.zeros(8, complex), [0.0, 0.0]), StateError, "z must be real"),  # ComplexWarning
-    (lambda: sipfbm.LQRController(sipfbm.PAPER_K)(0.0, np.zeros(7)), StateError, "shape (8,), got (7,)"),  # numpy's
+    (lambda: sipfbm.LQRController(sipfbm.PAPER_K)(0.0, np.zeros(7)), StateError, "got shape (7,), expected (8,)"),
     (lambda: sipfbm.simulate(MODEL, PAPER, Z0, True, 1e-3), SettingsError, "t_final must be a positive number"),
 ])
 def test_more_bad_arguments_are_named(call, error, words):

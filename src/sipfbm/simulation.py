@@ -222,7 +222,8 @@ def simulate(model: SIPFBM, controller, z0, t_final: float, dt: float | None = 1
 
 def _is_linear(controller) -> bool:
     """An LQRController whose call is LQRController's: the compiled paths may evaluate it themselves."""
-    return isinstance(controller, LQRController) and type(controller).__call__ is LQRController.__call__
+    return (isinstance(controller, LQRController) and type(controller).__call__ is LQRController.__call__
+            and type(controller).law is LQRController.law)
 
 
 def _method_used(dt, method, controller) -> str:

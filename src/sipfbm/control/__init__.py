@@ -4,15 +4,15 @@ schedule over the workspace with the tracking controllers (:mod:`.schedule`)."""
 
 from __future__ import annotations
 
-from .controllers import Controller, LQRController, ZeroController, check_torque
+from .controllers import BaseController, Controller, LQRController, ZeroController, check_measurement, check_torque
 from .design import GAINS, design_controller
 from .lqr import PAPER_G, PAPER_K, PAPER_Q, LQRDesign, dlqr, gain_comparison, lqr, zoh
 from .schedule import (GainSchedule, MovingSetPoint, ScheduledLQRController, ScheduleError, TrackingController,
                        design_schedule)
 
 __all__ = [
-    "Controller", "GAINS", "LQRController", "LQRDesign", "PAPER_G", "PAPER_K", "PAPER_Q", "ZeroController",
-    "check_torque", "design_controller", "dlqr", "gain_comparison", "lqr", "zoh",
+    "BaseController", "Controller", "GAINS", "LQRController", "LQRDesign", "PAPER_G", "PAPER_K", "PAPER_Q", "ZeroController",
+    "check_measurement", "check_torque", "design_controller", "dlqr", "gain_comparison", "lqr", "zoh",
     "GainSchedule", "MovingSetPoint", "ScheduleError", "ScheduledLQRController", "TrackingController",
     "design_schedule",
 ]

@@ -7,6 +7,11 @@ A controller maps what the rig measures to joint torques::
 
 ``y`` is ordered like the state (see :mod:`sipfbm.state`); on a rig or in a
 simulation with a sensor model its angles are quantized and its rates estimated.
+
+The package's controllers derive from :class:`BaseController`: its ``__call__`` checks the
+measurement once (:func:`check_measurement`, one message for every controller), calls the
+subclass's :meth:`~BaseController.law` and clips the torque to ``tau_limit``. A user's controller
+needs only the :class:`Controller` protocol; deriving from the base gives it the same checks.
 """
 
 from __future__ import annotations
@@ -31,6 +36,88 @@ class Controller(Protocol):
         """Torques [tau1, tau2], N m, for the measurement ``y`` (8,) at time ``t`` s."""
 
 
+def check_measurement(y) -> np.ndarray:
+    """The measured state as 8 finite floats, else a :class:`StateError` (the one check of every controller).
+
+    Parameters
+    ----------
+    y : array_like, shape (8,)
+        Measured state, :mod:`sipfbm.state`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (8,)
+
+    Raises
+    ------
+    StateError
+        Not 8 real numbers, or a NaN or an infinity among them.
+    """
+    try:
+        arr = np.asarray(y, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (S.N_STATE,) or not np.all(np.isfinite(arr)):
+        text = repr(y) if arr is None else np.array2string(arr, max_line_width=200)
+        text = text if len(text) <= 120 else text[:117] + "..."
+        if arr is not None:
+            text = (f"shape {arr.shape}, expected (8,): {text}" if arr.shape != (S.N_STATE,)
+                    else f"non-finite entries: {text}")
+        raise StateError(f"the measured state y must be 8 finite numbers (the state of sipfbm.state), got {text}")
+    return arr
+
+
+class BaseController:
+    """The template of the package's controllers: check the measurement, apply the law, clip.
+
+    A subclass sets ``tau_limit`` (N m per joint, (2,); default no limit) and implements
+    :meth:`law`; ``reset`` does nothing unless overridden. ``__call__`` is the one place that
+    checks ``y`` (:func:`check_measurement`) and saturates the torque.
+    """
+
+    tau_limit: np.ndarray = np.full(S.N_INPUT, np.inf)
+
+    def reset(self) -> None:
+        """Forget any internal state before a run (nothing, unless a subclass keeps some)."""
+
+    def law(self, t: float, y: np.ndarray) -> np.ndarray:
+        """The unclipped torque [tau1, tau2], N m, for a checked measurement.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        y : numpy.ndarray, shape (8,)
+            Measured state, finite.
+
+        Returns
+        -------
+        numpy.ndarray, shape (2,)
+        """
+        raise NotImplementedError(f"{type(self).__name__} must implement law(t, y)")
+
+    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Torques [tau1, tau2], N m, within ``+-tau_limit``, for the measurement ``y`` (8,) at ``t`` s.
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        y : array_like, shape (8,)
+            Measured state.
+
+        Returns
+        -------
+        numpy.ndarray, shape (2,)
+
+        Raises
+        ------
+        StateError
+            A measurement that is not 8 finite numbers.
+        """
+        return np.clip(self.law(t, check_measurement(y)), -self.tau_limit, self.tau_limit)
+
+
 def _real_array(value, name: str, shape: tuple[int, ...], *, broadcast: bool = False,
                 allow_inf: bool = False) -> np.ndarray:
     """``value`` as a float array of ``shape`` (finite unless ``allow_inf``), else a SettingsError naming ``name``."""
@@ -51,7 +138,7 @@ def _real_array(value, name: str, shape: tuple[int, ...], *, broadcast: bool = F
     return arr
 
 
-class LQRController:
+class LQRController(BaseController):
     """State feedback ``tau = -K (y - z_eq)``, clipped to ``+-tau_limit``.
 
     Parameters
@@ -86,17 +173,9 @@ class LQRController:
         for a in (self.K, self.z_eq, self.tau_limit):
             a.setflags(write=False)
 
-    def reset(self) -> None:
-        """Stateless: nothing to reset."""
-
-    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
-        y = np.asarray(y, dtype=float)
-        if y.shape != (S.N_STATE,):
-            raise StateError(f"the measured state y must have shape (8,), got {y.shape}")
-        if not np.all(np.isfinite(y)):
-            raise StateError(f"the measured state y has non-finite entries: {y.tolist()}")
-        tau = -self.K @ (y - self.z_eq)
-        return np.clip(tau, -self.tau_limit, self.tau_limit)
+    def law(self, t: float, y: np.ndarray) -> np.ndarray:
+        """``-K (y - z_eq)``, N m, (2,) (the compiled loops apply the same law: :func:`sipfbm._simloop.lqr_torque`)."""
+        return -self.K @ (y - self.z_eq)
 
     def __repr__(self) -> str:
         lim = None if np.all(np.isinf(self.tau_limit)) else self.tau_limit.tolist()

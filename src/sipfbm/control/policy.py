@@ -31,6 +31,7 @@ import numpy as np
 
 from .. import state as S
 from ..errors import SettingsError, StateError
+from .controllers import BaseController, check_measurement
 
 #: Activations an :class:`MLPPolicy` knows (between hidden layers; the last layer is linear).
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0), "identity": lambda x: x}
@@ -66,7 +67,7 @@ def _reference(reference: Any) -> Any:
     return reference
 
 
-class PolicyController:
+class PolicyController(BaseController):
     """A policy on scaled observations and actions as a sipfbm controller ``tau = torque_limit * a``.
 
     Each call clips the measurement ``y`` to ``[obs_low, obs_high]``, casts it to
@@ -203,9 +204,7 @@ class PolicyController:
         StateError
             A measurement that is not 8 finite numbers, or an action that is not 2 finite numbers.
         """
-        y = np.asarray(y, dtype=float)
-        if y.shape != (S.N_STATE,) or not np.all(np.isfinite(y)):
-            raise StateError(f"the measured state y must be 8 finite numbers, got {y.tolist()}")
+        y = check_measurement(y)
         if self.reference is not None:
             r = self.reference.evaluate(float(t))
             y = np.concatenate([y, r.position, r.velocity])
@@ -217,7 +216,16 @@ class PolicyController:
             a = self.policy(obs)
         return np.clip(_as_action(a, self.policy), -1.0, 1.0)
 
-    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+    def law(self, t: float, y: np.ndarray) -> np.ndarray:
+        """The policy's torque, ``torque_limit`` times its action, held for ``period`` s, N m, (2,).
+
+        Parameters
+        ----------
+        t : float
+            Time, s.
+        y : numpy.ndarray, shape (8,)
+            Measured state (checked by the base's ``__call__``).
+        """
         if self.period is None or self._next is None or t >= self._next - 1e-9:
             self._tau = self.torque_limit * self.action(y, t)
             self._next = t + self.period if self.period is not None else None

@@ -172,7 +172,8 @@ def is_linear(controller) -> bool:
     -------
     bool
     """
-    return isinstance(controller, LQRController) and type(controller).__call__ is LQRController.__call__
+    return (isinstance(controller, LQRController) and type(controller).__call__ is LQRController.__call__
+            and type(controller).law is LQRController.law)
 
 
 def choose(gains: str | None = None, controller: str | None = None, default: str | None = None, *,

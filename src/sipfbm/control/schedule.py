@@ -49,9 +49,9 @@ import numpy as np
 
 from .. import state as S
 from .._checks import real
-from ..errors import KinematicsError, SettingsError, StateError
+from ..errors import KinematicsError, SettingsError
 from ..params import PARAM_NAMES, Parameters
-from .controllers import _real_array
+from .controllers import BaseController, _real_array
 from .lqr import PAPER_G, PAPER_Q, dlqr, lqr
 
 __all__ = ["DESIGN_MARGIN", "GainSchedule", "MovingSetPoint", "ScheduleError", "ScheduledLQRController",
@@ -448,7 +448,7 @@ def _plan_base(plan, t: float) -> tuple[float, float]:
     return tuple(float(v) for v in plan.reference.position(float(t)))
 
 
-class TrackingController:
+class TrackingController(BaseController):
     """``tau = tau_ff(t) - K (y - z_ref(t))``, clipped to ``+-tau_limit``: follow a plan.
 
     Parameters
@@ -515,11 +515,8 @@ class TrackingController:
         tt = min(max(float(t), float(spline.x[0])), float(spline.x[-1]))
         return spline(tt).reshape(S.N_INPUT, S.N_STATE)
 
-    def reset(self) -> None:
-        """Stateless: nothing to reset."""
-
-    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
-        """Torques (2,) for the measurement ``y`` (8,) at ``t`` s.
+    def law(self, t: float, y: np.ndarray) -> np.ndarray:
+        """``tau_ff(t) - K(t) (y - z_ref(t))``, N m, (2,), for the checked measurement ``y`` (8,) at ``t`` s.
 
         Parameters
         ----------
@@ -528,12 +525,8 @@ class TrackingController:
         y : numpy.ndarray, shape (8,)
             Measured state.
         """
-        y = np.asarray(y, dtype=float)
-        if y.shape != (S.N_STATE,) or not np.all(np.isfinite(y)):
-            raise StateError(f"the measured state y must be finite of shape (8,), got {np.array2string(y)[:120]}")
         z_ref, tau_ff = self.plan.at(t)
-        tau = tau_ff - self.gain_at(t) @ (y - z_ref)
-        return np.clip(tau, -self.tau_limit, self.tau_limit)
+        return tau_ff - self.gain_at(t) @ (y - z_ref)
 
     def __repr__(self) -> str:
         gains = "schedule" if self.schedule is not None else "fixed K"

@@ -42,8 +42,9 @@ import numpy as np
 
 from .. import state as S
 from .._checks import real
+from ..control.controllers import BaseController
 from ..control.lqr import PAPER_G, PAPER_Q
-from ..errors import SettingsError, StateError
+from ..errors import SettingsError
 from ..params import Parameters
 from .deps import call_solver
 from .model import linearize, model_for, parameter_vector, rk4_step
@@ -132,7 +133,7 @@ class SolveStats:
                 "fallbacks": self.late + self.failed}
 
 
-class NMPCController:
+class NMPCController(BaseController):
     """Constrained NMPC (RTI or IPOPT) with an LQR fallback when a solve is late or fails.
 
     Parameters
@@ -270,7 +271,7 @@ class NMPCController:
         self._xbar = np.vstack([y, self._xbar[1:] + dx])
         return np.clip(self._ubar[0], -o.tau_limit, o.tau_limit)
 
-    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
+    def law(self, t: float, y: np.ndarray) -> np.ndarray:
         """The held torque of the current period, re-solved at each period's start, N m, (2,).
 
         Parameters
@@ -278,11 +279,8 @@ class NMPCController:
         t : float
             Time, s.
         y : numpy.ndarray, shape (8,)
-            Measured state.
+            Measured state (checked by the base's ``__call__``).
         """
-        y = np.asarray(y, dtype=float)
-        if y.shape != (S.N_STATE,) or not np.all(np.isfinite(y)):
-            raise StateError(f"the measured state y must be a finite (8,) array, got {y!r}")
         if t < self._next - 1e-9:
             return self._held.copy()
         period = self.options.period

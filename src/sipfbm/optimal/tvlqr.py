@@ -25,9 +25,9 @@ import math
 import numpy as np
 
 from .. import state as S
-from ..control.controllers import _real_array
+from ..control.controllers import BaseController, _real_array
 from ..control.lqr import PAPER_G, PAPER_Q
-from ..errors import SettingsError, StateError
+from ..errors import SettingsError
 from .deps import require_casadi
 from .model import model_for, parameters_of, rk4_step
 
@@ -62,7 +62,7 @@ def _riccati_gains(A: np.ndarray, B: np.ndarray, Q, G, P_end) -> np.ndarray:
     return K
 
 
-class TVLQRController:
+class TVLQRController(BaseController):
     """Time-varying LQR along a :class:`~sipfbm.optimal.plan.Plan`, then LQR at its goal.
 
     Parameters
@@ -127,22 +127,16 @@ class TVLQRController:
                       z_eq=z_eq)
         return design.P, design.K
 
-    def reset(self) -> None:
-        """Stateless between calls: nothing to reset."""
-
-    def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
-        """Torques ``tau_j - K_j (y - z_j)`` at the sample of ``t`` (clipped), N m, (2,).
+    def law(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Torques ``tau_j - K_j (y - z_j)`` at the sample of ``t`` (unclipped), N m, (2,).
 
         Parameters
         ----------
         t : float
             Time, s.
         y : numpy.ndarray, shape (8,)
-            Measured state.
+            Measured state (checked by the base's ``__call__``).
         """
-        y = np.asarray(y, dtype=float)
-        if y.shape != (S.N_STATE,) or not np.all(np.isfinite(y)):
-            raise StateError(f"the measured state y must be a finite (8,) array, got {y!r}")
         j = int(math.floor((t - self.t0) / self.dt + 1e-6))
         if j < 0:
             tau = -self.K_start @ (y - self.plan.z[0])
@@ -150,7 +144,7 @@ class TVLQRController:
             tau = -self.K_goal @ (y - self.plan.z[-1])
         else:
             tau = self.tau_nominal[j] - self.K[j] @ (y - self.z_nominal[j])
-        return np.clip(tau, -self.tau_limit, self.tau_limit)
+        return tau
 
     def __repr__(self) -> str:
         return (f"TVLQRController(plan {self.plan.duration:.3g} s, {len(self.tau_nominal)} samples of "
