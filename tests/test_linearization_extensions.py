@@ -77,16 +77,6 @@ def test_paths_with_table_1_terms_only_refuse_a_rig_with_friction_by_name():
         sweep(model, sipfbm.LQRController(sipfbm.PAPER_K), random_tilts(2, math.radians(1.0)), 1.0, 1e-3)
 
 
-def test_the_environments_refuse_model_extensions_and_their_randomization():
-    pytest.importorskip("gymnasium", reason="the environments need the [rl] extra (gymnasium)")
-    from sipfbm.envs.config import EnvConfig
-
-    with pytest.raises(sipfbm.SettingsError, match="'Jr1'.*Gymnasium"):
-        EnvConfig(params=sipfbm.Parameters().replace(Jr1=1e-4))
-    with pytest.raises(sipfbm.SettingsError, match="'b_phi' is a model extension"):
-        EnvConfig(randomize={"b_phi": (0.0, 1e-3)})
-
-
 def test_the_benchmark_refuses_a_rig_with_model_extensions_in_one_line(tmp_path, capsys):
     from sipfbm.cli import main
 

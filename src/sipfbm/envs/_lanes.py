@@ -16,6 +16,16 @@ one scalar implementation that every compiled path inlines (push included), so
 the lanes agree with :func:`sipfbm._kernels.dynamics_rows` to round-off.
 The physics statuses are those of :func:`~sipfbm._lockstep.step_lanes`: the first
 failure of a lane is kept and the lane keeps the state before the step that failed.
+
+**A rig with model extensions** (friction, rotor inertia, actuator lag;
+:meth:`sipfbm.Parameters.extensions`) has its own kernel, :func:`step_envs_ext`, used only
+then, so that Table 1's lanes above stay as they are. Its lanes share the loading, the
+judging and the observing above; their physics is :func:`period_ext`: the sampled
+simulator's extended RK4 step (:func:`sipfbm._simloop._rk4_ext`, the extended
+accelerations called, not inlined) with the actuator lag of :func:`sipfbm._simloop.lag`,
+exact over the held command, the applied torque carried from period to period as each
+copy's state. The single environment's extended rigs run :func:`advance_row_ext`, the same
+:func:`period_ext`, so that both follow one rule.
 """
 
 from __future__ import annotations
@@ -26,7 +36,8 @@ import numba
 import numpy as np
 
 from .. import _jitcache
-from .._scalar_dynamics import accelerations
+from .._scalar_dynamics import accelerations, extensions_tuple, params_tuple
+from .._simloop import _rk4_ext, lag
 from ..stops import StopCode
 from ._rows import SOURCES, reward_of, row_measure, stop_code
 
@@ -377,3 +388,161 @@ def settings(config, branch: int, singularity_limit: float, q_bound: float) -> n
     s[FILTERED], s[ALPHA], s[CONTROL_DT] = sens.velocity == "filtered", sens.alpha(config.control_dt), config.control_dt
     s[COST_REF] = config.cost_ref
     return s
+
+
+# ----------------------------------------------------------------- rigs with model extensions
+@_inl
+def period_ext(y, ua, force, on, arm, pt, xt, branch, clock):
+    """One control period of the extended model: the command held, one RK4 step per row of ``force``, the lag exact.
+
+    The steps are those of :func:`sipfbm._simloop.advance_ext` (the ``j``-th starts ``j h`` s into the
+    period, its stages see the applied torque of their own time), with the force of row ``j``
+    (times ``on``) during step ``j``; the applied torque at the end is :func:`sipfbm._simloop.lag`
+    over the whole period ``dt``. On a failed step the state is the one before it and the applied
+    torque is unchanged.
+
+    Parameters
+    ----------
+    y : tuple of 8 float
+        State at the period's start, see :mod:`sipfbm.state`.
+    ua : tuple of 4 float
+        ``(u0, u1, a0, a1)``: the commanded torques, held, and the applied torques at the start, N m.
+    force : numpy.ndarray, shape (nsub, 3)
+        Force on the pendulum in Sigma_0 during each RK4 step, N.
+    on : float
+        1.0 for a lane that feels ``force``, 0.0 for one that does not.
+    arm : float
+        Where the force acts along the pendulum's axis, m.
+    pt : tuple of 18 float
+        The parameters (:func:`sipfbm._scalar_dynamics.params_tuple`).
+    xt : tuple of 16 float
+        The extensions (:func:`sipfbm._scalar_dynamics.extensions_tuple`; ``xt[14]`` is ``T_act``, s).
+    branch : int
+        Assembly branch, +1 or -1.
+    clock : tuple of 2 float
+        ``(h, dt)``: the RK4 step and the period, s (``dt = nsub h``).
+
+    Returns
+    -------
+    tuple
+        ``(y_end, a0_end, a1_end, status)``: the state (8-tuple), the applied torques (N m) and a
+        ``StopCode`` value as a float.
+    """
+    u0, u1, a0, a1 = ua
+    h, dt = clock
+    st = _OK
+    for j in range(force.shape[0]):
+        ynew, st = _rk4_ext(y, h, j * h, u0, u1, a0, a1, on * force[j, 0], on * force[j, 1], on * force[j, 2],
+                            arm, pt, xt, branch)
+        if st != _OK:
+            break
+        y = ynew
+    if st == _OK:
+        return y, lag(u0, a0, dt, xt[14]), lag(u1, a1, dt, xt[14]), st
+    return y, a0, a1, st
+
+
+@_jit
+def advance_row_ext(z, u, a, force, arm, p, x, branch, clock, out):
+    """:func:`period_ext` of one state (the single environment's extended rigs): a ``StopCode`` value.
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (8,)
+        State at the period's start.
+    u : numpy.ndarray, shape (2,)
+        Commanded torques, held over the period, N m.
+    a : numpy.ndarray, shape (2,)
+        Applied torques at the period's start, N m; overwritten with those at its end (when OK).
+    force : numpy.ndarray, shape (nsub, 3)
+        Force on the pendulum during each RK4 step, Sigma_0, N.
+    arm : float
+        Where it acts along the pendulum's axis, m.
+    p : numpy.ndarray, shape (18,)
+        ``Parameters.as_array()``.
+    x : numpy.ndarray, shape (16,)
+        ``Parameters.extensions()``.
+    branch : {1, -1}
+        Assembly branch.
+    clock : tuple of 2 float
+        ``(h, dt)``: the RK4 step and the period, s.
+    out : numpy.ndarray, shape (8,)
+        Receives the state at the period's end, or before the RK4 step that failed.
+
+    Returns
+    -------
+    int
+    """
+    y = (z[0], z[1], z[2], z[3], z[4], z[5], z[6], z[7])
+    y, a0, a1, st = period_ext(y, (u[0], u[1], a[0], a[1]), force, 1.0, arm, params_tuple(p), extensions_tuple(x),
+                               branch, clock)
+    for i in range(8):
+        out[i] = y[i]
+    a[0] = a0
+    a[1] = a1
+    return int(st)
+
+
+@_inl
+def _integrate_ext(wk, lo, nl, force, X, applied, s):
+    """:func:`period_ext` of the lanes of ``[0, nl)`` not fresh: state and status into ``wk``, ``applied`` updated."""
+    clock = (s[PHYSICS_DT], s[CONTROL_DT])
+    branch = int(s[BRANCH])
+    for l in range(nl):
+        n = lo + l
+        wk[_ST, l] = _OK
+        if wk[_FRESH, l] != 0.0:
+            continue
+        y = (wk[0, l], wk[1, l], wk[2, l], wk[3, l], wk[4, l], wk[5, l], wk[6, l], wk[7, l])
+        ua = (wk[_TAU, l], wk[_TAU + 1, l], applied[n, 0], applied[n, 1])
+        y, a0, a1, st = period_ext(y, ua, force, wk[_PUSH, l], wk[_ARM, l], _lane_params(wk, l),
+                                   extensions_tuple(X[n]), branch, clock)
+        for i in range(8):
+            wk[i, l] = y[i]
+        wk[_ST, l] = st
+        applied[n, 0] = a0
+        applied[n, 1] = a1
+
+
+@_jit
+def _env_block_ext(lo, nl, action, force, s, consts, lanes, outs):
+    """:func:`step_envs_ext` for rows ``[lo, lo + nl)`` in one work array."""
+    z, held, P, arm, pushed, fresh, noise, y_prev, v, steps, X, applied = lanes
+    y, obs, reward, terminated, truncated, codes = outs
+    wk = np.zeros((ROWS, LANES))
+    _load(wk, lo, nl, z, action, held, P, arm, pushed, fresh, s)
+    _integrate_ext(wk, lo, nl, force, X, applied, s)
+    _finish(wk, lo, nl, z, fresh, noise, y_prev, v, steps, s, consts, y, obs, reward, terminated, truncated, codes)
+
+
+@_par
+def step_envs_ext(action, force, s, consts, lanes, outs):
+    """:func:`step_envs` (and :func:`step_envs_pushed`) for rigs with model extensions, one lag state per copy.
+
+    The action, the stop code, the reward and the observation are those of :func:`step_envs`
+    (the reward weighs the command held over the period); the physics is :func:`period_ext`
+    with each copy's parameters and extensions, the knock force on the copies marked pushed.
+
+    Parameters
+    ----------
+    action : numpy.ndarray, shape (N, 2)
+        As :func:`step_envs`.
+    force : numpy.ndarray, shape (nsub, 3)
+        The knock force of each RK4 step, N (zeros: no knock).
+    s : numpy.ndarray, shape (N_SETTINGS,)
+        The settings (:func:`settings`).
+    consts : tuple of numpy.ndarray
+        As :func:`step_envs`.
+    lanes : tuple of numpy.ndarray
+        ``(z, held, P, arm, pushed, fresh, noise, y_prev, v, steps, X, applied)``: the arrays of
+        :func:`step_envs` of those names, then ``X`` (N, 16), each copy's
+        :meth:`sipfbm.Parameters.extensions`, and ``applied`` (N, 2), each copy's applied torque
+        at the period's start, N m (updated in place; fresh copies are not stepped).
+    outs : tuple of numpy.ndarray
+        ``(y, obs, reward, terminated, truncated, codes)``, as :func:`step_envs`.
+    """
+    n = lanes[0].shape[0]
+    nblocks = (n + LANES - 1) // LANES
+    for b in numba.prange(nblocks):
+        lo = b * LANES
+        _env_block_ext(lo, min(LANES, n - lo), action, force, s, consts, lanes, outs)

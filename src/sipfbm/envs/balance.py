@@ -15,6 +15,7 @@ from ..errors import SettingsError
 from ..stops import SINGULARITY_LIMIT, StopCode
 from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, initial_state, config_of,
                      reward, sample_params)
+from ._lanes import advance_row_ext
 from ._rows import measure_rows, stop_rows
 
 #: Assembly branch of the environments' five-bar (that of :class:`sipfbm.SIPFBM` by default).
@@ -28,7 +29,9 @@ class BalanceEnv(gymnasium.Env):
     The two base motors of a five-bar carry a pendulum on a universal joint; the
     task is to hold it upright at the paper's equilibrium (q1 = 0, q2 = pi/2) from
     a small random tilt, against knocks and a randomized rig if asked. The plant is
-    the reduced model of :mod:`sipfbm` integrated by RK4 at ``physics_dt``.
+    the reduced model of :mod:`sipfbm` integrated by RK4 at ``physics_dt``; a rig with
+    model extensions (``params=``: friction, rotor inertia, actuator lag) is integrated
+    as :func:`sipfbm.simulate` integrates it (the sampled simulator's extended step).
 
     ## Observation space
     The measured state, ``Box(low, high, (8,), float32)``, in the order of :mod:`sipfbm.state`.
@@ -52,14 +55,17 @@ class BalanceEnv(gymnasium.Env):
     ## Action space
     ``Box(-1, 1, (2,), float32)``: ``[tau1, tau2] / torque_limit``; the torque is
     ``torque_limit * a`` N m, held over the control period (zero-order hold); with ``delay=1`` the
-    torque of a step is that of the previous action (zero on an episode's first step).
+    torque of a step is that of the previous action (zero on an episode's first step). With an
+    actuator lag (``Parameters.T_act > 0``) that torque is the command: the applied torque trails it,
+    ``T_act da/dt = u - a``, from zero at the start of an episode (:attr:`applied_torque`; the
+    observation does not hold it).
     Finite actions outside [-1, 1] are clipped; a wrong shape, a non-floating
     dtype or NaN/inf raise :class:`sipfbm.StateError`.
 
     ## Reward
     In [0, 1]: ``1 - min(c / c_ref, 1)`` with ``c`` the LQR cost ``e'Qe + tau'G tau`` of the
-    paper's Q and G at the state after the step, ``c_ref`` the cost of a tilt at the fall limit
-    (see :mod:`sipfbm.envs.config`).
+    paper's Q and G at the state after the step, ``tau`` the torque commanded over the step (after
+    the delay), ``c_ref`` the cost of a tilt at the fall limit (see :mod:`sipfbm.envs.config`).
 
     ## Starting state
     The equilibrium with phi and theta uniform in ``[-init_tilt, init_tilt]`` (default 3 deg), or
@@ -83,6 +89,10 @@ class BalanceEnv(gymnasium.Env):
         The settings below (:func:`sipfbm.envs.config.make_config`):
     scenario : str, optional
         A scenario (name or TOML path): its rig, torque limit and fall limit become the defaults.
+    params : Parameters or str or os.PathLike, optional
+        The rig, or a Parameters TOML file (what ``sipfbm identify`` writes), model extensions
+        included: default the scenario's rig, else Table 1's. Anything else, or a missing or
+        invalid file, raises :class:`sipfbm.SettingsError` naming ``params``.
     sensors : Sensors or "scenario" or None
         Sensor model of the observation; None: the true state.
     control_dt : float
@@ -99,7 +109,8 @@ class BalanceEnv(gymnasium.Env):
         rad (default 3 deg).
     randomize : dict, optional
         Domain randomization ``{Parameters field: (low, high)}``, SI units, sampled at every reset
-        from the env's generator; ranges that make an invalid rig raise :class:`sipfbm.SettingsError`.
+        from the env's generator (any field, the model extensions' too); ranges that make an
+        invalid rig raise :class:`sipfbm.SettingsError`.
     delay : {0, 1}, optional
         Actuation delay, control periods: default the scenario's with ``sensors="scenario"``, else 0.
 
@@ -132,6 +143,8 @@ class BalanceEnv(gymnasium.Env):
     def _set_params(self, params) -> None:
         self.params = params
         self._p = params.as_array()
+        self._x = np.array(params.extensions())
+        self._extended = params.extended
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode (Gymnasium's ``reset``).
@@ -160,6 +173,7 @@ class BalanceEnv(gymnasium.Env):
             self._z = _start(opts["z0"])
         self._t, self._steps, self._done = 0.0, 0, False
         self._held = np.zeros(S.N_INPUT)
+        self._a = np.zeros(S.N_INPUT)
         self._y_prev, self._v = np.zeros((1, S.N_Q)), np.zeros((1, S.N_Q))
         return self._observe(first=True), {"t": 0.0, "stop": StopCode.OK.word}
 
@@ -204,6 +218,9 @@ class BalanceEnv(gymnasium.Env):
         force = np.zeros((n, 3))
         if self._knocks:
             force = force_schedule(self._knocks, self._t + h * np.arange(n), h)
+        if self._extended:
+            return self._advance_ext(tau, force)
+        self._a = tau
         z, tau2 = self._z[None].copy(), tau[None]
         status = np.zeros(1, dtype=np.int64)
         if not np.any(force):
@@ -217,6 +234,37 @@ class BalanceEnv(gymnasium.Env):
                     break
         self._z = z[0]
         return int(status[0])
+
+    def _advance_ext(self, tau: np.ndarray, force: np.ndarray) -> int:
+        """:meth:`_advance` of a rig with model extensions (:func:`sipfbm.envs._lanes.advance_row_ext`).
+
+        Parameters
+        ----------
+        tau : numpy.ndarray, shape (2,)
+            The command, held over the period, N m.
+        force : numpy.ndarray, shape (substeps, 3)
+            The knock force of each RK4 step, N.
+
+        Returns
+        -------
+        int
+            The physics status (the applied torque of the lag advanced when OK).
+        """
+        cfg = self.config
+        z = np.empty(S.N_STATE)
+        status = advance_row_ext(self._z, np.ascontiguousarray(tau, dtype=float), self._a, force, float(self._arm),
+                                 self._p, self._x, BRANCH, (cfg.physics_dt, cfg.control_dt), z)
+        self._z = z
+        return int(status)
+
+    @property
+    def applied_torque(self) -> np.ndarray:
+        """The torques the drives apply now, N m, shape (2,), a copy.
+
+        The command of the last step (after the delay) trailed by the actuator lag ``T_act``:
+        equal to it without a lag; zero at the start of an episode.
+        """
+        return np.array(self._a, dtype=float)
 
     def _initial_state(self) -> np.ndarray:
         """A start drawn from the env's generator (:func:`sipfbm.envs.config.initial_state`)."""

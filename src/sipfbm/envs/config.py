@@ -8,7 +8,8 @@ The reward of a step is shaped like the LQR cost of :data:`sipfbm.PAPER_Q`, :dat
     c = e^T Q e + \\tau^T G \\tau, \\quad e = z - z_{eq}, \\qquad
     r = 1 - \\min(c / c_{ref}, 1), \\quad c_{ref} = Q_{\\phi\\phi}\\, \\phi_{max}^2
 
-with ``z`` the true state after the step, ``tau`` the applied torques (N m) and
+with ``z`` the true state after the step, ``tau`` the torques held over the step (N m: the
+command after the delay; with an actuator lag ``T_act`` the applied torque trails it) and
 ``phi_max`` the fall limit: r is in [0, 1], 1 at the upright equilibrium with no
 torque, 0 for a cost as large as a tilt at the fall limit (finite everywhere).
 """
@@ -16,6 +17,7 @@ torque, 0 for a cost as large as a tilt at the fall limit (finite everywhere).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
@@ -26,7 +28,7 @@ from .._checks import is_real
 from ..control.lqr import PAPER_G, PAPER_Q
 from ..disturbances import Knock
 from ..errors import ParameterError, SettingsError
-from ..params import PARAM_NAMES, Parameters
+from ..params import EXTENSION_NAMES, PARAM_NAMES, Parameters
 from ..sensors import Sensors
 from ..stops import FALL_LIMIT
 from ._rows import reward_rows
@@ -43,6 +45,7 @@ Q_BOUND = 2.0 * math.pi
 RATE_BOUND = 100.0
 _EQUILIBRIUM = np.array(S.PAPER_EQUILIBRIUM, dtype=float)
 _COLUMN = {name: j for j, name in enumerate(PARAM_NAMES)}
+_EXT_COLUMN = {name: j for j, name in enumerate(EXTENSION_NAMES + ("v_s",))}
 #: Keys of ``reset(options=...)``.
 RESET_OPTIONS = ("knocks", "randomize", "z0")
 
@@ -60,7 +63,8 @@ class EnvConfig:
     Attributes
     ----------
     params : Parameters
-        The nominal rig (Table 1, or the scenario's).
+        The nominal rig (Table 1, the scenario's, or the one given as ``params=``), model
+        extensions (friction, rotor inertia, actuator lag) included.
     control_dt : float
         Control period, s, from 1 ms to 100 ms (default 10 ms).
     physics_dt : float
@@ -76,7 +80,8 @@ class EnvConfig:
     sensors : Sensors
         Sensor model of the observation (its ``seed`` is unused: noise comes from the env's generator).
     randomize : dict
-        ``{Parameters field: (low, high)}``, SI units: each sampled uniformly at every reset.
+        ``{Parameters field: (low, high)}``, SI units: each sampled uniformly at every reset (the
+        model extensions' fields too).
     delay : {0, 1}
         Actuation delay, control periods: with 1, a step applies the previous step's action
         (zero torque on the first step of an episode).
@@ -96,11 +101,6 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.params, Parameters):
             raise SettingsError(f"params must be a Parameters, got {self.params!r}", ("params",))
-        if self.params.extended:
-            try:
-                self.params.require_table_model("the Gymnasium environments")
-            except ParameterError as exc:
-                raise SettingsError(str(exc), ("params",)) from None
         if not isinstance(self.sensors, Sensors):
             raise SettingsError(f"sensors must be a Sensors, got {self.sensors!r}", ("sensors",))
         cdt = _positive(self.control_dt, "control_dt", MIN_CONTROL_DT, MAX_CONTROL_DT)
@@ -175,9 +175,6 @@ def check_ranges(params: Parameters, ranges: Any) -> dict[str, tuple[float, floa
     for name, rng in ranges.items():
         if name not in names:
             raise SettingsError(f"randomize: unknown Parameters field {name!r}", ("randomize",))
-        if name not in PARAM_NAMES:  # friction, rotors, lag, v_s: the environments' lanes model Table 1's terms
-            raise SettingsError(f"randomize: {name!r} is a model extension, which the environments do not "
-                                f"model; randomize the fields of Table 1 ({', '.join(PARAM_NAMES)})", ("randomize",))
         try:
             lo, hi = rng
         except (TypeError, ValueError):
@@ -220,13 +217,12 @@ def sample_params(config: EnvConfig, ranges: Mapping[str, tuple[float, float]], 
     return config.params.replace(**{k: float(rng.uniform(lo, hi)) for k, (lo, hi) in ranges.items()})
 
 
-def sample_param_array(ranges: Mapping[str, tuple[float, float]], rng: np.random.Generator,
-                       nominal: np.ndarray) -> np.ndarray:
-    """``sample_params(config, ranges, rng).as_array()`` without building a Parameters (the vector env's resets).
+def sample_rig_arrays(ranges: Mapping[str, tuple[float, float]], rng: np.random.Generator, nominal: np.ndarray,
+                      nominal_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(p.as_array(), p.extensions())`` of ``p = sample_params(config, ranges, rng)`` without building ``p``.
 
-    The same draws in the same order; no validation, which :func:`check_ranges` has done
-    for the whole box of the ranges. Randomized fields outside :data:`sipfbm.params.PARAM_NAMES`
-    are drawn (the generator moves as in :func:`sample_params`) but have no column.
+    The vector env's resets. The same draws in the same order; no validation, which
+    :func:`check_ranges` has done for the whole box of the ranges.
 
     Parameters
     ----------
@@ -236,17 +232,42 @@ def sample_param_array(ranges: Mapping[str, tuple[float, float]], rng: np.random
         The environment's generator.
     nominal : numpy.ndarray, shape (18,)
         ``config.params.as_array()``.
+    nominal_x : numpy.ndarray, shape (16,)
+        ``numpy.array(config.params.extensions())``.
 
     Returns
     -------
-    numpy.ndarray, shape (18,)
+    tuple of numpy.ndarray
+        The parameters, shape (18,) (SI units, :data:`sipfbm.params.PARAM_NAMES`), and the
+        extensions, shape (16,) (:data:`sipfbm.params.EXTENSION_NAMES`, then ``v_s``).
     """
-    row = nominal.copy()
+    row, xrow = nominal.copy(), nominal_x.copy()
     for name, (lo, hi) in ranges.items():
         value = float(rng.uniform(lo, hi))
         if name in _COLUMN:
             row[_COLUMN[name]] = value
-    return row
+        else:
+            xrow[_EXT_COLUMN[name]] = value
+    return row, xrow
+
+
+def extended_rig(params: Parameters, ranges: Mapping[str, tuple[float, float]]) -> bool:
+    """Whether a rig drawn from ``ranges`` around ``params`` can have a model extension.
+
+    Parameters
+    ----------
+    params : Parameters
+        The nominal rig.
+    ranges : Mapping
+        Validated ranges (:func:`check_ranges`).
+
+    Returns
+    -------
+    bool
+        ``params.extended``, or a randomized extension field (friction, rotors, lag) whose range
+        reaches above 0 (``v_s`` alone extends nothing).
+    """
+    return params.extended or any(name in EXTENSION_NAMES and hi > 0.0 for name, (_, hi) in ranges.items())
 
 
 def initial_state(config: EnvConfig, rng: np.random.Generator) -> np.ndarray:
@@ -401,9 +422,9 @@ def config_of(options: Mapping[str, Any]) -> EnvConfig:
     return make_config(**options)
 
 
-def make_config(*, scenario: str | None = None, sensors: Any = None, control_dt: float = 0.01,
-                physics_dt: float = 0.001, torque_limit: float | None = None, time_limit: float = 5.0,
-                fall_limit: float | None = None, init_tilt: float = math.radians(3.0),
+def make_config(*, scenario: str | None = None, params: Any = None, sensors: Any = None,
+                control_dt: float = 0.01, physics_dt: float = 0.001, torque_limit: float | None = None,
+                time_limit: float = 5.0, fall_limit: float | None = None, init_tilt: float = math.radians(3.0),
                 randomize: Mapping[str, tuple[float, float]] | None = None, delay: int | None = None) -> EnvConfig:
     """The settings of an environment from its keyword arguments (see :class:`sipfbm.envs.BalanceEnv`).
 
@@ -411,6 +432,9 @@ def make_config(*, scenario: str | None = None, sensors: Any = None, control_dt:
     ----------
     scenario : str, optional
         A shipped scenario's name or a TOML file: its rig, torque limit and fall limit become the defaults.
+    params : Parameters or str or os.PathLike, optional
+        The rig, or a Parameters TOML file (:meth:`sipfbm.Parameters.from_toml`, what ``sipfbm identify``
+        writes); model extensions included. Default the scenario's rig, else Table 1's.
     sensors : Sensors or "scenario" or None
         The observation's sensor model: None, exact; ``"scenario"``, the scenario's.
     control_dt : float
@@ -433,21 +457,59 @@ def make_config(*, scenario: str | None = None, sensors: Any = None, control_dt:
     Returns
     -------
     EnvConfig
+
+    Raises
+    ------
+    SettingsError
+        An invalid option (``exc.settings`` names it): e.g. ``params`` neither a Parameters nor a
+        readable, valid Parameters TOML file.
     """
-    params, tau, fall, sens, lag = Parameters(), None, FALL_LIMIT, Sensors(), 0
+    rig, tau, fall, sens, lag = Parameters(), None, FALL_LIMIT, Sensors(), 0
     if scenario is not None:
         from ..scenario import load
 
         sc = load(scenario)
-        params, tau, fall, sens, lag = sc.params, sc.tau_limit, sc.fall_limit, sc.sensors, sc.delay
+        rig, tau, fall, sens, lag = sc.params, sc.tau_limit, sc.fall_limit, sc.sensors, sc.delay
+    if params is not None:
+        rig = params_of(params)
     if sensors is None:
         sens, lag = Sensors(), 0
     elif not (isinstance(sensors, str) and sensors == "scenario"):
         sens, lag = sensors, 0
     elif scenario is None:
         raise SettingsError("sensors='scenario' needs a scenario", ("sensors",))
-    return EnvConfig(params=params, control_dt=control_dt, physics_dt=physics_dt,
+    return EnvConfig(params=rig, control_dt=control_dt, physics_dt=physics_dt,
                      torque_limit=torque_limit if torque_limit is not None else (tau or DEFAULT_TORQUE_LIMIT),
                      time_limit=time_limit, fall_limit=fall if fall_limit is None else fall_limit,
                      init_tilt=init_tilt, sensors=sens, randomize={} if randomize is None else randomize,
                      delay=lag if delay is None else delay)
+
+
+def params_of(value: Any) -> Parameters:
+    """The rig of the ``params=`` option: a Parameters, or the Parameters TOML file at a path.
+
+    Parameters
+    ----------
+    value : Parameters or str or os.PathLike
+        The rig, or its file (:meth:`sipfbm.Parameters.from_toml`: ``name = value`` pairs, SI units,
+        at top level or in a ``[parameters]`` table).
+
+    Returns
+    -------
+    Parameters
+
+    Raises
+    ------
+    SettingsError
+        Another type, or a file that is missing, unreadable or holds an invalid rig (``exc.settings``
+        is ``("params",)``; the message names the file and the field).
+    """
+    if isinstance(value, Parameters):
+        return value
+    if not isinstance(value, (str, os.PathLike)):
+        raise SettingsError(f"params must be a sipfbm.Parameters or the path of a Parameters TOML file, "
+                            f"got {value!r}", ("params",))
+    try:
+        return Parameters.from_toml(value)
+    except ParameterError as exc:
+        raise SettingsError(f"params: {exc}", ("params",)) from None

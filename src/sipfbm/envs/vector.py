@@ -10,6 +10,11 @@ generators draw: each environment has its own, seeded ``seed + i`` as
 environment's order (rig, start, sensor noise), so that the trajectories are those
 of N :class:`BalanceEnv` with those seeds; the actions are checked once per call,
 vectorised.
+
+A rig with model extensions (friction, rotor inertia, actuator lag), nominal or reachable
+by the randomization, is stepped by :func:`sipfbm.envs._lanes.step_envs_ext` instead, each
+copy with its own parameters, extensions and applied torque (the lag's state); Table 1's
+rigs keep :func:`~sipfbm.envs._lanes.step_envs`.
 """
 
 from __future__ import annotations
@@ -27,10 +32,10 @@ from ..disturbances import force_schedule, knock_arm
 from ..errors import SettingsError
 from ..params import PARAM_NAMES
 from ..stops import SINGULARITY_LIMIT, StopCode
-from ._lanes import observe_envs, settings, step_envs, step_envs_pushed
+from ._lanes import observe_envs, settings, step_envs, step_envs_ext, step_envs_pushed
 from .balance import BRANCH, BalanceEnv, _start
-from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, initial_state,
-                     config_of, sample_param_array)
+from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, config_of, extended_rig,
+                     initial_state, sample_rig_arrays)
 
 #: Most copies one vector env may hold (about 1 kB of state each).
 MAX_NUM_ENVS = 2**20
@@ -58,7 +63,8 @@ class BalanceVectorEnv(VectorEnv):
     Everything :class:`BalanceEnv` takes is taken here, with the meaning it has for
     :class:`gymnasium.vector.SyncVectorEnv` of single environments: ``randomize``
     (constructor or ``reset`` option) gives each copy its own rig, drawn from its
-    generator at each of its resets, autoresets included; ``reset(options=...)``'s
+    generator at each of its resets, autoresets included (the model extensions' fields too:
+    friction, rotors and lag per copy); ``reset(options=...)``'s
     ``knocks`` and ``z0`` hold for the episodes that this ``reset`` starts (an
     autoreset, like SyncVectorEnv's ``env.reset()``, starts an episode without them).
 
@@ -106,6 +112,10 @@ class BalanceVectorEnv(VectorEnv):
         n = num_envs
         self._p = self.config.params.as_array()
         self._P = np.tile(self._p, (n, 1))
+        self._x = np.array(self.config.params.extensions())
+        self._X = np.tile(self._x, (n, 1))
+        self._applied = np.zeros((n, S.N_INPUT))
+        self._extended = extended_rig(self.config.params, self._ranges)
         self._z = np.tile(np.asarray(S.PAPER_EQUILIBRIUM, dtype=float), (n, 1))
         self._y_prev, self._v = np.zeros((n, S.N_Q)), np.zeros((n, S.N_Q))
         self._y, self._noise = np.empty((n, S.N_STATE)), np.zeros((n, S.N_Q))
@@ -146,8 +156,10 @@ class BalanceVectorEnv(VectorEnv):
         z0 = _start(opts["z0"]) if "z0" in opts else None
         self._seed(seed)
         self._ranges, self._knocks = ranges, knocks
+        self._extended = extended_rig(self.config.params, ranges)
         if not ranges:
             self._P[:] = self._p
+            self._X[:] = self._x
         every = np.ones(self.num_envs, dtype=bool)
         self._start(every, z0=z0, knocks=knocks)
         self._autoreset[:] = False
@@ -180,7 +192,7 @@ class BalanceVectorEnv(VectorEnv):
         for i in idx:
             rng = self._rngs[i]
             if ranges:  # else every row holds the nominal rig since the last reset()
-                self._P[i] = sample_param_array(ranges, rng, self._p)
+                self._P[i], self._X[i] = sample_rig_arrays(ranges, rng, self._p, self._x)
             if knocks:
                 self._arm[i] = knock_arm(knocks, self._P[i, _LCP])
             z = initial_state(cfg, rng)  # drawn under z0 too, as BalanceEnv draws it
@@ -188,6 +200,7 @@ class BalanceVectorEnv(VectorEnv):
         self._knocked[idx] = bool(knocks)
         self._steps[idx] = 0
         self._held[idx] = 0.0
+        self._applied[idx] = 0.0
 
     def _draw_noise(self, rows: np.ndarray | None) -> None:
         """This sample's angle noise of ``rows`` (a mask; None: every copy) from their generators."""
@@ -237,10 +250,16 @@ class BalanceVectorEnv(VectorEnv):
         obs, rewards = np.empty((n, S.N_STATE), dtype=np.float32), np.empty(n)
         terminated, truncated, self._codes = np.empty(n, dtype=bool), np.empty(n, dtype=bool), np.empty(n, np.int64)
         force = self._force()
-        kernel = step_envs if force is self._no_force else step_envs_pushed
-        kernel(self._z, a, self._held, self._P, self._arm, self._knocked, fresh, force, self._noise,
-                  self._y_prev, self._v, self._steps, self._settings, self._consts, self._y, obs, rewards,
-                  terminated, truncated, self._codes)
+        if self._extended:
+            step_envs_ext(a, force, self._settings, self._consts,
+                          (self._z, self._held, self._P, self._arm, self._knocked, fresh, self._noise, self._y_prev,
+                           self._v, self._steps, self._X, self._applied),
+                          (self._y, obs, rewards, terminated, truncated, self._codes))
+        else:
+            kernel = step_envs if force is self._no_force else step_envs_pushed
+            kernel(self._z, a, self._held, self._P, self._arm, self._knocked, fresh, force, self._noise,
+                   self._y_prev, self._v, self._steps, self._settings, self._consts, self._y, obs, rewards,
+                   terminated, truncated, self._codes)
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             return self._same_step(obs, rewards, terminated, truncated)
         self._autoreset = terminated | truncated
