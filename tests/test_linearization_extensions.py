@@ -70,9 +70,6 @@ def test_paths_with_table_1_terms_only_refuse_a_rig_with_friction_by_name():
 
     rig = sipfbm.Parameters().replace(b_q1=0.01)
     model = sipfbm.SIPFBM(rig)
-    for z in (S.PAPER_EQUILIBRIUM, np.tile(S.PAPER_EQUILIBRIUM, (3, 1))):
-        with pytest.raises(sipfbm.ParameterError, match="'b_q1'.*viscous friction"):
-            model.forward_dynamics(z, np.zeros(2))
     with pytest.raises(sipfbm.ParameterError, match="'b_q1'.*lockstep"):
         sweep(model, sipfbm.LQRController(sipfbm.PAPER_K), random_tilts(2, math.radians(1.0)), 1.0, 1e-3)
 

@@ -80,8 +80,8 @@ def linearize(model, z_eq=None) -> tuple[np.ndarray, np.ndarray]:
     rho[list(S.RHO_OF_Q)] = z_eq[S.POS]
     rho[list(S.RHO_OF_BETA)] = [beta1, beta2]
     p = model.params.as_array()
-    M = evaluate(gen.mass_matrix, (6, 6), rho, p) + _rotor_inertia(model.params)
-    R = evaluate(gen.projection, (6, 4), rho, p)
+    full = model.full_matrices(z_eq)  # M with the rotors (the generated extension terms), R
+    M, R = full.M, full.R
     G = evaluate(gen.gravity_jacobian, (6, 6), rho, p)
     Mbar = R.T @ M @ R
     stiffness = R.T @ G @ R
@@ -92,14 +92,6 @@ def linearize(model, z_eq=None) -> tuple[np.ndarray, np.ndarray]:
     B = np.zeros((S.N_STATE, S.N_INPUT))
     B[S.VEL, :] = np.linalg.solve(Mbar, model.input_matrix())
     return A, B
-
-
-def _rotor_inertia(params: Parameters) -> np.ndarray:
-    """The rotors' inertia at the full coordinates rho: ``Jr1``, ``Jr2`` at q1, q2, kg m^2, shape (6, 6)."""
-    M = np.zeros((S.N_RHO, S.N_RHO))
-    M[S.RHO_Q1, S.RHO_Q1] = params.Jr1
-    M[S.RHO_Q2, S.RHO_Q2] = params.Jr2
-    return M
 
 
 def _viscous_friction(params: Parameters) -> np.ndarray:
