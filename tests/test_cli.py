@@ -143,3 +143,24 @@ def test_the_text_output_of_each_command(capsys, tmp_path, monkeypatch, args, wo
     out = capsys.readouterr().out
     for w in words:
         assert w in out, (w, out)
+
+
+def test_gains_print_no_negative_zeros(capsys):
+    from sipfbm.cli import main
+
+    assert main(["gains"]) == 0
+    out = capsys.readouterr().out
+    assert "-0. " not in out and "-0.]" not in out, out
+
+
+def test_the_mjcf_scene_has_no_float_noise():
+    import re
+
+    from sipfbm.export.mjcf import mjcf
+
+    from sipfbm import Parameters
+
+    text = mjcf(Parameters())
+    world = text[text.index("<worldbody>"):text.index('<body name="link1"')]
+    noisy = [n for n in re.findall(r"-?\d+\.\d+", world) if len(n.lstrip("-").replace(".", "").strip("0")) > 10]
+    assert not noisy, noisy

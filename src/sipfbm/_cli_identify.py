@@ -172,6 +172,7 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
     if as_json:
         click.echo(dumps(report, indent=2))
         return
+    click.echo(f"{'base parameter (combination of the rig fields)':48s} {'value (SI)':>13s}    {'std. error'}")
     for row in report["base_parameters"]:
         click.echo(f"{row['combination']:48s} {row['value']: .6e} +- {row['stderr']:.2e}")
     click.echo(f"condition number  {result.condition:.4g} (weighted regressor, unit-norm columns)")

@@ -35,7 +35,9 @@ def _load_params(path: str | None) -> Parameters:
 
 
 def _fmt_matrix(M: np.ndarray, prec: int = 6) -> str:
-    return np.array2string(np.asarray(M), precision=prec, suppress_small=True, max_line_width=160)
+    M = np.asarray(M, dtype=float)
+    M = np.where(np.abs(M) < 0.5 * 10.0 ** -prec, 0.0, M)  # what would print as 0 prints as 0, never -0.
+    return np.array2string(M, precision=prec, suppress_small=True, max_line_width=160)
 
 
 _params_option = click.option(

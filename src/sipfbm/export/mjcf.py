@@ -138,6 +138,11 @@ def _v(*xs: float) -> str:
     return " ".join(_f(x) for x in xs)
 
 
+def _scene(*xs: float) -> str:
+    """Floats of the scene (floor, light, cameras, housings: no physics) to 9 significant digits, -0 as 0."""
+    return " ".join(f"{float(x) + 0.0:.9g}" for x in xs)
+
+
 def _quat_z(angle: float) -> str:
     """Quaternion (w, x, y, z) of a rotation by ``angle`` about z."""
     return _v(math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
@@ -415,13 +420,13 @@ def _scene_world(p: Parameters) -> str:
     rig_pos = (L + 0.6 * (2 * L + h), -1.1 * (2 * L + h), 0.3 + 0.7 * h)
     none = 'contype="0" conaffinity="0"'
     housing = "".join(
-        f'\n    <geom name="motor{i}_geom" type="cylinder" pos="{_v(x, 0, (FLOOR_Z - 0.004) / 2)}" '
-        f'size="{_v(0.022, (-FLOOR_Z - 0.004) / 2)}" {none} rgba="{_RGBA["housing"]}"/>'
+        f'\n    <geom name="motor{i}_geom" type="cylinder" pos="{_scene(x, 0, (FLOOR_Z - 0.004) / 2)}" '
+        f'size="{_scene(0.022, (-FLOOR_Z - 0.004) / 2)}" {none} rgba="{_RGBA["housing"]}"/>'
         for i, x in ((1, 0.0), (2, 2 * L)))
     return f"""
-    <light name="sun" directional="true" pos="{_v(L, -0.5, 1.5)}" dir="-0.3 0.4 -1" diffuse="0.55 0.55 0.55"
+    <light name="sun" directional="true" pos="{_scene(L, -0.5, 1.5)}" dir="-0.3 0.4 -1" diffuse="0.55 0.55 0.55"
            castshadow="false"/>
-    <geom name="floor" type="plane" pos="{_v(L, 0.5 * L, FLOOR_Z)}" size="{_v(8 * L, 8 * L, 0.01)}"
+    <geom name="floor" type="plane" pos="{_scene(L, 0.5 * L, FLOOR_Z)}" size="{_scene(8 * L, 8 * L, 0.01)}"
           material="floor_mat" {none}/>{housing}
-    <camera name="rig" mode="fixed" pos="{_v(*rig_pos)}" xyaxes="{_v(*look_at(rig_pos, target))}" fovy="40"/>
-    <camera name="top" mode="fixed" pos="{_v(L, 0.5 * L, 1.2 * (2 * L + h))}" xyaxes="1 0 0 0 1 0" fovy="40"/>"""
+    <camera name="rig" mode="fixed" pos="{_scene(*rig_pos)}" xyaxes="{_scene(*look_at(rig_pos, target))}" fovy="40"/>
+    <camera name="top" mode="fixed" pos="{_scene(L, 0.5 * L, 1.2 * (2 * L + h))}" xyaxes="1 0 0 0 1 0" fovy="40"/>"""
