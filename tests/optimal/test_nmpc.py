@@ -116,3 +116,12 @@ def test_bad_options_and_measurements():
         NMPCOptions(variant="acados")
     with pytest.raises(StateError):
         NMPCController(clock=lambda: 0.0)(0.0, np.full(8, np.inf))
+
+
+def test_making_the_nmpc_prints_no_licence_notice(capfd):
+    from sipfbm.optimal.nmpc import NMPCController, NMPCOptions
+
+    capfd.readouterr()
+    NMPCController(options=NMPCOptions(horizon=7))  # a horizon of its own: its QP solver is made here
+    out, err = capfd.readouterr()
+    assert "qpOASES" not in out + err, out + err

@@ -74,8 +74,7 @@ def _stdout_to_stderr() -> Iterator[None]:
 def _nmpc(params: Parameters, dt: float):
     from ..optimal.nmpc import benchmark_factory  # needs CasADi: imported only when asked for
 
-    with _stdout_to_stderr():  # qpOASES prints its notice on standard output when the QP is made
-        return benchmark_factory(params, dt)
+    return benchmark_factory(params, dt)
 
 
 #: Built-in controllers: name -> factory(params, dt). ``paper``: the printed K; ``lqr``: the continuous

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import state as S
-from .deps import require_casadi
+from .deps import native_output_dropped, require_casadi
 from .model import model_for, rk4_step
 
 _NX, _NU, _NM = S.N_STATE, S.N_INPUT, 3
@@ -66,8 +66,9 @@ class RTIStep:
         nrow = n * (_NM + 2)
         H = ca.Sparsity.dense(_NU * n, _NU * n)
         A = ca.Sparsity.dense(nrow, _NU * n)
-        self.qp = ca.conic("rti_qp", "qpoases", {"h": H, "a": A},
-                           {"printLevel": "none", "error_on_fail": False, "sparse": False})
+        with native_output_dropped():  # qpOASES's notice, printed whenever a solver is made
+            self.qp = ca.conic("rti_qp", "qpoases", {"h": H, "a": A},
+                               {"printLevel": "none", "error_on_fail": False, "sparse": False})
 
     def linearize(self, xbar: np.ndarray, ubar: np.ndarray):
         """Interval ends (N, 8), A (N, 8, 8), B (N, 8, 2); node measures (N, 3) and Jacobians (N, 3, 8) at 1..N.

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import io
+import os
 import sys
 import threading
 from types import ModuleType
@@ -42,6 +43,26 @@ def require_casadi(purpose: str = "optimal control") -> ModuleType:
         return importlib.import_module("casadi")
     except ImportError:
         raise OptionalDependencyError(f"{purpose} needs CasADi, which is not installed: {INSTALL_HINT}") from None
+
+
+@contextlib.contextmanager
+def native_output_dropped():
+    """Standard output of compiled code (file descriptor 1) discarded for the block.
+
+    qpOASES prints its licence notice whenever a QP solver is made, whatever its ``printLevel``:
+    on the descriptor, or through Python's ``sys.stdout`` where CasADi routes its output there;
+    both are discarded for the block (``sys.stdout`` is flushed first).
+    """
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "wb") as devnull:
+            os.dup2(devnull.fileno(), 1)
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 #: What CasADi writes on stderr when a Ctrl-C interrupted one of its solvers.
