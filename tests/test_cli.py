@@ -164,3 +164,18 @@ def test_the_mjcf_scene_has_no_float_noise():
     world = text[text.index("<worldbody>"):text.index('<body name="link1"')]
     noisy = [n for n in re.findall(r"-?\d+\.\d+", world) if len(n.lstrip("-").replace(".", "").strip("0")) > 10]
     assert not noisy, noisy
+
+
+def test_a_shown_scenario_is_a_file_that_simulates_as_the_shipped_one(tmp_path, capsys):
+    # scenarios --show NAME > mine.toml; simulate mine.toml: the same run as simulate NAME
+    assert main(["scenarios", "--show", "free-fall"]) == 0
+    mine = tmp_path / "mine.toml"
+    mine.write_text(capsys.readouterr().out)
+    for source, out in ((str(mine), "a"), ("free-fall", "b")):
+        assert main(["simulate", source, "--out", str(tmp_path / out), "--no-figures"]) == 0
+    a, b = ((tmp_path / d / "trajectory.csv").read_text() for d in "ab")
+    assert a == b and len(a.splitlines()) > 10
+    capsys.readouterr()
+    assert main(["scenarios", "--show", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "paper-simulation" in err

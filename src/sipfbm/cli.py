@@ -268,11 +268,17 @@ def _print_tracking(summary: dict) -> None:
 
 
 @cli.command()
+@click.option("--show", "show", metavar="NAME", default=None,
+              help="Print the TOML of the shipped scenario NAME, to start a file of your own from "
+                   "(`sipfbm scenarios --show paper-simulation > mine.toml`).")
 @_json_option
-def scenarios(as_json: bool) -> None:
-    """List the scenarios shipped with sipfbm."""
+def scenarios(as_json: bool, show: str | None = None) -> None:
+    """List the scenarios shipped with sipfbm (or print one's TOML with --show)."""
     from . import scenario as sc
 
+    if show is not None:
+        click.echo(sc.shipped_text(show), nl=False)
+        return
     shipped = sc.shipped()
     if as_json:
         click.echo(dumps(shipped, indent=2))

@@ -331,6 +331,29 @@ def shipped() -> dict[str, str]:
     return out
 
 
+def shipped_text(name: str) -> str:
+    """The TOML text of a shipped scenario, to start a file of one's own from.
+
+    Parameters
+    ----------
+    name : str
+        A shipped name (:func:`shipped` lists them).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ScenarioError
+        No shipped scenario has that name (the message lists them).
+    """
+    names = list(shipped())
+    if name not in names:
+        raise ScenarioError(f"no shipped scenario is named {name!r}; the shipped ones: {', '.join(names)}")
+    return (resources.files(__package__ + ".scenarios") / f"{name}.toml").read_text(encoding="utf-8")
+
+
 def load(name_or_path: str | Path, *, allow_code: bool = False) -> Scenario:
     """A shipped scenario by name, or a user's TOML file by path (``name_or_path``).
 
