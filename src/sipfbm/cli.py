@@ -64,9 +64,15 @@ def cli() -> None:
 @click.option("--discrete", is_flag=True, help="--schedule: discrete LQR on the ZOH model at --dt (else continuous).")
 @click.option("-o", "--output", "output", type=click.Path(dir_okay=False), default=None,
               help="--schedule: the .npz file to write.")
+@click.option("--margins", "margins", is_flag=True,
+              help="Gain, phase, stability and disk margins at the plant input of the paper's K and the LQR "
+                   "design, each loop broken at one actuator (the other closed).")
+@click.option("--margins-figure", "margins_figure", type=click.Path(dir_okay=False), default=None,
+              help="--margins: also write their Bode and Nyquist plots to this PNG file.")
 @_json_option
 def gains(params_file: str | None, dt: float, as_json: bool, schedule: bool = False, grid: int = 17,
-          discrete: bool = False, output: str | None = None) -> None:
+          discrete: bool = False, output: str | None = None, margins: bool = False,
+          margins_figure: str | None = None) -> None:
     """Linearize at the paper's equilibrium and design the LQR gains (Sec. 4.2).
 
     With --schedule: LQR designs at a grid of upright equilibria over the workspace, saved to -o FILE.npz
@@ -84,6 +90,9 @@ def gains(params_file: str | None, dt: float, as_json: bool, schedule: bool = Fa
     model = SIPFBM(_load_params(params_file))
     A, B = model.linearize()
     cont = lqr(A, B)
+    if margins or margins_figure is not None:
+        _gains_margins(A, B, {"paper": PAPER_K, "lqr": cont.K}, margins_figure, as_json)
+        return
     with _options_named({"dt": "--dt"}):
         disc = dlqr(A, B, dt)
     comparison = gain_comparison(cont.K)
@@ -635,6 +644,37 @@ def compile_cmd(jobs: int, only: tuple[str, ...], as_json: bool) -> None:
         return
     for name, s in seconds.items():
         click.echo(f"{name:<12s} {s:7.2f} s")
+
+
+def _gains_margins(A, B, designs: dict, figure: str | None, as_json: bool) -> None:
+    """``gains --margins``: the loop margins of each design, a table or JSON, and optionally the figure."""
+    from .control.margins import input_margins
+
+    out = {name: [m.to_dict() for m in input_margins(A, B, K)] for name, K in designs.items()}
+    if figure is not None:
+        from . import plots
+        from .outputs import staged_path
+
+        fig = plots.plot_margins(A, B, designs)
+        with staged_path(figure, ".png") as tmp:  # a temporary file renamed into place
+            fig.savefig(tmp, format="png", dpi=plots.DPI)
+    if as_json:
+        click.echo(dumps({"loops": out, "figure": figure}, indent=2))
+        return
+    click.echo("Margins at the plant input, the loop broken at one actuator (the other closed); "
+               "tau = -K (z - z_e) on the linearization")
+    click.echo(f"  {'design':7s} {'loop':5s} {'gain margins':>22s} {'phase margin':>13s} {'at':>10s} "
+               f"{'|1+L| min':>10s} {'disk alpha':>11s} {'disk gains':>15s} {'disk phase':>11s}")
+    for name, loops in out.items():
+        for m in loops:
+            gms = ", ".join(f"{g:.3g}" for g in m["gain_margins"]) or "none"
+            lo, hi = m["disk_gain_range"]
+            click.echo(f"  {name:7s} {m['actuator']:5s} {gms:>22s} {m['phase_margin_deg']:12.2f}° "
+                       f"{m['gain_crossover']:7.2f} r/s {m['stability_margin']:10.3f} {m['disk_margin']:11.3f} "
+                       f"{lo:7.3f}-{hi:<7.3f} {m['disk_phase_margin_deg']:10.2f}°")
+    click.echo("  (gain margins below 1 are reductions that destabilize: the plant is open-loop unstable)")
+    if figure is not None:
+        click.echo(f"wrote             {figure}")
 
 
 def _gains_schedule(params_file, dt, grid, discrete, output, as_json) -> None:

@@ -497,6 +497,52 @@ def save(figs: Mapping[str, Figure], outdir: str | Path, *, dpi: int = DPI) -> l
     return paths
 
 
+# --------------------------------------------------------------------------- loop margins
+
+def plot_margins(A, B, designs: Mapping[str, Any], fig: Figure | None = None) -> Figure:
+    """Bode magnitude and phase, and the Nyquist curve, of the loops broken at each actuator.
+
+    Parameters
+    ----------
+    A : array_like, shape (8, 8)
+    B : array_like, shape (8, 2)
+        Continuous-time linearization.
+    designs : mapping of str to array_like, shape (2, 8)
+        Gains by name (``tau = -K (z - z_eq)``), e.g. ``{"paper": PAPER_K, "lqr": K}``.
+    fig : matplotlib.figure.Figure, optional
+        Where to draw (three axes are added); default a new 12 x 4 in figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure as _Figure
+
+    from .control.margins import loop_at_input, response
+
+    fig = fig or _Figure(figsize=(12.0, 4.0), layout="constrained")
+    mag, phase, nyq = fig.subplots(1, 3)
+    w = np.geomspace(0.1, 1e4, 2000)
+    for name, K in designs.items():
+        for i, style in ((0, "-"), (1, "--")):
+            L = response(loop_at_input(A, B, K, i), w)
+            label = f"{name}, broken at tau{i + 1}"
+            mag.semilogx(w, 20 * np.log10(np.abs(L)), style, label=label)
+            ph = np.degrees(np.unwrap(np.angle(L)))
+            phase.semilogx(w, ph - 360.0 * np.ceil(ph.max() / 360.0), style, label=label)  # in (-360, 0]
+            nyq.plot(L.real, L.imag, style, label=label)
+    mag.axhline(0.0, color="0.5", lw=0.8)
+    mag.set(xlabel="frequency [rad/s]", ylabel="|L(jw)| [dB]", title="loop gain at the plant input")
+    phase.axhline(-180.0, color="0.5", lw=0.8)
+    phase.set(xlabel="frequency [rad/s]", ylabel="phase of L(jw) [deg]",
+              title="loop phase (crossing -180 deg: a gain margin)")
+    nyq.plot([-1.0], [0.0], "k+", ms=12)
+    nyq.set(xlim=(-3.0, 1.5), ylim=(-2.25, 2.25), xlabel="Re L(jw)", ylabel="Im L(jw)",
+            title="Nyquist (the cross is -1)", aspect="equal")
+    mag.legend(fontsize="small")
+    return fig
+
+
 # --------------------------------------------------------------------------- workspace
 
 #: Size of the workspace map, in.

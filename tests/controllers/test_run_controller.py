@@ -15,7 +15,7 @@ import pytest
 
 from sipfbm.cli import main
 
-FACTORY = "tests.control.factories:python_dlqr"
+FACTORY = "tests.controllers.factories:python_dlqr"
 
 
 def _run(tmp_path, capsys, *args, duration="2"):

@@ -18,7 +18,7 @@ from sipfbm.readers import read_log
 
 from . import hostile_factories
 
-MODULE = "tests.control.hostile_factories"
+MODULE = "tests.controllers.hostile_factories"
 SOURCE = hostile_factories.__file__
 
 COMMANDS = {

@@ -12,7 +12,7 @@ from sipfbm import state as S
 from sipfbm.cli import main
 from sipfbm.trajectory import Trajectory
 
-FACTORY = "tests.control.factories:python_dlqr"
+FACTORY = "tests.controllers.factories:python_dlqr"
 
 
 def _simulate(tmp_path, name, *args):
@@ -107,9 +107,9 @@ def _refused(capsys, tmp_path, out, code):
 @pytest.mark.parametrize("args, words", [
     (["--controller", "nope"], "unknown controller 'nope'"),
     (["--controller", "no.such.module:f"], "cannot import"),
-    (["--controller", "tests.control.factories:missing"], "no callable 'missing'"),
-    (["--controller", "tests.control.factories:not_a_controller"], "not a controller"),
-    (["--controller", "tests.control.factories:failing"], "the factory failed"),
+    (["--controller", "tests.controllers.factories:missing"], "no callable 'missing'"),
+    (["--controller", "tests.controllers.factories:not_a_controller"], "not a controller"),
+    (["--controller", "tests.controllers.factories:failing"], "the factory failed"),
     (["--controller", "ppo", "--gains", "lqr"], "not both"),
     (["--controller", "ppo", "--plan", "p.npz"], "no gains or controller"),
 ])
