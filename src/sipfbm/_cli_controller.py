@@ -51,6 +51,11 @@ def echo_controller(summary: dict) -> None:
                    f"LQR fallbacks {own.get('fallbacks')}")
     elif own is not None:
         click.echo("controller says   " + ", ".join(f"{k} {v}" for k, v in own.items()))
+    est = summary.get("estimation_rms")
+    if est:
+        angles = ", ".join(f"{k} {1e3 * est[k]:.3g}" for k in ("q1", "phi", "theta", "q2"))
+        rates = ", ".join(f"{k} {1e3 * est[k]:.3g}" for k in ("dq1", "dphi", "dtheta", "dq2"))
+        click.echo(f"estimation RMS    {angles} mrad; {rates} mrad/s")
     plan = summary.get("plan")
     if plan is not None and "error" in plan:
         click.echo(f"plan              {plan['error']}")

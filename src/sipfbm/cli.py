@@ -219,6 +219,9 @@ def _print_summary(summary: dict, files: list[str]) -> None:
 @click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
               help="TOML file of the rig's parameters (what `sipfbm identify -o` writes; fields it omits keep "
                    "Table 1's values); replaces the scenario's rig.")
+@click.option("--estimator", "estimator", type=click.Choice(["filter", "kalman", "ekf"]), default=None,
+              help="Feed the controller a state estimate from the measured angles: the velocity filter, a "
+                   "steady-state Kalman filter on the linearized rig, or an extended Kalman filter (docs/estimation.md).")
 @click.option("--t-final", "t_final", type=float, default=None, help="Override the duration, s.")
 @click.option("--no-figures", is_flag=True, help="Write only the CSV and the summary.")
 @click.option("--excite", default=None, help="Add an excitation torque for identification, e.g. "
@@ -227,7 +230,8 @@ def _print_summary(summary: dict, files: list[str]) -> None:
 @_json_option
 def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | None, no_figures: bool,
              excite: str | None, as_json: bool, controller_spec: str | None = None,
-             plan_file: str | None = None, allow_code: bool = False, params_file: str | None = None) -> None:
+             plan_file: str | None = None, allow_code: bool = False, params_file: str | None = None,
+             estimator: str | None = None) -> None:
     """Run a SCENARIO (a shipped name, see `sipfbm scenarios`, or a TOML file).
 
     Writes DIR/trajectory.csv, DIR/summary.json and PNG figures in the style of
@@ -237,12 +241,13 @@ def simulate(scenario: str, out_dir: str, gains: str | None, t_final: float | No
     from . import scenario as sc
     from .painter import Painter
 
-    with _options_named({**_cli_controller.OPTION_NAMES, "params": "--params"}):
+    with _options_named({**_cli_controller.OPTION_NAMES, "params": "--params", "estimator": "--estimator"}):
         loaded = sc.load(scenario, allow_code=allow_code)
         if params_file is not None:
             loaded = dataclasses.replace(loaded, params=Parameters.from_toml(params_file))
         # an infeasible reference is refused before anything is written
         chosen = sc.with_controller(loaded, gains=gains, controller=controller_spec, plan=plan_file)
+        chosen = sc.estimated(chosen, estimator)
     sc_obj, controller = chosen.scenario, chosen.controller
     if excite is not None:
         from .excitation import Excited, parse_spec

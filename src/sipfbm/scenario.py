@@ -545,6 +545,8 @@ class Controlled:
             from .optimal.execute import report
 
             out["plan"] = report(self.plan, t, z, tau, self.scenario.params)
+        if callable(getattr(self.controller, "estimation_error", None)):  # an estimator and the true states
+            out["estimation_rms"] = self.controller.estimation_error(z)
         if self.note:
             out["controller_note"] = self.note
         return out
@@ -619,6 +621,44 @@ def with_controller(scenario: Scenario, *, gains: str | None = None, controller:
     if scenario.tau_limit is not None:
         built = _Clipped(built, scenario.tau_limit)
     return Controlled(scenario, built, spec, note=note)
+
+
+def estimated(chosen: Controlled, estimator: str | None) -> Controlled:
+    """``chosen`` with its controller fed a state estimator (:mod:`sipfbm.estimation`), or ``chosen`` for None.
+
+    The estimator runs at the scenario's sampling period on its sensors, with its rig and actuation
+    delay; a continuous scenario is run sampled at :data:`SAMPLED_DT` instead (the note says so).
+
+    Parameters
+    ----------
+    chosen : Controlled
+        From :func:`with_controller`.
+    estimator : {"filter", "kalman", "ekf"} or None
+        :data:`sipfbm.estimation.ESTIMATORS`.
+
+    Returns
+    -------
+    Controlled
+
+    Raises
+    ------
+    SettingsError
+        An unknown estimator (settings ``estimator``), or a controller that does not run every sample.
+    """
+    if estimator is None:
+        return chosen
+    from .estimation import with_estimator
+
+    scenario, note = chosen.scenario, chosen.note
+    if scenario.dt is None:
+        scenario = _replace(scenario, dt=SAMPLED_DT)
+        note = note or f"the scenario is continuous; the estimator and its controller run at {SAMPLED_DT:g} s ZOH"
+    controller = with_estimator(chosen.controller, estimator, scenario.params, scenario.dt, scenario.sensors,
+                                delay=scenario.delay)
+    import dataclasses
+
+    return dataclasses.replace(chosen, scenario=scenario, controller=controller, name=f"{chosen.name} + {estimator}",
+                               note=note)
 
 
 def check_tracking(scenario: Scenario, spec: str | None, plan=None) -> None:

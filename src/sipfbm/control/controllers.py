@@ -174,7 +174,15 @@ class LQRController(BaseController):
             a.setflags(write=False)
 
     def law(self, t: float, y: np.ndarray) -> np.ndarray:
-        """``-K (y - z_eq)``, N m, (2,) (the compiled loops apply the same law: :func:`sipfbm._simloop.lqr_torque`)."""
+        """``-K (y - z_eq)``, N m, (2,) (the compiled loops apply the same law: :func:`sipfbm._simloop.lqr_torque`).
+
+        Parameters
+        ----------
+        t : float
+            Time, s (unused: the law is static).
+        y : numpy.ndarray, shape (8,)
+            Measured state, checked by the base's ``__call__``.
+        """
         return -self.K @ (y - self.z_eq)
 
     def __repr__(self) -> str:
