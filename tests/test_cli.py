@@ -179,3 +179,13 @@ def test_a_shown_scenario_is_a_file_that_simulates_as_the_shipped_one(tmp_path, 
     assert main(["scenarios", "--show", "nope"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "paper-simulation" in err
+
+
+@pytest.mark.parametrize("args, words", [
+    (["kinematics", "direct", "0", "90"], "90 deg = 1.5708 rad"),
+    (["kinematics", "inverse", "127", "127"], "127 mm = 0.127 m"),
+])
+def test_a_value_in_the_wrong_unit_is_refused_with_the_conversion(capsys, args, words):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err, err

@@ -6,6 +6,7 @@ Every error the user can cause prints one line on stderr and exits with status 2
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import os
 import signal
@@ -150,6 +151,10 @@ def direct(q1: float, q2: float, branch: str, params_file: str | None, as_json: 
     """Base position (xb, yb) in m from the joint angles Q1, Q2 in rad."""
     from . import kinematics as kin
 
+    for name, value in (("Q1", q1), ("Q2", q2)):  # a value in degrees read as radians, refused with the hint
+        if math.isfinite(value) and abs(value) > 2 * math.pi:
+            raise CLIError(f"{name} = {value:g} rad is more than a turn: the angles are in radians "
+                           f"({value:g} deg = {math.radians(value):.6g} rad)")
     p = _load_params(params_file)
     b = int(branch)
     xb, yb = kin.direct(q1, q2, p, branch=b)
@@ -169,6 +174,10 @@ def inverse(xb: float, yb: float, mode: str, params_file: str | None, as_json: b
     """Joint angles (q1, q2) in rad that put the base at XB, YB in m."""
     from . import kinematics as kin
 
+    for name, value in (("XB", xb), ("YB", yb)):  # a position in mm read as metres, refused with the hint
+        if math.isfinite(value) and abs(value) > 10.0:
+            raise CLIError(f"{name} = {value:g} m is far beyond any five-bar: the positions are in metres "
+                           f"({value:g} mm = {value / 1000:.6g} m)")
     p = _load_params(params_file)
     q1, q2 = kin.inverse(xb, yb, p, mode=mode)
     branch = kin.branch_of(q1, q2, xb, yb, p)
@@ -281,7 +290,7 @@ def _print_tracking(summary: dict) -> None:
                f"peak {_fmt(tr['peak_error_after_mm'], 'mm')}")
 
 
-@cli.command()
+@cli.command(short_help="List the shipped scenarios, or print one's TOML (--show NAME).")
 @click.option("--show", "show", metavar="NAME", default=None,
               help="Print the TOML of the shipped scenario NAME, to start a file of your own from "
                    "(`sipfbm scenarios --show paper-simulation > mine.toml`).")
