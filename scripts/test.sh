@@ -4,4 +4,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install --quiet -e ".[test]"
-exec .venv/bin/python -m pytest "$@"
+# The 25 slowest tests are listed at the end, so that the suite's time can be watched run by run.
+exec .venv/bin/python -m pytest --durations=25 "$@"
