@@ -62,30 +62,6 @@ def test_what_the_linearization_leaves_out_is_said():
     assert len(notes) == 2 and "Fc_q1" in notes[0] and "T_act = 0.002" in notes[1]
 
 
-def test_paths_with_table_1_terms_only_refuse_a_rig_with_friction_by_name():
-    # Never a silently frictionless answer: the model's own kernels, the sweep's lanes and the environments.
-    import math
-
-    from sipfbm.sweep import random_tilts, sweep
-
-    rig = sipfbm.Parameters().replace(b_q1=0.01)
-    model = sipfbm.SIPFBM(rig)
-    with pytest.raises(sipfbm.ParameterError, match="'b_q1'.*lockstep"):
-        sweep(model, sipfbm.LQRController(sipfbm.PAPER_K), random_tilts(2, math.radians(1.0)), 1.0, 1e-3)
-
-
-def test_the_benchmark_refuses_a_rig_with_model_extensions_in_one_line(tmp_path, capsys):
-    from sipfbm.cli import main
-
-    rig = tmp_path / "rig.toml"
-    rig.write_text("b_q1 = 0.01\n")
-    assert main(["benchmark", "--params", str(rig), "--runs-per-criterion", "2", "--criteria", "tilt",
-                 "-o", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "'b_q1'" in err and "benchmark" in err
-    assert not (tmp_path / "out").exists()
-
-
 def test_gains_for_a_rig_with_coulomb_friction_say_what_the_design_leaves_out(tmp_path, capsys):
     from sipfbm.cli import main
 

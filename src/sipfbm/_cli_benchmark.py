@@ -38,7 +38,8 @@ def _executor_options(command):
 @click.argument("controllers", nargs=-1)
 @click.option("--runs-per-criterion", type=int, default=640, show_default=True,
               help="Runs of each criterion for each controller.")
-@click.option("--criteria", default=None, help="Comma-separated subset of the criteria (default: all).")
+@click.option("--criteria", default=None, help="Comma-separated criteria (default: the eight of the board; 'friction' and 'rotor', "
+                   "a mismatch of the motors' viscous friction or rotor inertia, on request).")
 @click.option("--t-final", "t_final", type=float, default=None,
               help="Duration of a run, s (default 5; with --plan, the plan's duration + 3).")
 @click.option("--plan", "plan_file", type=click.Path(dir_okay=False), default=None,
@@ -58,7 +59,7 @@ def benchmark(controllers, runs_per_criterion, criteria, t_final, plan_file, see
               resume, out_dir, params_file, no_figure, as_json) -> None:
     """Score CONTROLLER ... (built-in names, or module:factory; default: lqr dlqr; with --plan: tvlqr) on
     the robustness criteria: model mismatch, encoder resolution, measurement noise, torque noise, actuator
-    lag, delay, knocks, initial tilt."""
+    lag, delay, knocks, initial tilt (and, with --criteria, friction and rotor inertia mismatch)."""
     from dataclasses import asdict
 
     from .benchmark import Plan, run_benchmark

@@ -33,6 +33,15 @@ per-lane statuses out: for a vectorised environment), :func:`derivative_lanes`
 :meth:`sipfbm.SIPFBM.forward_dynamics`) and :func:`sweep_linear` (whole sampled
 LQR runs with ideal sensors, for :func:`sipfbm.sweep.sweep`).
 
+All three are Table 1's model. A rig with model extensions (friction, rotor inertia, the
+actuator lag ``T_act``: :meth:`sipfbm.Parameters.extensions`) has its own two beside them, compiled
+only when such a rig runs: :func:`step_lanes_ext` (one held sample of each lane, for the
+benchmark's lanes) and :func:`sweep_linear_ext` (:func:`sweep_linear`'s runs). Their stage inlines
+:func:`sipfbm._scalar_dynamics.accelerations_ext` at the torques applied behind the lag, those of
+:func:`sipfbm._simloop.lag` at each stage's time (the rule of :func:`sipfbm._simloop.advance_ext`,
+with ``nsub = 1``: the same numbers as the simulator's extended loop, tested). They call libm
+(the Coulomb terms' ``tanh``, the lag's ``exp``) and run on one thread, blocks of lanes in turn.
+
 The compiled entry points are cached on disk by :func:`sipfbm._jitcache.njit`:
 a regeneration of ``_generated.py`` or an edit of any file of
 :data:`sipfbm._jitcache.KERNEL_SOURCES` makes numba compile them again (numba's own stamp sees only this file).
@@ -41,17 +50,18 @@ a regeneration of ``_generated.py`` or an edit of any file of
 from __future__ import annotations
 
 import math
-import types
 
 import numba
 import numpy as np
 
 from . import _jitcache
+from ._scalar_dynamics import accelerations_ext, extensions_tuple
 from ._scalar_dynamics import checked as _checked
 from ._scalar_dynamics import five_bar as _five_bar
 from ._scalar_dynamics import forward_terms_s, sincos
 from ._scalar_dynamics import links as _links
 from ._scalar_dynamics import reduced_q as _reduced_q
+from ._simloop import lag as _simloop_lag
 from .stops import StopCode
 
 #: Lanes per block (the inner, vectorised loop).
@@ -361,6 +371,215 @@ def sweep_linear(z0, p, branch, dt, n, K, z_eq, tau_limit, fall_limit, singulari
             _control(wk, nl, Kt, zeq, lim)
             _rk4(wk, nl, pt, branch, dt)
             _records(wk, nl, k, pt, branch, fall_limit, singularity_limit, band)
+            alive = 0
+            for l in range(nl):
+                alive += wk[_CODE, l] == _OK
+            if alive == 0:
+                break
+        for l in range(nl):
+            code[lo + l] = int(wk[_CODE, l])
+            done[lo + l] = int(wk[_DONE, l])
+            peak_tilt[lo + l] = wk[_PEAK_TILT, l]
+            peak_tau[lo + l] = wk[_PEAK_TAU, l]
+            last_out[lo + l] = int(wk[_LAST_OUT, l])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The extended model (friction, rotor inertia, actuator lag): its own stage beside Table 1's, used only for a
+# rig with extensions. Its work array has ROWS_EXT rows: those of the module docstring, then the applied
+# torques at the sample's start (rows 32-33, N m) and the push on each lane (rows 34-36, N).
+
+#: Rows of an extended block's work array.
+ROWS_EXT = 37
+_A, _F = 32, 34
+
+#: :func:`sipfbm._simloop.lag` inlined (the same source: the one rule of the held command's lag).
+_lag = _inl(_simloop_lag.py_func)
+
+
+@_inl
+def _stage_state(wk, l, stage, cs):
+    """The state ``z + cs k`` of lane ``l`` at an RK4 stage (``z`` itself at stage 0), an 8-tuple."""
+    if stage == 0:
+        return wk[0, l], wk[1, l], wk[2, l], wk[3, l], wk[4, l], wk[5, l], wk[6, l], wk[7, l]
+    return (wk[0, l] + cs * wk[8, l], wk[1, l] + cs * wk[9, l], wk[2, l] + cs * wk[10, l],
+            wk[3, l] + cs * wk[11, l], wk[4, l] + cs * wk[12, l], wk[5, l] + cs * wk[13, l],
+            wk[6, l] + cs * wk[14, l], wk[7, l] + cs * wk[15, l])
+
+
+@_inl
+def _stage_ext(wk, nl, m, stage, cs, wt, s):
+    """One RK4 stage of the extended model for lanes ``[0, nl)``, ``s`` s into the sample, as :func:`_stage`.
+
+    ``m = (p, x, arm, branch)``: the 18 parameters and the 16 extensions (tuples), where the pushes
+    of rows 34-36 act (m) and the branch. The torques are those applied at ``s`` behind the lag of
+    ``x[14]`` s (:func:`sipfbm._simloop.lag` of the command, rows 24-25, from rows 32-33).
+    """
+    p, x, arm, branch = m
+    T = x[14]
+    for l in range(nl):
+        z0, z1, z2, z3, z4, z5, z6, z7 = _stage_state(wk, l, stage, cs)
+        t0 = _lag(wk[_TAU, l], wk[_A, l], s, T)
+        t1 = _lag(wk[_TAU + 1, l], wk[_A + 1, l], s, T)
+        fin = math.isfinite(0.0 * z0 + 0.0 * z1 + 0.0 * z2 + 0.0 * z3 + 0.0 * z4 + 0.0 * z5 + 0.0 * z6
+                            + 0.0 * z7 + 0.0 * t0 + 0.0 * t1)
+        a0, a1, a2, a3, st = accelerations_ext(z0, z1, z2, z3, z4, z5, z6, z7, t0, t1, wk[_F, l], wk[_F + 1, l],
+                                               wk[_F + 2, l], arm, p, x, branch)
+        st = st if fin else _NONFINITE
+        old = wk[_ST, l]
+        wk[_ST, l] = st if old == _OK else old
+        wk[8, l] = z4
+        wk[9, l] = z5
+        wk[10, l] = z6
+        wk[11, l] = z7
+        wk[12, l] = a0
+        wk[13, l] = a1
+        wk[14, l] = a2
+        wk[15, l] = a3
+        for i in range(8):
+            wk[_ACC + i, l] += wt * wk[_K + i, l]
+
+
+@_inl
+def _rk4_ext(wk, nl, m, h):
+    """One held sample of ``h`` s of the extended model (one RK4 step, the lag exact), as :func:`_rk4`.
+
+    A lane whose step is OK ends with its applied torques (rows 32-33) at ``h``, as
+    :func:`sipfbm._simloop.advance_ext` with ``nsub = 1``.
+    """
+    for l in range(nl):
+        for i in range(16):
+            wk[_K + i, l] = 0.0
+    for stage in range(4):
+        _stage_ext(wk, nl, m, stage, _RK_C[stage] * h, _RK_W[stage], _RK_C[stage] * h)
+    T = m[1][14]
+    for l in range(nl):
+        ok = wk[_ST, l] == _OK
+        for i in range(8):
+            wk[i, l] = wk[i, l] + h * wk[_ACC + i, l] if ok else wk[i, l]
+    for l in range(nl):
+        bad = wk[_ST, l] == _OK and not _finite8(wk, 0, l)
+        wk[_ST, l] = _NONFINITE if bad else wk[_ST, l]
+        ok = wk[_ST, l] == _OK
+        for r in range(2):
+            wk[_A + r, l] = _lag(wk[_TAU + r, l], wk[_A + r, l], h, T) if ok else wk[_A + r, l]
+
+
+@_jit
+def step_lanes_ext(z, u, a, force, arm, plant, dt, out, status):
+    """One held sample of ``dt`` s of each row of ``z``, extended model, in lockstep lanes (one thread).
+
+    The lanes' counterpart of :func:`sipfbm._simloop.advance_ext` with ``nsub = 1`` (the same
+    arithmetic: :func:`sipfbm._scalar_dynamics.accelerations_ext` inlined, the applied torques
+    of :func:`sipfbm._simloop.lag` at each stage's time), for the benchmark's lanes
+    (:mod:`sipfbm.benchmark._lanes`) on a rig with model extensions.
+
+    Parameters
+    ----------
+    z : numpy.ndarray, shape (N, 8)
+        States at the sample's start, see :mod:`sipfbm.state`.
+    u : numpy.ndarray, shape (N, 2)
+        Commanded torques, held over the sample, N m.
+    a : numpy.ndarray, shape (N, 2)
+        Applied torques at the sample's start, N m; a row whose status is OK is overwritten with
+        those at its end.
+    force : numpy.ndarray, shape (N, 3)
+        Push on each lane's pendulum during the sample, Sigma_0, N (zeros: none).
+    arm : float
+        Where the pushes act along the pendulum's axis, m.
+    plant : tuple
+        ``(p, x, branch)``: :meth:`sipfbm.Parameters.as_array` (18,), ``numpy.array(Parameters.extensions())``
+        (16,) and the assembly branch (1 or -1).
+    dt : float
+        The sample (and RK4 step), s.
+    out : numpy.ndarray, shape (N, 8)
+        Receives the states at the sample's end (a row whose status is not OK: its state at the start).
+    status : numpy.ndarray of int64, shape (N,)
+        Receives a ``StopCode`` per row, as :func:`step_lanes`.
+    """
+    n = z.shape[0]
+    p, x, branch = plant
+    m = (_params(p), extensions_tuple(x), arm, branch)
+    wk = np.zeros((ROWS_EXT, LANES))
+    for lo in range(0, n, LANES):
+        nl = min(LANES, n - lo)
+        for l in range(nl):
+            for i in range(8):
+                wk[i, l] = z[lo + l, i]
+            for r in range(2):
+                wk[_TAU + r, l] = u[lo + l, r]
+                wk[_A + r, l] = a[lo + l, r]
+            for i in range(3):
+                wk[_F + i, l] = force[lo + l, i]
+            wk[_ST, l] = _OK
+        _rk4_ext(wk, nl, m, dt)
+        for l in range(nl):
+            for i in range(8):
+                out[lo + l, i] = wk[i, l]
+            for r in range(2):
+                a[lo + l, r] = wk[_A + r, l]
+            status[lo + l] = int(wk[_ST, l])
+
+
+@_inl
+def _block_start(wk, z0, lo, nl, band):
+    """A sweep block's work array at the start: the states of runs ``lo`` on, their first records."""
+    for l in range(nl):
+        for i in range(8):
+            wk[i, l] = z0[lo + l, i]
+        t = max(abs(z0[lo + l, 1]), abs(z0[lo + l, 2]))
+        wk[_PEAK_TILT, l] = t
+        wk[_LAST_OUT, l] = 0.0 if t > band else -1.0
+
+
+@_jit
+def sweep_linear_ext(z0, p, x, branch, dt, n, law, limits, rec):
+    """:func:`sweep_linear` on a rig with model extensions (one thread, blocks of :data:`LANES` runs).
+
+    Each run is that of :func:`sipfbm._simloop.run_linear_ext` with ``nsub = 1``, no delay,
+    noise, quantization nor force (the drives start at rest: applied torques 0), and its
+    records are :func:`sweep_linear`'s.
+
+    Parameters
+    ----------
+    z0 : numpy.ndarray, shape (N, 8)
+        Initial states, see :mod:`sipfbm.state`.
+    p : numpy.ndarray, shape (18,)
+        Parameters, :meth:`sipfbm.Parameters.as_array` (SI units).
+    x : numpy.ndarray, shape (16,)
+        The extensions, ``numpy.array(Parameters.extensions())``.
+    branch : {1, -1}
+        Assembly branch.
+    dt : float
+        Sampling period (and RK4 step), s.
+    n : int
+        Samples per run.
+    law : tuple of numpy.ndarray
+        ``(K, z_eq, tau_limit)``: gain (2, 8), operating point (8,), torque saturation (2,), N m.
+    limits : tuple of float
+        ``(fall_limit, singularity_limit, band)``: tilt limit (rad), smallest ``|sin(psi2 - psi1)|``,
+        settling band of the tilt (rad).
+    rec : tuple of numpy.ndarray, each shape (N,)
+        ``(code, done, peak_tilt, peak_tau, last_out)``, filled as :func:`sweep_linear`'s outputs
+        (int64, int64, float, float, int64).
+    """
+    K, z_eq, tau_limit = law
+    fall_limit, singularity_limit, band = limits
+    code, done, peak_tilt, peak_tau, last_out = rec
+    N = z0.shape[0]
+    m = (_params(p), extensions_tuple(x), 0.0, branch)
+    Kt = (K[0, 0], K[0, 1], K[0, 2], K[0, 3], K[0, 4], K[0, 5], K[0, 6], K[0, 7],
+          K[1, 0], K[1, 1], K[1, 2], K[1, 3], K[1, 4], K[1, 5], K[1, 6], K[1, 7])
+    zeq = (z_eq[0], z_eq[1], z_eq[2], z_eq[3], z_eq[4], z_eq[5], z_eq[6], z_eq[7])
+    lim = (tau_limit[0], tau_limit[1])
+    for lo in range(0, N, LANES):
+        nl = min(LANES, N - lo)
+        wk = np.zeros((ROWS_EXT, LANES))
+        _block_start(wk, z0, lo, nl, band)
+        for k in range(n):
+            _control(wk, nl, Kt, zeq, lim)
+            _rk4_ext(wk, nl, m, dt)
+            _records(wk, nl, k, m[0], branch, fall_limit, singularity_limit, band)
             alive = 0
             for l in range(nl):
                 alive += wk[_CODE, l] == _OK

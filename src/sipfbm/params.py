@@ -97,10 +97,13 @@ class Parameters:
     Notes
     -----
     Table 1's model is the one with every extension zero (the default): then :attr:`extended`
-    is False and every path computes exactly what it did without them. Only some paths simulate
-    the extensions (:func:`sipfbm.simulate` with sampled or continuous control, the simulated
-    rig of ``sipfbm run``); the rest (linearization, the lockstep and vector-environment lanes,
-    the benchmark) refuse an extended rig by name (:meth:`require_table_model`).
+    is False and every path computes exactly what it did without them. Every part takes an
+    extended rig: :class:`sipfbm.SIPFBM`, :func:`sipfbm.simulate`, the sweep, the benchmark, the
+    Gymnasium environments, the simulated rig of ``sipfbm run``, and the CasADi model of ``plan``,
+    TVLQR and the NMPC. What a part cannot carry it refuses by name (:meth:`require_table_model`):
+    the CasADi model has no actuator-lag state, and continuous control of an extended rig takes an
+    LQRController only. The linearization includes the rotors and viscous friction, and leaves out
+    Coulomb friction and the lag (:func:`sipfbm.linearization.design_notes` says so).
     """
 
     L: float = 0.127
@@ -212,7 +215,8 @@ class Parameters:
         if bad:
             exc = ParameterError(
                 f"parameter {bad[0]!r} = {getattr(self, bad[0])!r} {_UNITS[bad[0]]}: {what} do not model "
-                f"{_kind(bad[0])}; set it to 0 or use a path that does (sipfbm.simulate, sipfbm run's sim rig)"
+                f"{_kind(bad[0])}; set it to 0 or use a path that does (sipfbm.simulate, the sweep, the benchmark, "
+                f"sipfbm run's sim rig)"
             )
             exc.names = bad
             raise exc

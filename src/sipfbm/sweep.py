@@ -5,6 +5,11 @@ Each run is the sampled-data LQR loop of :func:`sipfbm._simloop.run_linear`
 SIMD lanes by :func:`sipfbm._lockstep.sweep_linear`, in chunks spread over
 threads by the benchmark's engine (:class:`sipfbm.benchmark.engine.LocalExecutor`),
 with the same outcomes as running each alone (``tests/test_lockstep.py``).
+
+A rig with model extensions (friction, rotor inertia, actuator lag: :meth:`sipfbm.Parameters.extensions`)
+runs the loop of :func:`sipfbm._simloop.run_linear_ext` instead, by
+:func:`sipfbm._lockstep.sweep_linear_ext` (the drives start at rest); Table 1's rig never does
+(``tests/test_sweep_extended.py``).
 """
 
 from __future__ import annotations
@@ -95,15 +100,25 @@ class SweepResult:
         }
 
 
-def _chunk(lo, z0, p, branch, dt, n, K, z_eq, tau_limit, fall_limit) -> dict:
-    """The records of the runs from ``z0`` (rows ``lo`` on of the sweep): :func:`sipfbm._lockstep.sweep_linear`."""
+def _chunk(lo, z0, p, branch, dt, n, K, z_eq, tau_limit, fall_limit, x=None) -> dict:
+    """The records of the runs from ``z0`` (rows ``lo`` on of the sweep).
+
+    :func:`sipfbm._lockstep.sweep_linear` for Table 1's model (``x`` None), else
+    :func:`sipfbm._lockstep.sweep_linear_ext` with the extensions ``x`` (16,).
+    """
     from . import _lockstep
 
     m = len(z0)
     rec = {"code": np.zeros(m, np.int64), "done": np.zeros(m, np.int64), "peak_tilt": np.zeros(m),
            "peak_tau": np.zeros(m), "last_out": np.zeros(m, np.int64)}
-    _lockstep.sweep_linear(z0, p, branch, dt, n, K, z_eq, tau_limit, fall_limit, SINGULARITY_LIMIT, SETTLING_BAND,
-                           rec["code"], rec["done"], rec["peak_tilt"], rec["peak_tau"], rec["last_out"])
+    if x is None:
+        _lockstep.sweep_linear(z0, p, branch, dt, n, K, z_eq, tau_limit, fall_limit, SINGULARITY_LIMIT,
+                               SETTLING_BAND, rec["code"], rec["done"], rec["peak_tilt"], rec["peak_tau"],
+                               rec["last_out"])
+    else:
+        _lockstep.sweep_linear_ext(z0, p, x, branch, dt, n, (K, z_eq, tau_limit),
+                                   (float(fall_limit), SINGULARITY_LIMIT, SETTLING_BAND),
+                                   tuple(rec[name] for name in ("code", "done", "peak_tilt", "peak_tau", "last_out")))
     return rec
 
 
@@ -153,6 +168,8 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
     Parameters
     ----------
     model : SIPFBM
+        The plant; with model extensions (friction, rotor inertia, actuator lag) each run is
+        :func:`sipfbm.simulate`'s of that rig (sampled, method ``"fast"``), the drives starting at rest.
     controller : LQRController
         A linear state feedback (its K, z_eq and torque limit are used).
     z0s : array_like, shape (runs, 8)
@@ -180,7 +197,6 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
         raise SettingsError(f"model must be a sipfbm.SIPFBM, got {type(model).__name__}", ("model",))
     if not isinstance(controller, LQRController):
         raise SettingsError("sweep takes an LQRController (a linear state feedback)", ("controller",))
-    model.params.require_table_model("the sweep's lockstep lanes")
     try:
         z0s = np.ascontiguousarray(z0s, dtype=float)
     except (TypeError, ValueError, OverflowError):
@@ -205,8 +221,9 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
     peak_tilt = np.zeros(runs)
     peak_tau = np.zeros(runs)
     t0 = time.perf_counter()
+    x = np.array(model.params.extensions()) if model.params.extended else None  # Table 1's rig: its own kernel
     tasks = [(lo, z0s[lo:lo + _CHUNK], model._p, model.branch, dt, n, controller.K, controller.z_eq,
-              controller.tau_limit, fall_limit) for lo in range(0, runs, _CHUNK)]
+              controller.tau_limit, fall_limit, x) for lo in range(0, runs, _CHUNK)]
     with LocalExecutor(workers) as executor:  # the benchmark's engine: chunks over threads
         for task, rec in executor.run(_chunk, tasks):
             lo, hi = task[0], task[0] + len(task[1])

@@ -1,6 +1,4 @@
-"""The actuator between controller and plant: delay, first-order lag (exact on a step), torque noise."""
-
-import math
+"""The actuator between controller and plant: delay and torque noise (the lag is the plant's T_act)."""
 
 import numpy as np
 import pytest
@@ -18,21 +16,7 @@ def _step(act, n):
     return np.array([act(k * DT, np.zeros(8)) for k in range(n)])
 
 
-@pytest.mark.parametrize("T", [0.002, 0.01, 0.05])
-def test_lag_on_a_step_is_the_closed_form_mean_over_each_sample(T):
-    act = Actuator(constant(None, DT), DT, lag=T)
-    tau = _step(act, 200)
-    # x(t) = u (1 - exp(-t/T)); its mean over [k dt, (k+1) dt] is u (1 - T/dt (e^{-k dt/T} - e^{-(k+1) dt/T})).
-    k = np.arange(200)
-    mean = 1.0 - T / DT * (np.exp(-k * DT / T) - np.exp(-(k + 1) * DT / T))
-    np.testing.assert_allclose(tau[:, 0], mean, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(tau[:, 1], -0.5 * mean, rtol=1e-12, atol=1e-15)
-    # the time to 63 % of the step is T (to within a sample)
-    t63 = np.argmax(tau[:, 0] >= 1 - math.exp(-1)) * DT
-    assert abs(t63 - T) <= DT
-
-
-def test_no_lag_passes_the_command_and_a_delay_shifts_it():
+def test_no_delay_passes_the_command_and_a_delay_shifts_it():
     assert np.array_equal(_step(Actuator(constant(None, DT), DT), 3), [[1.0, -0.5]] * 3)
     tau = _step(Actuator(constant(None, DT), DT, delay=4), 8)
     assert np.all(tau[:4] == 0.0) and np.all(tau[4:] == [1.0, -0.5])
@@ -60,5 +44,5 @@ def test_torque_noise_is_added_and_peak_counts_only_the_command():
 def test_bad_actuator_settings_are_refused():
     with pytest.raises(SettingsError, match="delay"):
         Actuator(sipfbm.ZeroController(), DT, delay=-1)
-    with pytest.raises(SettingsError, match="lag"):
-        Actuator(sipfbm.ZeroController(), DT, lag=float("nan"))
+    with pytest.raises(TypeError, match="lag"):  # the lag is the plant's T_act, not the actuator's
+        Actuator(sipfbm.ZeroController(), DT, lag=0.01)

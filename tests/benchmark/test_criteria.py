@@ -14,7 +14,10 @@ from tests.benchmark.helpers import PythonLQR
 
 #: The Setting fields each criterion may change (and must change in every condition).
 CHANGES = {"mismatch": {"scale"}, "encoder": {"counts_per_rev", "velocity"}, "noise": {"noise_std", "velocity"},
-           "torque": {"torque_noise"}, "lag": {"lag"}, "delay": {"delay"}, "knock": {"knock"}, "tilt": {"tilt"}}
+           "torque": {"torque_noise"}, "lag": {"rig"}, "delay": {"delay"}, "knock": {"knock"}, "tilt": {"tilt"},
+           "friction": {"rig"}, "rotor": {"rig"}}
+#: The plant parameters each criterion that sets some sets (to the condition's value).
+RIG = {"lag": ("T_act",), "friction": ("b_q1", "b_q2"), "rotor": ("Jr1", "Jr2")}
 
 
 def test_every_criterion_is_listed():
@@ -53,7 +56,7 @@ def test_runs_are_the_same_for_every_controller_and_spread_over_the_conditions()
     s0, z0, seeds0 = R.chunk_runs(plan, Chunk(0, 0, 0, 12))
     s1, z1, seeds1 = R.chunk_runs(plan, Chunk(1, 0, 0, 12))
     assert s0 == s1 and np.array_equal(z0, z1) and np.array_equal(seeds0, seeds1)
-    assert [s.lag for s in s0] == [c for c in CRITERIA["lag"].conditions for _ in range(2)]
+    assert [s.plant(plan.parameters()).T_act for s in s0] == [c for c in CRITERIA["lag"].conditions for _ in range(2)]
     tilt = np.abs(z0[:, [1, 2]])
     assert tilt.max() <= math.radians(1.0) and tilt.max() > math.radians(0.5)
 
@@ -75,7 +78,8 @@ def _both_paths(name, runs, t_final):
 
 
 @pytest.mark.parametrize("name, runs", [("encoder", 6), ("noise", 6), ("torque", 5), ("lag", 6), ("delay", 6),
-                                        ("knock", 8), ("mismatch", 6), ("tilt", 8)])
+                                        ("knock", 8), ("mismatch", 6), ("tilt", 8), ("friction", 5),
+                                        ("rotor", 6)])
 def test_compiled_path_equals_the_python_path(name, runs):
     """Completed runs agree to round-off. A run that blows up ends in both paths within a sample, but
     which failure is seen first in the last, violent step (a singular five-bar inside an RK4 stage, or
@@ -94,10 +98,28 @@ def test_compiled_path_equals_the_python_path(name, runs):
 
 
 def test_the_lag_criterion_slows_the_torque_reaching_the_plant():
-    """The plant's first samples under a lag: the applied torque is the lag's mean, not the command."""
+    """The lag criterion's plant has the actuator lag T_act: the applied torque trails the command."""
     plan = Plan(controllers=("paper",), criteria=("lag",), runs_per_criterion=6, t_final=0.3)
     settings, z0, seeds = R.chunk_runs(plan, Chunk(0, 0, 0, 6))
-    slow = R._python_group(plan, plan.parameters(), PythonLQR(sipfbm.PAPER_K), settings[-1:], z0[-1:], seeds[-1:])
+    plant = settings[-1].plant(plan.parameters())
+    slow = R._python_group(plan, plant, PythonLQR(sipfbm.PAPER_K), settings[-1:], z0[-1:], seeds[-1:])
     ideal = R._python_group(plan, plan.parameters(), PythonLQR(sipfbm.PAPER_K), [Setting()], z0[-1:], seeds[-1:])
-    assert settings[-1].lag == 0.2
+    assert plant.T_act == 0.2 and plant.extensions_set() == ("T_act",)
     assert slow["peak_tilt"][0] > ideal["peak_tilt"][0]  # a slow actuator lets the tilt grow further
+
+
+@pytest.mark.parametrize("name", sorted(RIG))
+def test_the_plant_criteria_set_their_parameters_on_the_nominal_rig(name):
+    """lag, friction, rotor: each condition's plant is the nominal rig with those fields at its level."""
+    nominal = sipfbm.Parameters(b_phi=0.001, T_act=0.003)  # an identified rig: its other extensions are kept
+    for c in CRITERIA[name].conditions:
+        plant = CRITERIA[name].setting(c).plant(nominal)
+        diff = {f.name for f in fields(nominal) if getattr(plant, f.name) != getattr(nominal, f.name)}
+        assert diff == set(RIG[name]) and all(getattr(plant, f) == c for f in RIG[name])
+        assert plant.b_phi == 0.001 and (name == "lag" or plant.T_act == 0.003)
+
+
+def test_the_default_criteria_are_the_benchmarks_eight():
+    from sipfbm.benchmark.criteria import DEFAULT_CRITERIA
+
+    assert Plan().criteria == DEFAULT_CRITERIA == tuple(c for c in CRITERIA if c not in ("friction", "rotor"))

@@ -1,11 +1,16 @@
 """The benchmark's criteria: each a grid of conditions, and the setting of one run under a condition.
 
 A run's :class:`Setting` says how its plant, sensors and actuator differ from
-the ideal loop the controller was designed for (Table 1, exact measurements,
-the torque applied as commanded). A :class:`Criterion` changes one thing over
-a grid of values; every run starts at the paper's equilibrium with phi and
-theta drawn uniform in ``[-tilt, tilt]`` (:data:`BASE_TILT` unless the
-criterion is the initial tilt).
+the ideal loop the controller was designed for (the nominal rig: Table 1 or the
+plan's parameters, exact measurements, the torque applied as commanded). A
+:class:`Criterion` changes one thing over a grid of values; every run starts at
+the paper's equilibrium with phi and theta drawn uniform in ``[-tilt, tilt]``
+(:data:`BASE_TILT` unless the criterion is the initial tilt).
+
+The criteria that change the plant do it through :class:`sipfbm.Parameters`: a scaled
+parameter (``mismatch``), or model extensions set to a level (``lag``: the plant's actuator
+lag ``T_act``; ``friction``; ``rotor``), simulated by the plant's own extended model
+(:func:`sipfbm._simloop.advance_ext`'s rule: the lag exact over each held sample).
 
 ==============  ============================================================  ==========
 criterion       the condition                                                 unit
@@ -14,11 +19,16 @@ criterion       the condition                                                 un
 ``encoder``     counts per revolution of all four encoders (rates estimated)  counts
 ``noise``       white noise on the four measured angles (rates estimated)     rad
 ``torque``      white noise added to each joint torque                        N m
-``lag``         first-order actuator lag                                      s
+``lag``         the plant's first-order actuator lag ``T_act``                s
 ``delay``       actuation delay                                               samples
 ``knock``       impulse at the tip (magnitude, direction)                     N s, deg
 ``tilt``        initial tilt bound                                            deg
+``friction``    viscous friction at both base joints (``b_q1 = b_q2``)        N m s/rad
+``rotor``       rotor inertia at both base joints (``Jr1 = Jr2``)             kg m^2
 ==============  ============================================================  ==========
+
+The last two are not in a plan's default set (:data:`DEFAULT_CRITERIA`: the benchmark's
+eight, whose scores and cost stay comparable); name them with ``--criteria``.
 """
 
 from __future__ import annotations
@@ -40,6 +50,10 @@ KNOCK_T, KNOCK_DURATION = 1.0, 0.02
 #: The parameters the ``mismatch`` criterion scales, and the factors.
 MISMATCH_FIELDS = ("m1", "m2", "m3", "m4", "I1", "I2", "I3", "I4", "mp", "Ipx", "lcp")
 MISMATCH_FACTORS = (0.5, 0.75, 1.25, 1.5, 2.0)
+#: The levels of the ``friction`` criterion (``b_q1 = b_q2``), N m s/rad.
+FRICTION_LEVELS = (0.03, 0.1, 0.15, 0.2, 0.25, 0.3)
+#: The levels of the ``rotor`` criterion (``Jr1 = Jr2``), kg m^2.
+ROTOR_LEVELS = (0.002, 0.005, 0.0065, 0.008, 0.01, 0.015)
 
 
 @dataclass(frozen=True)
@@ -50,6 +64,9 @@ class Setting:
     ----------
     scale : tuple of (str, float)
         Plant parameters multiplied by a factor (the controller keeps its design).
+    rig : tuple of (str, float)
+        Plant parameters set to a value, SI units (after :attr:`scale`): model extensions such as
+        ``T_act`` (the ``lag`` criterion), ``b_q1``, ``Jr1`` (the controller keeps its design).
     counts_per_rev : float or None
         Encoder resolution on all four angles (None: exact angles).
     noise_std : float
@@ -58,8 +75,6 @@ class Setting:
         True rates, or rates estimated by a filtered difference at :data:`CUTOFF_HZ`.
     torque_noise : float
         Standard deviation of white noise on each joint torque, N m.
-    lag : float
-        Actuator time constant, s.
     delay : int
         Actuation delay, samples.
     knock : tuple of 2 floats or None
@@ -69,11 +84,11 @@ class Setting:
     """
 
     scale: tuple[tuple[str, float], ...] = ()
+    rig: tuple[tuple[str, float], ...] = ()
     counts_per_rev: float | None = None
     noise_std: float = 0.0
     velocity: str = "true"
     torque_noise: float = 0.0
-    lag: float = 0.0
     delay: int = 0
     knock: tuple[float, float] | None = None
     tilt: float = BASE_TILT
@@ -82,10 +97,10 @@ class Setting:
     def ideal_loop(self) -> bool:
         """True when only the plant and the start differ (the lockstep sweep can run it)."""
         return (self.counts_per_rev is None and self.noise_std == 0 and self.velocity == "true"
-                and self.torque_noise == 0 and self.lag == 0 and self.delay == 0 and self.knock is None)
+                and self.torque_noise == 0 and self.delay == 0 and self.knock is None)
 
     def plant(self, params: Parameters) -> Parameters:
-        """The plant of this run: ``params`` with :attr:`scale` applied.
+        """The plant of this run: ``params`` with :attr:`scale`, then :attr:`rig`, applied.
 
         Parameters
         ----------
@@ -95,9 +110,16 @@ class Setting:
         Returns
         -------
         Parameters
+            ``params`` itself when the setting changes no parameter.
         """
-        return params.replace(**{name: getattr(params, name) * f for name, f in self.scale}) if self.scale \
-            else params
+        if not (self.scale or self.rig):
+            return params
+        return params.replace(**{name: getattr(params, name) * f for name, f in self.scale}, **dict(self.rig))
+
+    @property
+    def plant_key(self) -> tuple:
+        """What decides :meth:`plant` (the runs of a chunk with the same key share one plant)."""
+        return (self.scale, self.rig)
 
     def knock_force(self) -> tuple[float, float]:
         """(Fx, Fy) of the knock, N (its impulse over :data:`KNOCK_DURATION`)."""
@@ -161,18 +183,24 @@ def _criteria() -> dict[str, Criterion]:
         Criterion("torque", "torque noise", "N m", (0.01, 0.03, 0.1, 0.3, 1.0),
                   lambda c: replace(_BASE, torque_noise=c)),
         Criterion("lag", "actuator response", "s", (0.005, 0.01, 0.02, 0.05, 0.1, 0.2),
-                  lambda c: replace(_BASE, lag=c)),
+                  lambda c: replace(_BASE, rig=(("T_act", c),))),
         Criterion("delay", "time delay", "samples", (1, 5, 10, 20, 30, 40),
                   lambda c: replace(_BASE, delay=c)),
         Criterion("knock", "perturbations", "N s/deg", knocks, lambda c: replace(_BASE, knock=c)),
         Criterion("tilt", "initial tilt", "deg", (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0),
                   lambda c: replace(_BASE, tilt=math.radians(c))),
+        Criterion("friction", "joint friction", "N m s/rad", FRICTION_LEVELS,
+                  lambda c: replace(_BASE, rig=(("b_q1", c), ("b_q2", c)))),
+        Criterion("rotor", "rotor inertia", "kg m^2", ROTOR_LEVELS,
+                  lambda c: replace(_BASE, rig=(("Jr1", c), ("Jr2", c)))),
     ]
     return {c.name: c for c in out}
 
 
 #: The criteria, by name, in the benchmark's order.
 CRITERIA: dict[str, Criterion] = _criteria()
+#: The criteria of a plan that names none: the benchmark's eight (``friction`` and ``rotor`` on request).
+DEFAULT_CRITERIA: tuple[str, ...] = ("mismatch", "encoder", "noise", "torque", "lag", "delay", "knock", "tilt")
 
 
 def condition_of(run: int, runs: int, n_conditions: int) -> int:

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field
 from .._checks import is_real
 from ..errors import SettingsError
 from ..params import Parameters
-from .criteria import CRITERIA
+from .criteria import CRITERIA, DEFAULT_CRITERIA
 
 #: Runs per chunk (the unit of work, of progress and of the resume files).
 CHUNK_RUNS = 128
@@ -55,7 +55,8 @@ class Plan:
     controllers : tuple of str
         Built-in names or ``module:factory`` (:mod:`sipfbm.benchmark.controllers`).
     criteria : tuple of str
-        Names in :data:`sipfbm.benchmark.criteria.CRITERIA`.
+        Names in :data:`sipfbm.benchmark.criteria.CRITERIA`; default
+        :data:`~sipfbm.benchmark.criteria.DEFAULT_CRITERIA`.
     runs_per_criterion : int
         Runs of each criterion for each controller, spread evenly over its conditions.
     seed : int
@@ -69,14 +70,16 @@ class Plan:
     tau_max : float
         ... and unless every commanded ``|tau_i|`` is within this, N m.
     params : dict
-        The nominal rig (the controllers' design), :class:`sipfbm.Parameters` fields.
+        The nominal rig (the controllers' design, and every run's plant before its criterion changes
+        it), :class:`sipfbm.Parameters` fields, model extensions (friction, rotor inertia, actuator
+        lag) included: an identified rig.
     move : dict or None
         A planned move (:func:`sipfbm.benchmark.move.move_data`): every run starts at its start and must end
         at its goal; ``t_final`` must outlast it. None: runs balance at the paper's equilibrium.
     """
 
     controllers: tuple[str, ...] = ("lqr", "dlqr")
-    criteria: tuple[str, ...] = tuple(CRITERIA)
+    criteria: tuple[str, ...] = DEFAULT_CRITERIA
     runs_per_criterion: int = 640
     seed: int = 0
     t_final: float = 5.0
@@ -107,8 +110,7 @@ class Plan:
                "a tilt in (0, tilt_limit] rad", self.end_band)
         _check(is_real(self.tau_max) and self.tau_max > 0 or self.tau_max == math.inf, "tau_max",
                "a positive torque (N m) or inf", self.tau_max)
-        Parameters.from_dict(self.params, source="benchmark parameters").require_table_model(
-            "the benchmark's plants (its compiled lanes and its Python path)")
+        Parameters.from_dict(self.params, source="benchmark parameters")  # any rig, model extensions included
         if self.move is not None:
             self._check_move()
 

@@ -7,6 +7,12 @@ runs whose loop is ideal (only the plant and the start differ) through
 controller runs through :func:`sipfbm.simulation.simulate` (sampled, ZOH at
 ``dt``) wrapped in :class:`sipfbm.benchmark.actuator.Actuator`. Every path
 returns the same records per run (:data:`RECORDS`).
+
+A plant with model extensions (an identified rig's friction, rotor inertia or actuator lag, or a
+criterion's: ``lag``, ``friction``, ``rotor``) runs on each path's extended model:
+:func:`sipfbm._lockstep.sweep_linear_ext`, the extended lanes of :func:`~sipfbm.benchmark._lanes.run_lanes`,
+and :func:`~sipfbm.simulation.simulate` (which simulates the extensions of a sampled loop); Table 1's
+plant runs the kernels it always ran.
 """
 
 from __future__ import annotations
@@ -136,7 +142,7 @@ def run_chunk(plan_data: dict, chunk: tuple[int, int, int, int]) -> dict[str, np
     summaries = []
     groups: dict[tuple, list[int]] = {}
     for i, s in enumerate(settings):
-        groups.setdefault(s.scale, []).append(i)
+        groups.setdefault(s.plant_key, []).append(i)
     for idx in groups.values():
         plant = settings[idx[0]].plant(nominal)
         if is_linear(controller) and plan.move is None:
@@ -195,13 +201,20 @@ def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
 
     model = SIPFBM(plant)
     n, N = plan.samples, len(settings)
+    x = np.array(plant.extensions()) if plant.extended else None  # Table 1's plant: Table 1's kernels
     if all(s.ideal_loop for s in settings):
         rec = {"code": np.zeros(N, np.int64), "done": np.zeros(N, np.int64), "peak_tilt": np.zeros(N),
                "peak_tau": np.zeros(N), "last_out": np.zeros(N, np.int64), "goal_distance": np.full(N, np.nan)}
-        _lockstep.sweep_linear(np.ascontiguousarray(z0), model._p, model.branch, plan.dt, n, controller.K,
-                               controller.z_eq, controller.tau_limit, plan.tilt_limit, SINGULARITY_LIMIT,
-                               plan.end_band, rec["code"], rec["done"], rec["peak_tilt"], rec["peak_tau"],
-                               rec["last_out"])
+        z0 = np.ascontiguousarray(z0)
+        if x is None:
+            _lockstep.sweep_linear(z0, model._p, model.branch, plan.dt, n, controller.K, controller.z_eq,
+                                   controller.tau_limit, plan.tilt_limit, SINGULARITY_LIMIT, plan.end_band,
+                                   rec["code"], rec["done"], rec["peak_tilt"], rec["peak_tau"], rec["last_out"])
+        else:
+            _lockstep.sweep_linear_ext(z0, model._p, x, model.branch, plan.dt, n,
+                                       (controller.K, controller.z_eq, controller.tau_limit),
+                                       (float(plan.tilt_limit), SINGULARITY_LIMIT, float(plan.end_band)),
+                                       tuple(rec[k] for k in ("code", "done", "peak_tilt", "peak_tau", "last_out")))
         return rec
     sensors = [sensors_of(s, seed) for s, seed in zip(settings, seeds[:, 0])]
     noisy = any(any(se.noise_std) for se in sensors)
@@ -215,8 +228,8 @@ def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
         controller.tau_limit, steps=np.stack([se.steps for se in sensors]), noise=noise,
         filtered=np.array([se.velocity == "filtered" for se in sensors]),
         alpha=np.array([filter_gain(CUTOFF_HZ, plan.dt)] * N), delay=np.array([s.delay for s in settings], np.int64),
-        lag=np.array([s.lag for s in settings]), torque_noise=tnoise, force=force, force_rows=rows,
-        arm=2.0 * plant.lcp, fall_limit=plan.tilt_limit, singularity_limit=SINGULARITY_LIMIT, band=plan.end_band)
+        torque_noise=tnoise, force=force, force_rows=rows, arm=2.0 * plant.lcp, fall_limit=plan.tilt_limit,
+        singularity_limit=SINGULARITY_LIMIT, band=plan.end_band, x=x)
     rec["goal_distance"] = np.full(N, np.nan)
     return rec
 
@@ -243,19 +256,41 @@ def _python_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
     model = SIPFBM(plant)
     rows, summaries = [], []
     for s, z, (s1, s2) in zip(settings, z0, seeds):
-        act = Actuator(controller, plan.dt, delay=s.delay, lag=s.lag,
-                       torque_noise=torque_noise_of(s, s2, plan.samples))
+        act = Actuator(controller, plan.dt, delay=s.delay, torque_noise=torque_noise_of(s, s2, plan.samples))
         traj = simulate(model, act, z, plan.t_final, plan.dt, sensors=sensors_of(s, s1), knocks=knocks_of(s),
                         fall_limit=plan.tilt_limit)
         tilt = np.maximum(np.abs(traj.z[:, S.PHI]), np.abs(traj.z[:, S.THETA]))
         out = np.flatnonzero(tilt > plan.end_band)
-        code = _CODE_OF_WORD[traj.status]
+        code = _stop_code(traj)
         peak = act.peak_before_last if code != StopCode.OK and not code.is_event else act.peak_command
         end = math.nan if plan.move is None else goal_distance(traj.z[-1], plan.move, plant)
         rows.append((int(code), len(traj.t) - 1, float(tilt.max()), peak, int(out[-1]) if out.size else -1, end))
         summaries.append(summary_of(controller))
     cols = list(zip(*rows))
     return {**{name: np.array(col) for name, col in zip(RECORDS, cols)}, "summaries": summaries}
+
+
+def _stop_code(traj) -> StopCode:
+    """The :class:`~sipfbm.stops.StopCode` of a sampled run from its status word and when it stopped.
+
+    The word ``singular`` names both a step that failed on a singular five-bar (``SINGULAR``, the
+    event one sample after the last state) and a state within the singularity limit
+    (``NEAR_SINGULAR``, an event at the last state): the event's time tells them apart, as
+    the compiled paths record them.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        A run of :func:`sipfbm.simulate` with sampled control.
+
+    Returns
+    -------
+    StopCode
+    """
+    code = _CODE_OF_WORD[traj.status]
+    if code == StopCode.SINGULAR and traj.t_event is not None and traj.t_event == traj.t[-1]:
+        return StopCode.NEAR_SINGULAR
+    return code
 
 
 def success(plan: Plan, rec: dict[str, np.ndarray]) -> np.ndarray:

@@ -39,8 +39,10 @@ from .runs import RECORDS, check_records
 MAX_CHUNK_BYTES = 16 << 20
 #: Largest ``plan.json``, bytes: the settings and a plan file as base64.
 MAX_PLAN_JSON_BYTES = 4 * MAX_PLAN_BYTES // 3 + (1 << 20)
-#: Tag of the chunk files' form, hashed with their arrays.
-CHUNK_FORMAT = "sipfbm-chunk-2"
+#: Tag of the chunk files' form, hashed with their arrays. 3: the ``lag`` criterion's lag is the plant's
+#: ``T_act`` and the Python path records a near-singular stop as NEAR_SINGULAR (the chunk files of 2 are
+#: run again on a resume rather than mixed with these).
+CHUNK_FORMAT = "sipfbm-chunk-3"
 #: The entry of a chunk file that holds its checksum.
 CHECKSUM = "sha256"
 
