@@ -513,6 +513,12 @@ def _print_run(summary: dict, warning: str | None) -> None:
     click.echo(f"controller        p50 {_fmt(summary['compute_p50_us'], 'us')}, "
                f"p99 {_fmt(summary['compute_p99_us'], 'us')}")
     click.echo(f"scheduler         {summary['scheduler']}")
+    if summary.get("slow_controller"):
+        sc = summary["slow_controller"]
+        click.echo(f"slow controller   {sc['worker']} every {sc['period_s'] * 1e3:g} ms: updates {sc['updates']} of "
+                   f"{sc['requests']}, failures {sc['failures']}, stale cycles {sc['stale_cycles']}, on LQR "
+                   f"{sc['fallback_cycles']}, solve p50 {_fmt(sc['solve_p50_ms'], 'ms')}, "
+                   f"worst {_fmt(sc['solve_worst_ms'], 'ms')}")
     if summary.get("tracking"):
         tr = summary["tracking"]
         click.echo(f"tracking error    RMS {_fmt(tr['rms_error_mm'], 'mm')}, peak {_fmt(tr['peak_error_mm'], 'mm')} "

@@ -192,6 +192,11 @@ class NMPCController(BaseController):
         return FullNMPC(o, self.branch, self._p, self.Q, self.G, self.P)
 
     @property
+    def control_period(self) -> float:
+        """How often the controller re-solves, s (``options.period``): the 1 kHz loop hosts it beside the cycle."""
+        return float(self.options.period)
+
+    @property
     def deadline(self) -> float:
         """Longest usable solve, s."""
         return self.options.period if self.options.deadline is None else float(self.options.deadline)

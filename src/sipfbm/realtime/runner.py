@@ -115,6 +115,9 @@ class RunResult:
     tracking : dict or None
         On a tracking run (a supervisor with a reference), the base's distance from the reference
         over the cycles it checked (:meth:`Supervisor.tracking_summary`); None otherwise.
+    slow_controller : dict or None
+        When the controller ran beside the loop (:mod:`.multirate`): its updates, failures, stale and
+        fallback cycles and solve times (:meth:`~sipfbm.realtime.multirate.MultiRate.summary`); None otherwise.
     """
 
     stop_reason: str
@@ -138,6 +141,7 @@ class RunResult:
     deadlines_skipped: int = 0
     log_error: str | None = None
     tracking: dict | None = None
+    slow_controller: dict | None = None
 
     @property
     def effective_rate_hz(self) -> float:
@@ -197,7 +201,8 @@ class RunResult:
             ``period_p50_us``, ``worst_late_us``, ``overruns``, ...) and
             ``elapsed_s``, ``deadlines_missed``, ``deadlines_skipped``,
             ``effective_rate_hz``, ``timing_warning`` (:meth:`timing_warning`)
-            and ``log_error``; on a tracking run, ``tracking`` (:attr:`tracking`).
+            and ``log_error``; on a tracking run, ``tracking`` (:attr:`tracking`); with a slow controller,
+            ``slow_controller`` (:attr:`slow_controller`).
         """
 
         def pct(a, q):
@@ -231,6 +236,7 @@ class RunResult:
             "hint": self.hint(),
             "log_error": self.log_error,
             **({"tracking": self.tracking} if self.tracking is not None else {}),
+            **({"slow_controller": self.slow_controller} if self.slow_controller is not None else {}),
         }
 
 
@@ -320,6 +326,28 @@ def _warm_up(controller, supervisor: Supervisor) -> None:
         controller(0.0, y.copy())
     except Exception:  # noqa: BLE001 - a failing controller is caught (and reported) in the loop itself
         pass
+
+
+def _slow_host(controller, supervisor: Supervisor, period_s: float):
+    """The :class:`~.multirate.MultiRate` that hosts ``controller`` beside the loop, or None for a fast one.
+
+    ``controller`` itself if it is one (its loop period must be ``period_s``); one made for a controller whose
+    declared period is longer than ``period_s`` (:func:`~.multirate.slow_period`), its fast law limited to the
+    supervisor's torque limit (and the controller's own ``options.tau_limit``, if smaller).
+    """
+    from . import multirate
+    from .multirate import MultiRate, slow_period
+
+    if isinstance(controller, MultiRate):
+        if abs(controller.loop_period_s - period_s) > 1e-12:
+            raise SettingsError(f"the slow controller's fast law was designed for a {controller.loop_period_s:g} s "
+                                f"period, the loop runs at {period_s:g} s", ("period_s",))
+        return controller
+    if slow_period(controller, period_s) is None:
+        return None
+    own = getattr(getattr(controller, "options", None), "tau_limit", None)
+    limit = supervisor.limits.tau_limit if not is_real(own) else min(supervisor.limits.tau_limit, float(own))
+    return MultiRate(controller, supervisor.params, period_s, tau_limit=limit, worker=multirate.DEFAULT_WORKER)
 
 
 @contextmanager
@@ -528,7 +556,12 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
     controller : callable
         ``controller(t, y) -> tau``: t in s, y (8,) the measured state in the
         order of :mod:`sipfbm.state`, tau (2,) in N m. Its ``reset()``, if
-        any, is called before the run.
+        any, is called before the run. One that declares an update period
+        (``control_period`` or ``options.period``, s) longer than
+        ``period_s`` runs beside the loop, in a worker, and the cycle applies
+        the fast law it hands over (:mod:`.multirate`; pass a
+        :class:`~.multirate.MultiRate` to choose its settings); the report's
+        ``slow_controller`` says how that went.
     supervisor : Supervisor
         Checks every command before it is sent; its limits include the watchdog.
     duration_s : float
@@ -594,12 +627,13 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
     check_timing(duration_s, period_s)
     check_spin(spin_s, period_s, rt_priority)
     clock = SYSTEM_CLOCK if clock is None else clock
-    loop = _Loop(plant, controller, supervisor, log, clock, period_s=period_s,
+    host = _slow_host(controller, supervisor, period_s)  # a slow controller runs beside the cycle
+    loop = _Loop(plant, controller if host is None else host, supervisor, log, clock, period_s=period_s,
                  n_max=int(round(duration_s / period_s)), cutoff_hz=cutoff_hz, spin_s=spin_s, tap=tap)
-    _warm_up(controller, supervisor)
-    if hasattr(controller, "reset"):
+    _warm_up(controller if host is None else host.controller, supervisor)
+    if hasattr(loop.controller, "reset"):
         try:
-            controller.reset()
+            loop.controller.reset()
         except Exception as exc:  # noqa: BLE001 - the run stops before the plant is opened, and says why
             loop.trip(_controller_failure(exc))
     with ExitStack() as signals:  # the handlers stay until the summary is written: the shutdown is not interrupted
@@ -612,10 +646,14 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
                 stack.callback(_close_log, log, loop)
             scheduler = stack.enter_context(fifo_scheduling(rt_priority))
             memory = stack.enter_context(locked_memory(lock_memory))
+            # a worker started under SCHED_FIFO leaves it for ordinary scheduling at a raised priority (.multirate)
+            started = host is not None and loop.stop_reason == "completed"  # not after a failed reset
+            hosted = stack.enter_context(host.running()) if started else ""
             stack.enter_context(collector_paused())  # no collector pauses inside the loop
             _run_plant(loop, plant, stop, stack)
         result = loop.result(balanced_tilt_deg=balanced_tilt_deg,
-                             scheduler=f"{scheduler}, {memory}" if memory else scheduler)
+                             scheduler=", ".join(part for part in (scheduler, memory, hosted) if part))
+        result.slow_controller = None if host is None else host.summary()
         if log is not None:
             try:
                 log.finish(result.summary())
