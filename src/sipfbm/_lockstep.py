@@ -117,6 +117,18 @@ def _finite8(wk, row, l):
 
 
 @_inl
+def _store_stage(wk, l, st, rates, acc, wt):
+    """Lane ``l``'s stage derivative ``(rates, acc)`` into rows 8-15, its status kept, and ``wt`` of it accumulated."""
+    old = wk[_ST, l]
+    wk[_ST, l] = st if old == _OK else old
+    for i in range(4):
+        wk[_K + i, l] = rates[i]
+        wk[_K + 4 + i, l] = acc[i]
+    for i in range(8):
+        wk[_ACC + i, l] += wt * wk[_K + i, l]
+
+
+@_inl
 def _stage(wk, nl, p, branch, stage, cs, wt):
     """One RK4 stage for lanes ``[0, nl)``: k = f(z + cs k), acc += wt k; first failure kept in row 26."""
     for l in range(nl):
@@ -136,18 +148,7 @@ def _stage(wk, nl, p, branch, stage, cs, wt):
                             + 0.0 * z7 + 0.0 * t0 + 0.0 * t1)
         a0, a1, a2, a3, st = _derivative(z0, z1, z2, z3, z4, z5, z6, z7, t0, t1, p, branch)
         st = st if fin else _NONFINITE
-        old = wk[_ST, l]
-        wk[_ST, l] = st if old == _OK else old
-        wk[8, l] = z4
-        wk[9, l] = z5
-        wk[10, l] = z6
-        wk[11, l] = z7
-        wk[12, l] = a0
-        wk[13, l] = a1
-        wk[14, l] = a2
-        wk[15, l] = a3
-        for i in range(8):
-            wk[_ACC + i, l] += wt * wk[_K + i, l]
+        _store_stage(wk, l, st, (z4, z5, z6, z7), (a0, a1, a2, a3), wt)
 
 
 @_inl
@@ -426,18 +427,7 @@ def _stage_ext(wk, nl, m, stage, cs, wt, s):
         a0, a1, a2, a3, st = accelerations_ext(z0, z1, z2, z3, z4, z5, z6, z7, t0, t1, wk[_F, l], wk[_F + 1, l],
                                                wk[_F + 2, l], arm, p, x, branch)
         st = st if fin else _NONFINITE
-        old = wk[_ST, l]
-        wk[_ST, l] = st if old == _OK else old
-        wk[8, l] = z4
-        wk[9, l] = z5
-        wk[10, l] = z6
-        wk[11, l] = z7
-        wk[12, l] = a0
-        wk[13, l] = a1
-        wk[14, l] = a2
-        wk[15, l] = a3
-        for i in range(8):
-            wk[_ACC + i, l] += wt * wk[_K + i, l]
+        _store_stage(wk, l, st, (z4, z5, z6, z7), (a0, a1, a2, a3), wt)
 
 
 @_inl
