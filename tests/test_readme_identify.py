@@ -76,3 +76,39 @@ def test_gains_designed_on_the_identified_rig_are_the_true_rigs(workflow):
     off = lambda p: float(np.max(np.abs(K(p)[nz] / K_true[nz] - 1)))  # noqa: E731
     assert off(sipfbm.Parameters.from_toml(work / "rig.toml")) < 1e-3
     assert off(sipfbm.Parameters()) > 0.03
+
+
+def _sipfbm(work, *args, timeout=600):
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    return subprocess.run(["sipfbm", *args], cwd=work, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def test_the_lab_scores_and_runs_controllers_on_the_identified_rig(workflow):
+    """The rest of a lab's flow on what identify wrote: score on it, run it at 1 kHz, train on it, plan on it."""
+    import json
+
+    work, _ = workflow
+    rig = work / "rig.toml"
+    # score: the benchmark's controllers designed on the identified rig, run on it (lag included)
+    done = _sipfbm(work, "benchmark", "dlqr", "--params", str(rig), "--criteria", "tilt,mismatch",
+                   "--runs-per-criterion", "16", "-o", "board", "--no-figure", "--json")
+    assert done.returncode == 0, done.stderr
+    board = json.loads((work / "board" / "benchmark.json").read_text())
+    assert 0.0 <= board["controllers"]["dlqr"]["overall"] <= 1.0, board["controllers"]
+    # run at 1 kHz: the simulated rig is the identified one, the controller designed on it
+    done = _sipfbm(work, "run", "--plant", "sim", "--params", str(rig), "--controller", "dlqr", "--duration", "1",
+                   "--log", "run.csv", "--json")
+    summary = json.loads(done.stdout)
+    assert done.returncode in (0, 1) and summary["cycles"] > 0, done.stderr  # 1: a watchdog stop on a busy machine
+    # train: the environment simulates the identified rig (its friction, rotors and lag)
+    gym = pytest.importorskip("gymnasium", reason="the environments need the [rl] extra")
+    import sipfbm.envs  # noqa: F401  (registers the environments)
+
+    env = gym.make("sipfbm/Balance-v0", params=str(rig))
+    assert env.unwrapped.config.params == sipfbm.Parameters.from_toml(rig)
+    env.reset(seed=1)
+    _, reward, *_ = env.step(np.zeros(2, dtype=np.float32))
+    assert 0.0 <= reward <= 1.0
+    # plan and NMPC: the CasADi model has no lag state, so the identified lag is refused by name, in one line
+    done = _sipfbm(work, "plan", "127,127", "137,127", "-o", "move.npz", "--params", str(rig))
+    assert done.returncode == 2 and "T_act" in done.stderr and done.stderr.count("\n") == 1, done.stderr
