@@ -35,3 +35,17 @@ def test_an_unknown_estimator_is_one_line(capsys):
     assert main(["simulate", "--estimator", "kalmann", "--no-figures"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "kalmann" in err
+
+
+def test_run_feeds_the_controller_the_estimate_on_the_1khz_loop(tmp_path):
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "sipfbm.cli", "run", "--plant", "sim", "--estimator", "ekf",
+                           "--scenario", "paper-experiment", "--duration", "1", "--log", str(tmp_path / "run.csv"),
+                           "--json"], capture_output=True, text=True, timeout=300)
+    assert "controller: paper + ekf" in done.stderr, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["estimator"] == "ekf" and summary["cycles"] > 0
+    # 0: completed; 1: a watchdog stop on a busy machine (the loop's own rule), never a traceback
+    assert done.returncode == 0 or (done.returncode == 1 and summary["stop_reason"] != "completed"), done.stderr

@@ -389,6 +389,9 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
 @click.option("--live-host", default="127.0.0.1", show_default=True,
               help="--live: the address to listen on; any but loopback lets anyone on the network who has the "
                    "URL watch (no TLS, no authentication beyond the URL's token).")
+@click.option("--estimator", "estimator", type=click.Choice(["filter", "kalman", "ekf"]), default=None,
+              help="Feed the controller a state estimate from the measured angles, as simulate --estimator "
+                   "(its encoder model: the scenario's sensors).")
 @click.option("--excite", default=None, help="Add an excitation torque for identification, as simulate --excite "
               "(sipfbm.excitation); its spec goes into the log's summary (LOG.json).")
 @_params_option
@@ -396,7 +399,8 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
 def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff_hz, tau_limit, tilt_limit_deg,
             watchdog_ms, latency_us, loss, seed, calibration, rt_priority, as_json, overwrite=False,
             spin_us=300.0, lock_memory=False, params_file=None, tracking_limit_mm=10.0, live_port=None,
-            live_host="127.0.0.1", controller_spec=None, plan_file=None, excite=None, allow_code=False) -> None:
+            live_host="127.0.0.1", controller_spec=None, plan_file=None, excite=None, allow_code=False,
+            estimator=None) -> None:
     """Balance the pendulum in real time at 1 kHz (the paper's experiment, Sec. 4.3.2).
 
     Exit status: 0 when the run completed, 1 when the supervisor, the watchdog,
@@ -433,14 +437,20 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
             if excite is not None:
                 from .excitation import Excited, parse_spec
 
-                controller = Excited(controller, parse_spec(excite))
+                controller = excited = Excited(controller, parse_spec(excite))
+            if estimator is not None:  # around the excitation: the estimator knows the whole applied torque
+                from .estimation import with_estimator
+
+                controller = with_estimator(controller, estimator, config.rig_params, config.period_s,
+                                            config.scenario.sensors)
             log = SummaryLog(_open_log(config), config)
             if excite is not None:
                 from .excitation import ExcitedLog
 
-                log = ExcitedLog(log, controller.spec)
+                log = ExcitedLog(log, excited.spec)
+        name = config.name + ("" if estimator is None else f" + {estimator}")
         click.echo(f"running {duration:g} s at {1 / period:g} Hz on the {plant_kind} plant "
-                   f"(controller: {config.name}, log: {log.path}); Ctrl-C stops cleanly", err=True)
+                   f"(controller: {name}, log: {log.path}); Ctrl-C stops cleanly", err=True)
         if view is not None:
             click.echo(f"live view: {view.url}", err=True)
         result = run_loop(plant, controller, supervisor, duration_s=config.duration_s, period_s=config.period_s,
@@ -453,6 +463,8 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
         if plant_kind == "sim":
             summary["plant"] = "sim"
         summary.update(log.extra)
+        if estimator is not None:
+            summary["estimator"] = estimator
         if as_json:
             click.echo(dumps(summary, indent=2))
         else:
@@ -464,7 +476,7 @@ def run_cmd(plant_kind, duration, gains, scenario_name, log_path, period, cutoff
 
 #: The library's names of the run's settings, and the options of `sipfbm run` that set them.
 _RUN_OPTIONS = {"duration_s": "--duration", "period_s": "--period", "gains": "--gains", "plant": "--plant",
-                "controller": "--controller", "plan": "--plan",
+                "controller": "--controller", "plan": "--plan", "estimator": "--estimator",
                 "cutoff_hz": "--cutoff-hz", "tau_limit": "--tau-limit", "tilt_limit": "--tilt-limit-deg",
                 "tracking_limit": "--tracking-limit-mm",
                 "watchdog_s": "--watchdog-ms", "read_timeout": "--watchdog-ms", "max_late_periods": "--watchdog-ms",
