@@ -125,3 +125,33 @@ def test_making_the_nmpc_prints_no_licence_notice(capfd):
     NMPCController(options=NMPCOptions(horizon=7))  # a horizon of its own: its QP solver is made here
     out, err = capfd.readouterr()
     assert "qpOASES" not in out + err, out + err
+
+
+def _tilted(phi_deg, theta_deg):
+    z0 = S.PAPER_EQUILIBRIUM.copy()
+    z0[S.PHI], z0[S.THETA] = math.radians(phi_deg), math.radians(theta_deg)
+    return z0
+
+
+def _run(soft, z0, **options):
+    ctrl = NMPCController(options=NMPCOptions(deadline=1.0, soft_penalty=soft, **options))  # no late fallback
+    return sipfbm.simulate(sipfbm.SIPFBM(), ctrl, z0, 1.0, 1e-3), ctrl.stats
+
+
+def test_soft_constraints_recover_where_hard_ones_make_the_qp_infeasible():
+    # from 8 deg with a 10 deg tilt limit the predicted tilt cannot be kept within it at first: the hard QP
+    # has no solution, the LQR fallback takes over and the five-bar runs into a singularity; the soft one
+    # relaxes the limit for a few solves and balances
+    z0, tight = _tilted(8, -6), {"tilt_limit": math.radians(10)}
+    hard, hard_stats = _run(None, z0, **tight)
+    soft, soft_stats = _run(1e4, z0, **tight)
+    assert hard_stats.failed > 0 and hard.status != "completed"
+    assert soft.status == "completed" and soft_stats.failed == 0 and soft_stats.softened > 0
+
+
+def test_soft_constraints_change_nothing_where_the_hard_qp_is_feasible():
+    z0 = _tilted(3, -2)
+    hard, hard_stats = _run(None, z0)
+    soft, soft_stats = _run(1e4, z0)
+    assert hard_stats.failed == 0 and soft_stats.softened == 0
+    np.testing.assert_allclose(soft.tau, hard.tau, rtol=0, atol=1e-6)

@@ -10,6 +10,14 @@ is quadratic (Q, G per interval, the discrete LQR's P at the end), so its
 Gauss-Newton Hessian is exact; the QP in ``du`` (2 N variables) has the torque
 bounds as boxes and the tilt and singularity-margin constraints of nodes
 1..N as linear rows. It is solved by qpOASES (dense).
+
+**Soft state constraints.** With a noisy or quantized measurement the predicted
+states can violate the tilt or margin rows whatever the torques do, and the QP
+has no solution. With a penalty ``rho`` each node ``k`` gets a slack
+``s_k >= 0`` that relaxes all of its rows (``lb - s_k <= a du <= ub + s_k``)
+at the cost ``rho s_k + (eps / 2) s_k^2`` (an exact penalty: for ``rho`` above
+the rows' multipliers the solution is the hard one whenever that exists), so
+the QP always has one. The torque bounds stay hard.
 """
 
 from __future__ import annotations
@@ -46,7 +54,8 @@ class RTIStep:
         Whether the linearization runs compiled.
     """
 
-    def __init__(self, n: int, h: float, substeps: int, branch: int, p: np.ndarray, compile: bool = True) -> None:
+    def __init__(self, n: int, h: float, substeps: int, branch: int, p: np.ndarray, compile: bool = True,
+                 soft: bool = True) -> None:
         ca = require_casadi("NMPC")
         from ._compile import compiled
 
@@ -62,10 +71,10 @@ class RTIStep:
         meas, C = node.map(n)(X[:, 1:])
         lin = ca.Function("sipfbm_rti_linearize", [X, U], [ends, A, B, meas, C])
         self.lin, self.compiled = compiled(lin, enabled=compile)
-        self.n = n
-        nrow = n * (_NM + 2)
-        H = ca.Sparsity.dense(_NU * n, _NU * n)
-        A = ca.Sparsity.dense(nrow, _NU * n)
+        self.n, self.soft = n, bool(soft)
+        nvar, nrow = qp_size(n, self.soft)
+        H = ca.Sparsity.dense(nvar, nvar)
+        A = ca.Sparsity.dense(nrow, nvar)
         with native_output_dropped():  # qpOASES's notice, printed whenever a solver is made
             self.qp = ca.conic("rti_qp", "qpoases", {"h": H, "a": A},
                                {"printLevel": "none", "error_on_fail": False, "sparse": False})
@@ -106,6 +115,52 @@ def condense(dx0: np.ndarray, Fk, A, B, xbar) -> tuple[np.ndarray, np.ndarray]:
         Su[k][:, _NU * k: _NU * (k + 1)] += B[k]
         prev_c, prev_S = c[k], Su[k]
     return c, Su
+
+
+#: The slack's quadratic weight beside its penalty ``rho`` (keeps the QP's Hessian definite).
+SLACK_QUADRATIC = 1e-3
+
+
+def qp_size(n: int, soft: bool) -> tuple[int, int]:
+    """Variables and rows of the QP of ``n`` intervals: ``2n`` torques (+ ``n`` slacks), ``5n`` rows (``7n``)."""
+    return (_NU * n + n, n * (_NM + 4)) if soft else (_NU * n, n * (_NM + 2))
+
+
+def soften(qp: dict, n: int, penalty: float) -> dict:
+    """The QP of :func:`qp_matrices` with one slack per node relaxing all that node's state rows.
+
+    Parameters
+    ----------
+    qp : dict
+        From :func:`qp_matrices` (its rows: ``3n`` margin rows, node by node, then ``2n`` tilt rows).
+    n : int
+        Intervals.
+    penalty : float
+        ``rho``, the cost of a unit of slack (the objective's units per unit of constraint).
+
+    Returns
+    -------
+    dict
+        The same keys; variables ``[du (2n), s (n)]``, rows: the margins (``a du + s_k >= lb``), the
+        tilts' lower (``a du + s_k >= lb``) and upper (``a du - s_k <= ub``) sides.
+    """
+    nu = _NU * n
+    node_m = np.repeat(np.arange(n), _NM)  # the node of each margin row
+    node_t = np.repeat(np.arange(n), 2)    # and of each tilt row
+    A_m, A_t = qp["a"][: n * _NM], qp["a"][n * _NM:]
+    S_m, S_t = np.zeros((n * _NM, n)), np.zeros((2 * n, n))
+    S_m[np.arange(n * _NM), node_m] = 1.0
+    S_t[np.arange(2 * n), node_t] = 1.0
+    a = np.block([[A_m, S_m], [A_t, S_t], [A_t, -S_t]])
+    inf_m, inf_t = np.full(n * _NM, np.inf), np.full(2 * n, np.inf)
+    lb_t, ub_t = qp["lba"][n * _NM:], qp["uba"][n * _NM:]
+    H = np.zeros((nu + n, nu + n))
+    H[:nu, :nu] = qp["h"]
+    H[nu:, nu:] = SLACK_QUADRATIC * np.eye(n)
+    return {"h": H, "g": np.concatenate([qp["g"], np.full(n, float(penalty))]), "a": a,
+            "lba": np.concatenate([qp["lba"][: n * _NM], lb_t, -inf_t]),
+            "uba": np.concatenate([inf_m, inf_t, ub_t]),
+            "lbx": np.concatenate([qp["lbx"], np.zeros(n)]), "ubx": np.concatenate([qp["ubx"], np.full(n, np.inf)])}
 
 
 def qp_matrices(c, Su, xbar, ubar, z_ref, Q, G, P, m, C, limits) -> dict:

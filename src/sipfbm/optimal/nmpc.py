@@ -53,6 +53,10 @@ from .model import linearize, model_for, parameter_vector, rk4_step
 VARIANTS = ("rti", "full")
 
 
+#: A slack above this (in the constraint's units: rad, or a singularity measure) counts as a relaxation.
+SOFTENED_TOL = 1e-6
+
+
 @dataclass(frozen=True)
 class NMPCOptions:
     """Horizon, period and limits of :class:`NMPCController`.
@@ -77,6 +81,11 @@ class NMPCOptions:
     compile : bool
         RTI: compile the linearization to C once (cached on disk; about 20 s
         the first time), else run it on CasADi's virtual machine (10 x slower).
+    soft_penalty : float or None
+        RTI: the tilt and singularity-margin constraints are soft, one slack per node at this cost
+        per unit (an exact penalty: the hard solution whenever one exists), so a noisy or quantized
+        state never makes the QP infeasible; None: hard constraints (a QP that has no solution is
+        a failed solve, the LQR torque used).
     """
 
     variant: str = "rti"
@@ -88,6 +97,7 @@ class NMPCOptions:
     margin: float = 0.2
     deadline: float | None = None
     compile: bool = True
+    soft_penalty: float | None = 1e4
 
     def __post_init__(self) -> None:
         def err(name, detail):
@@ -103,6 +113,8 @@ class NMPCOptions:
         real(self.margin, "margin", error=err, minimum=0.0, maximum=0.99)
         if self.deadline is not None:
             real(self.deadline, "deadline", error=err, unit="s", positive=True, maximum=10.0)
+        if self.soft_penalty is not None:
+            real(self.soft_penalty, "soft_penalty", error=err, positive=True, maximum=1e9)
 
 
 @dataclass
@@ -117,11 +129,15 @@ class SolveStats:
         Solves longer than the deadline (the LQR torque was used).
     failed : int
         Solves that failed (QP or IPOPT status; the LQR torque was used).
+    softened : int
+        RTI solves whose soft constraints were relaxed (a slack above :data:`SOFTENED_TOL`): the
+        predicted states could not all be kept within the tilt and margin limits.
     """
 
     times: list
     late: int = 0
     failed: int = 0
+    softened: int = 0
 
     def summary(self) -> dict:
         """Counts and p50 / p99 / worst solve times, ms (None without solves)."""
@@ -129,7 +145,7 @@ class SolveStats:
         pick = (lambda f: float(f(t))) if t.size else (lambda f: None)
         return {"solves": int(t.size), "p50_ms": pick(lambda a: np.percentile(a, 50)),
                 "p99_ms": pick(lambda a: np.percentile(a, 99)), "worst_ms": pick(np.max),
-                "mean_ms": pick(np.mean), "late": self.late, "failed": self.failed,
+                "mean_ms": pick(np.mean), "late": self.late, "failed": self.failed, "softened": self.softened,
                 "fallbacks": self.late + self.failed}
 
 
@@ -186,7 +202,8 @@ class NMPCController(BaseController):
         if o.variant == "rti":
             from ._rti import RTIStep
 
-            return RTIStep(o.horizon, o.period, o.substeps, self.branch, self._p, o.compile)
+            return RTIStep(o.horizon, o.period, o.substeps, self.branch, self._p, o.compile,
+                           soft=o.soft_penalty is not None)
         from ._mpcnlp import FullNMPC
 
         return FullNMPC(o, self.branch, self._p, self.Q, self.G, self.P)
@@ -255,22 +272,34 @@ class NMPCController(BaseController):
         return self._ubar[0].copy()
 
     def _rti(self, y: np.ndarray) -> np.ndarray | None:
-        from ._rti import condense, qp_matrices
+        from ._rti import condense, qp_matrices, soften
 
         o = self.options
         Fk, A, B, m, C = self._solver.linearize(self._xbar, self._ubar)
         if not all(np.all(np.isfinite(a)) for a in (Fk, A, B, m, C)):
-            return None  # the guess left the model's domain (a five-bar that cannot assemble)
+            # the guess left the model's domain (a five-bar that cannot assemble): a noisy rate can send the
+            # rollout there. Start again from the measured state held still, which assembles.
+            self._xbar, self._ubar = np.tile(y, (o.horizon + 1, 1)), np.zeros((o.horizon, S.N_INPUT))
+            self._xbar[:, S.VEL] = 0.0
+            self._xbar[0] = y
+            Fk, A, B, m, C = self._solver.linearize(self._xbar, self._ubar)
+            if not all(np.all(np.isfinite(a)) for a in (Fk, A, B, m, C)):
+                return None
         c, Su = condense(y - self._xbar[0], Fk, A, B, self._xbar)
         qp = qp_matrices(c, Su, self._xbar, self._ubar, self.z_ref, self.Q, self.G, self.P, m, C,
                          (o.tau_limit, o.tilt_limit, o.margin))
+        n = o.horizon
+        if o.soft_penalty is not None:
+            qp = soften(qp, n, o.soft_penalty)
         sol = call_solver(self._solver.qp, **qp)
         if not self._solver.qp.stats().get("success", False):
             return None
-        du = np.array(sol["x"]).ravel()
-        if not np.all(np.isfinite(du)):
+        x = np.array(sol["x"]).ravel()
+        if not np.all(np.isfinite(x)):
             return None
-        n = o.horizon
+        du = x[: S.N_INPUT * n]
+        if o.soft_penalty is not None and x[S.N_INPUT * n:].max() > SOFTENED_TOL:
+            self.stats.softened += 1
         self._ubar = self._ubar + du.reshape((n, S.N_INPUT))
         dx = c + Su @ du
         self._xbar = np.vstack([y, self._xbar[1:] + dx])
