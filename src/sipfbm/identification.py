@@ -383,7 +383,9 @@ def on_uniform_grid(t: np.ndarray, q: np.ndarray, tau: np.ndarray,
     Parameters
     ----------
     t : numpy.ndarray, shape (n,)
-        Sample times, s, increasing, no step over :data:`MAX_GAP_STEPS` median steps.
+        Sample times, s, increasing (a time repeated, the same reading logged twice, is one sample
+        with the later row's command; a time before an earlier row's, a late reading, is left out),
+        no step over :data:`MAX_GAP_STEPS` median steps.
     q : numpy.ndarray, shape (n, 4)
         Angles, rad.
     tau : numpy.ndarray, shape (n, 2)
@@ -400,6 +402,14 @@ def on_uniform_grid(t: np.ndarray, q: np.ndarray, tau: np.ndarray,
     if len(t) < 3:
         return t, q, tau
     dt = np.diff(t)
+    if np.any(dt <= 0):
+        # a reading older than one already logged (a late packet) is stale: left out; a reading seen
+        # twice (no new one in time) is one sample, the later row's command held from it
+        fresh = np.append(True, t[1:] >= np.maximum.accumulate(t)[:-1])
+        t, q, tau = t[fresh], q[fresh], tau[fresh]
+        keep = np.append(np.diff(t) != 0, True)
+        t, q, tau = t[keep], q[keep], tau[keep]
+        dt = np.diff(t)
     step = float(np.median(dt)) if step is None else float(step)
     if not (step > 0 and np.all(dt > 0)) or np.all(np.abs(dt - step) <= UNIFORM_SHARE * step):
         return t, q, tau

@@ -80,8 +80,10 @@ def linearize(model, z_eq=None) -> tuple[np.ndarray, np.ndarray]:
     rho[list(S.RHO_OF_Q)] = z_eq[S.POS]
     rho[list(S.RHO_OF_BETA)] = [beta1, beta2]
     p = model.params.as_array()
-    full = model.full_matrices(z_eq)  # M with the rotors (the generated extension terms), R
-    M, R = full.M, full.R
+    # M with the rotors on its diagonal (the generated extension terms), in plain Python: no numba here
+    rotors = gen.extension_terms_s(*np.zeros(S.N_RHO), model.params.extensions())[S.N_RHO:]
+    M = evaluate(gen.mass_matrix, (6, 6), rho, p) + np.diag(rotors)
+    R = evaluate(gen.projection, (6, 4), rho, p)
     G = evaluate(gen.gravity_jacobian, (6, 6), rho, p)
     Mbar = R.T @ M @ R
     stiffness = R.T @ G @ R

@@ -60,3 +60,26 @@ def test_pieces_are_long_enough_for_the_equation_filter():
     idn._equation_filter(x, 3.0, 1e-3)  # no "too short"
     with pytest.raises(idn.StateError, match="too short"):
         idn._equation_filter(x[:-1], 3.0, 1e-3)
+
+
+def test_a_reading_logged_twice_is_one_sample_and_the_log_goes_on_the_grid():
+    # a loop that got no new reading in time logs the last one again, with its time: one sample, the
+    # later command held from it; with the rig's 0.25 ms ticks the first step is off the period too
+    t = np.concatenate([[0.0], 0.00075 + np.arange(2999) * 1e-3])
+    t = np.insert(t, 500, t[500])  # row 500 repeated
+    q, tau = _motion(t)
+    tau[501] += 0.01  # the command the loop sent in the repeated cycle
+    t2, q2, tau2 = idn.on_uniform_grid(t, q, tau)
+    assert np.all(np.abs(np.diff(t2) - 1e-3) < 1e-12)
+    k = int(np.searchsorted(t2, t[501] - 1e-12))  # the grid point at or after the repeated time
+    np.testing.assert_array_equal(tau2[k], tau[501])
+    idn.check_log(idn.Log("twice", t2, q2, tau2))
+
+
+def test_a_late_reading_older_than_the_last_is_left_out():
+    t = np.arange(3000) * 1e-3 + 0.0002 * (np.arange(3000) % 3 == 0)  # jittered: resampled
+    t = np.insert(t, 1000, t[998])  # a reading from two samples ago, logged late
+    q, tau = _motion(t)
+    t2, q2, tau2 = idn.on_uniform_grid(t, q, tau)
+    assert np.all(np.diff(t2) > 0) and len(t2) >= 2999
+    idn.check_log(idn.Log("late", t2, q2, tau2))

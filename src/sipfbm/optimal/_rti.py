@@ -47,6 +47,8 @@ class RTIStep:
         The CasADi model's parameters (:func:`sipfbm.optimal.model.parameter_vector`).
     compile : bool
         Compile the linearization to C (cached, :mod:`sipfbm.optimal._compile`); else CasADi's VM.
+    soft : bool
+        Size the QP for soft state constraints (:func:`soften`).
 
     Attributes
     ----------
@@ -122,7 +124,19 @@ SLACK_QUADRATIC = 1e-3
 
 
 def qp_size(n: int, soft: bool) -> tuple[int, int]:
-    """Variables and rows of the QP of ``n`` intervals: ``2n`` torques (+ ``n`` slacks), ``5n`` rows (``7n``)."""
+    """Variables and rows of the QP of ``n`` intervals: ``2n`` torques (+ ``n`` slacks), ``5n`` rows (``7n``).
+
+    Parameters
+    ----------
+    n : int
+        Intervals.
+    soft : bool
+        With the slacks of :func:`soften`.
+
+    Returns
+    -------
+    (int, int)
+    """
     return (_NU * n + n, n * (_NM + 4)) if soft else (_NU * n, n * (_NM + 2))
 
 

@@ -168,7 +168,17 @@ class SeqlockBuffer:
 
     @staticmethod
     def size(width: int) -> int:
-        """Float64 elements the buffer of ``width`` needs."""
+        """Float64 elements the buffer of ``width`` needs.
+
+        Parameters
+        ----------
+        width : int
+            Floats in one record.
+
+        Returns
+        -------
+        int
+        """
         return 1 + 2 * (width + 1)
 
     def _store(self, row: np.ndarray, values: np.ndarray) -> None:
@@ -616,6 +626,13 @@ class MultiRate:
 
         Counts the cycle as applied (an update used), stale (the newest update
         older than :attr:`stale_s`) or a fallback (stale, failed or no update yet).
+
+        Parameters
+        ----------
+        t : float
+            Time of the reading, s.
+        y : numpy.ndarray, shape (8,)
+            Measured state, checked by the base's ``__call__``.
         """
         self._results.read(self._res)  # the newest complete update; the previous one if none could be had
         res = self._res
