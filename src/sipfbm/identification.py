@@ -364,9 +364,12 @@ def check_log(log: Log) -> None:
 #: A log whose steps differ from its median step by more than this share is put on a uniform grid
 #: (:func:`on_uniform_grid`); within it, it is taken as it is, bit for bit.
 UNIFORM_SHARE = 0.01
-#: Longest step, in median steps, bridged by interpolation (a few lost cycles of a real loop); at a
-#: longer gap (an overrun that skipped deadlines) a log is split (:func:`uniform_pieces`).
-MAX_GAP_STEPS = 3.5
+#: Longest step, in median steps, bridged by interpolation: deadlines a real loop skipped after an
+#: overrun (the command held meanwhile, so the torque is exact; the angles are interpolated). At a
+#: longer gap a log is split (:func:`uniform_pieces`). A 12 s run log of a loaded machine had 20
+#: gaps of 5 ms: cut at 3.5 periods no piece was long enough for the equation filter; bridged, it
+#: identified with validation R^2 0.990 and 0.994.
+MAX_GAP_STEPS = 10.0
 
 
 def on_uniform_grid(t: np.ndarray, q: np.ndarray, tau: np.ndarray,
@@ -480,7 +483,12 @@ def uniform_pieces(t: np.ndarray, q: np.ndarray, tau: np.ndarray, step: float | 
     cuts = np.flatnonzero(dt > MAX_GAP_STEPS * step) + 1
     pieces = [(t[a:b], q[a:b], tau[a:b]) for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)])]
     kept = [on_uniform_grid(*piece, step=step) for piece in pieces if len(piece[0]) >= min_samples]
-    return kept or [(t, q, tau)]
+    if not kept and len(cuts):
+        raise StateError(f"the log is cut at {len(cuts)} gaps of more than {MAX_GAP_STEPS:g} periods (deadlines "
+                         f"missed) and its longest piece has {max(len(p[0]) for p in pieces)} samples, fewer than the "
+                         f"{min_samples} identification needs here; log a longer run, or one with fewer missed "
+                         "deadlines (--rt-priority, a quieter machine), or lower --equation-cutoff-hz")
+    return kept or [on_uniform_grid(t, q, tau, step=step)]
 
 
 def read_logs(paths: Sequence[str | Path], params: Parameters | None = None, *,

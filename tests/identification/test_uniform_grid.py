@@ -7,6 +7,7 @@ the period) and skips deadlines after an overrun; identification needs uniform s
 import numpy as np
 import pytest
 
+import sipfbm
 from sipfbm import identification as idn
 
 
@@ -83,3 +84,25 @@ def test_a_late_reading_older_than_the_last_is_left_out():
     t2, q2, tau2 = idn.on_uniform_grid(t, q, tau)
     assert np.all(np.diff(t2) > 0) and len(t2) >= 2999
     idn.check_log(idn.Log("late", t2, q2, tau2))
+
+
+def test_deadlines_skipped_after_overruns_are_bridged_with_the_held_command():
+    # a loaded machine's 12 s run: 20 overruns each skipping 4 deadlines (5 ms steps); the command was
+    # held across each, so the log stays one piece on the grid, the torque exact at every grid time
+    step = 1e-3
+    t = np.arange(12000) * step
+    skipped = np.concatenate([np.arange(k, k + 4) for k in range(500, 12000, 575)[:20]])
+    t = np.delete(t, skipped)
+    q, tau = _motion(t)
+    (t2, q2, tau2), = idn.uniform_pieces(t, q, tau, step, min_samples=idn.samples_needed(3.0, step))
+    assert len(t2) == 12000 and np.all(np.abs(np.diff(t2) - step) < 1e-12)
+    held = np.clip(np.searchsorted(t, t2, side="right") - 1, 0, len(t) - 1)
+    np.testing.assert_array_equal(tau2, tau[held])
+
+
+def test_a_log_whose_pieces_are_all_too_short_is_refused_saying_so():
+    step = 1e-3
+    t = np.concatenate([k * 0.6 + np.arange(500) * step for k in range(6)])  # 100 ms gaps every 0.5 s
+    q, tau = _motion(t)
+    with pytest.raises(sipfbm.StateError, match=r"cut at 5 gaps .* longest piece has 500 samples, fewer than the 2411"):
+        idn.uniform_pieces(t, q, tau, step, min_samples=2411)
