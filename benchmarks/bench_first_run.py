@@ -27,7 +27,7 @@ SIPFBM = str(Path(PY).parent / "sipfbm")
 
 JOBS = {
     "sipfbm simulate --no-figures": [SIPFBM, "simulate", "--no-figures", "--out", "{tmp}/out"],
-    "simulate(..., dt=1e-3)": [PY, "-c", "import sipfbm, numpy as np; from sipfbm.simulation import simulate;"
+    "simulate(..., dt=1e-3)": [PY, "-c", "import sipfbm, numpy as np; from sipfbm.sim.simulation import simulate;"
                                "from sipfbm.control import LQRController; m = sipfbm.SIPFBM();"
                                "z0 = sipfbm.PAPER_EQUILIBRIUM.copy(); z0[1] = 0.05;"
                                "simulate(m, LQRController(sipfbm.PAPER_K), z0, 1.0, 1e-3);"
@@ -44,7 +44,7 @@ with event.install_recorder("numba:compile") as rec:
         if sys.argv[0] == "-c":
             exec(sys.argv[1])
         else:
-            from sipfbm.cli import main
+            from sipfbm.cli.commands import main
             main()
     except SystemExit:
         pass

@@ -55,8 +55,8 @@ def _ratio(t, base):
 def _continuous_rows(model, ctrl):
     """The paper's simulation (5 s, continuous LQR): the compiled path against solve_ivp."""
     import sipfbm
-    from sipfbm import scenario
-    from sipfbm.simulation import simulate
+    from sipfbm.scenario import spec as scenario
+    from sipfbm.sim.simulation import simulate
 
     sc = scenario.load("paper-simulation")
     m = sipfbm.SIPFBM(sc.params)
@@ -93,7 +93,7 @@ def main() -> None:
                  "<= 0.35 x mj_forward"))
     rows.append(("  the same with out=", f"{t_out * 1e6:.2f} us" + _ratio(t_out, t_mj), ""))
 
-    from sipfbm import _kernels
+    from sipfbm.engine import kernels as _kernels
 
     out = np.empty((1, 8))
     status = np.zeros(1, dtype=np.int64)
@@ -112,7 +112,7 @@ def main() -> None:
     rows.append((f"forward_dynamics, batch of {N:,}, per state", f"{t_batch * 1e6:.3f} us", "<= 0.5 us"))
 
     # One RK4 step of 1 ms for every state (4 evaluations each): row by row, and in lockstep lanes.
-    from sipfbm import _lockstep
+    from sipfbm.engine import lockstep as _lockstep
 
     outs, st = np.empty_like(zs), np.zeros(N, dtype=np.int64)
     f0, work = np.zeros((N, 3)), _kernels.new_work()
@@ -146,8 +146,8 @@ def main() -> None:
     import math
 
     from sipfbm.control import LQRController
-    from sipfbm.simulation import simulate
-    from sipfbm.sweep import random_tilts, sweep
+    from sipfbm.sim.simulation import simulate
+    from sipfbm.sim.sweep import random_tilts, sweep
 
     ctrl = LQRController(sipfbm.PAPER_K)
     z0 = np.array([0, math.radians(5), -math.radians(5), math.pi / 2, 0, 0, 0, 0])

@@ -35,10 +35,10 @@ def main() -> None:
     import mujoco
 
     import sipfbm
-    from sipfbm import state as S
+    from sipfbm.core import state as S
     from sipfbm.control import LQRController
     from sipfbm.export.mjcf import mjcf
-    from sipfbm.simulation import simulate
+    from sipfbm.sim.simulation import simulate
 
     model = sipfbm.SIPFBM()
     K = np.asarray(sipfbm.PAPER_K)

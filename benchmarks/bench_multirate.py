@@ -20,7 +20,7 @@ import argparse
 import os
 import tempfile
 
-from sipfbm import scenario as sc
+from sipfbm.scenario import spec as sc
 from sipfbm.realtime import multirate
 from sipfbm.realtime.controlled import run_config
 from sipfbm.realtime.runner import run_loop

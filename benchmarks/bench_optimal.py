@@ -28,13 +28,13 @@ import time
 import numpy as np
 
 import sipfbm
-from sipfbm import kinematics as kin
-from sipfbm import scenario as sc
-from sipfbm import state as S
+from sipfbm.model import kinematics as kin
+from sipfbm.scenario import spec as sc
+from sipfbm.core import state as S
 from sipfbm.optimal.nmpc import NMPCController, NMPCOptions
 from sipfbm.optimal.plan import PlanOptions, plan_move
 from sipfbm.optimal.tvlqr import TVLQRController
-from sipfbm.sweep import random_tilts, sweep
+from sipfbm.sim.sweep import random_tilts, sweep
 
 L = 0.127
 START, GOAL = (0.097, 0.127), (0.157, 0.127)
@@ -59,7 +59,7 @@ def plans() -> None:
         t0 = time.perf_counter()
         try:
             p = plan_move(a, b, options=o)
-        except sipfbm.errors.SipfbmError as exc:
+        except sipfbm.core.errors.SipfbmError as exc:
             print(f"{label:52s} {str(exc)[:80]}")
             continue
         wall = time.perf_counter() - t0

@@ -20,7 +20,7 @@ import dataclasses
 import math
 
 from sipfbm import Sensors
-from sipfbm import scenario as sc
+from sipfbm.scenario import spec as sc
 
 CONFIGS = {
     "paper K, moving set point (baseline)": dict(feedforward=False, schedule=False, gains="paper"),

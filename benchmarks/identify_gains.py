@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 
 import sipfbm
-from sipfbm import identification as idn
-from sipfbm.excitation import ExcitationSpec, Excited
-from sipfbm.linearization import paper_closed_form
+from sipfbm.identification import fit as idn
+from sipfbm.scenario.excitation import ExcitationSpec, Excited
+from sipfbm.model.linearization import paper_closed_form
 
 H1_FIT, H2_FIT = 0.00634, 0.00702  # docs/gains.md
 MODEL_GAINS = [(0, 2), (0, 4), (0, 6), (1, 1), (1, 5), (1, 7)]
@@ -78,7 +78,7 @@ def log_of(rig: sipfbm.Parameters, seconds: float, seed: int, measured: bool) ->
     ctrl = Excited(sipfbm.LQRController(sipfbm.lqr(*model.linearize()).K),
                    ExcitationSpec(amplitude=0.15, band=(0.2, 6.0), period=10.0, seed=seed,
                                   phases="random" if seed else "schroeder"))
-    from sipfbm import scenario
+    from sipfbm.scenario import spec as scenario
 
     sensors = scenario.load("paper-experiment").sensors if measured else None
     traj = sipfbm.simulate(model, ctrl, sipfbm.PAPER_EQUILIBRIUM.copy(), seconds, 1e-3, sensors=sensors, delay=1)

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 import sipfbm
-from sipfbm import identification as idn
-from sipfbm import scenario
-from sipfbm.excitation import ExcitationSpec, Excited
+from sipfbm.identification import fit as idn
+from sipfbm.scenario import spec as scenario
+from sipfbm.scenario.excitation import ExcitationSpec, Excited
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "identification"))
 from test_identify_truth import AMPLITUDE, BAND, P0, TRUTH  # noqa: E402
@@ -36,7 +36,7 @@ def logs_of(seeds, seconds: float, amplitude: float, band: tuple[float, float], 
     for seed in seeds:
         ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=amplitude, band=band, period=10.0,
                                                                seed=seed, phases="random"))
-        traj = sipfbm.simulate(model, ctrl, sipfbm.state.PAPER_EQUILIBRIUM.copy(), seconds, 1e-3,
+        traj = sipfbm.simulate(model, ctrl, sipfbm.core.state.PAPER_EQUILIBRIUM.copy(), seconds, 1e-3,
                                sensors=sensors, delay=1)
         out.append(idn.Log(f"seed {seed}", traj.t, traj.y[:, :4], traj.tau))
     return out

@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 
 from sipfbm.optimal.nmpc import NMPCController, NMPCOptions
-from sipfbm.params import Parameters
+from sipfbm.core.params import Parameters
 
 
 def cpu_clock(params: Parameters, dt: float) -> NMPCController:

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 import sipfbm
-from sipfbm import kinematics as kin
-from sipfbm import state as S
-from sipfbm.sweep import random_tilts, sweep
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
+from sipfbm.sim.sweep import random_tilts, sweep
 
 RUNS, TILT_DEG, SEED, T_FINAL, DT = 1000, 5.0, 0, 10.0, 1e-3
 BALANCED_DEG = 0.5  # final tilt below this: balanced

@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 import sipfbm
-from sipfbm import scenario as sc
-from sipfbm import state as S
+from sipfbm.scenario import spec as sc
+from sipfbm.core import state as S
 
 
 def main(tilt_weights=(0.6, 6.0, 60.0, 600.0)) -> list[dict]:

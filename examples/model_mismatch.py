@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 import sipfbm
-from sipfbm import scenario as sc
+from sipfbm.scenario import spec as sc
 
 LINK_FIELDS = ("m1", "m2", "m3", "m4", "I1", "I2", "I3", "I4")
 

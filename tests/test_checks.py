@@ -1,4 +1,4 @@
-"""sipfbm._checks: the one rule for "is this a real number", and the checker built on it."""
+"""sipfbm.core.checks: the one rule for "is this a real number", and the checker built on it."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sipfbm import ParameterError, Parameters
-from sipfbm._checks import is_real, real
+from sipfbm.core.checks import is_real, real
 from sipfbm.realtime.calibration import CalibrationError, Drive, Encoder
 
 HUGE = 10**400

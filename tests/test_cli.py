@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from sipfbm.cli import main
+from sipfbm.cli.commands import main
 
 
 def run(capsys, *args):
@@ -118,7 +118,7 @@ def test_export_mjcf_writes_a_loadable_model(capsys, tmp_path):
 
 
 def test_the_command_list_is_not_truncated(capsys):
-    from sipfbm.cli import cli, main
+    from sipfbm.cli.commands import cli, main
 
     assert main(["--help"]) == 0
     listing = capsys.readouterr().out.split("Commands:")[1]
@@ -136,7 +136,7 @@ def test_the_command_list_is_not_truncated(capsys):
                                                  "peak tilt", "wrote"]),
 ])
 def test_the_text_output_of_each_command(capsys, tmp_path, monkeypatch, args, words):
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
 
     monkeypatch.chdir(tmp_path)
     assert main(args) == 0
@@ -146,7 +146,7 @@ def test_the_text_output_of_each_command(capsys, tmp_path, monkeypatch, args, wo
 
 
 def test_gains_print_no_negative_zeros(capsys):
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
 
     assert main(["gains"]) == 0
     out = capsys.readouterr().out

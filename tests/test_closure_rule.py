@@ -1,4 +1,4 @@
-"""The five-bar closure in NumPy (sipfbm.kinematics) and in numba (sipfbm._kernels) is one rule.
+"""The five-bar closure in NumPy (sipfbm.model.kinematics) and in numba (sipfbm.engine.kernels) is one rule.
 
 Both decide "do the elbows assemble, and if so is it singular?" on the same number
 w = |C2 - C1|^2 / L^2 (kinematics.elbow_distance_sq) with the same bounds, and compute
@@ -18,9 +18,9 @@ from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from sipfbm import Parameters, SingularityError, UnreachableError
-from sipfbm import kinematics as kin
+from sipfbm.model import kinematics as kin
 
-K = pytest.importorskip("sipfbm._kernels", reason="the compiled kernels need numba")
+K = pytest.importorskip("sipfbm.engine.kernels", reason="the compiled kernels need numba")
 
 P = Parameters()
 L = P.L

@@ -19,9 +19,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sipfbm import PAPER_EQUILIBRIUM, SIPFBM, Parameters, SingularityError
-from sipfbm import kinematics as kin
+from sipfbm.model import kinematics as kin
 
-K = pytest.importorskip("sipfbm._kernels", reason="the compiled kernels need numba")
+K = pytest.importorskip("sipfbm.engine.kernels", reason="the compiled kernels need numba")
 
 P = Parameters()
 L = P.L

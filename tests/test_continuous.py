@@ -1,4 +1,4 @@
-"""The compiled continuous path (sipfbm._continuous) against solve_ivp, the reference (DOP853, rtol 1e-10)."""
+"""The compiled continuous path (sipfbm.engine.continuous) against solve_ivp, the reference (DOP853, rtol 1e-10)."""
 
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import scenario
-from sipfbm import state as S
+from sipfbm.scenario import spec as scenario
+from sipfbm.core import state as S
 from sipfbm.control import LQRController
-from sipfbm.disturbances import Knock
-from sipfbm.simulation import simulate
+from sipfbm.scenario.disturbances import Knock
+from sipfbm.sim.simulation import simulate
 
 MODEL = sipfbm.SIPFBM()
 PAPER = LQRController(sipfbm.PAPER_K)

@@ -6,7 +6,7 @@ import scipy.linalg
 import scipy.signal
 
 from sipfbm.control import PAPER_G, PAPER_K, PAPER_Q, dlqr, gain_comparison, lqr, zoh
-from sipfbm.dynamics import SIPFBM
+from sipfbm.model.dynamics import SIPFBM
 
 A, B = SIPFBM().linearize()
 

@@ -5,7 +5,7 @@ The rule
 --------
 * Every module of ``sipfbm`` (found with pkgutil, imported by name, so that a function
   re-exported under its module's name does not hide the module) is checked, except
-  ``_generated`` (generated code, documented by its header) and modules whose optional
+  ``numeric_generated`` (generated code, documented by its header) and modules whose optional
   dependencies are missing (reported as skips, with the dependency).
 * Public means a name not starting with ``_`` that is defined in that module (its
   ``__module__``); numba-compiled functions are checked through their Python function.
@@ -36,7 +36,7 @@ import pytest
 
 import sipfbm
 
-SKIP_MODULES = {"sipfbm._generated": "generated code, documented by its header (codegen --check)"}
+SKIP_MODULES = {"sipfbm.model.numeric_generated": "generated code, documented by its header (codegen --check)"}
 _NAMES_LINE = re.compile(r"^\s*(\*{0,2}\w+(?:\s*,\s*\*{0,2}\w+)*)\s*:(?:\s|$)")
 
 
@@ -140,7 +140,7 @@ def test_modules_not_checked(name):
 
 def test_the_walk_finds_the_modules_and_the_rule_reads_numpydoc():
     names = {m.__name__ for m in MODULES}
-    assert {"sipfbm.kinematics", "sipfbm.params", "sipfbm.realtime.calibration"} <= names
+    assert {"sipfbm.model.kinematics", "sipfbm.core.params", "sipfbm.realtime.calibration"} <= names
     assert documented_names("Parameters\n----------\nt_final, dt : float\n    s.\n*args : tuple\nx: int\n") == {
         "t_final", "dt", "args", "x"}
     assert documented_names("Returns\n-------\n(xb, yb) : tuple\n") == set()

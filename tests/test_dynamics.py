@@ -8,9 +8,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from sipfbm import SingularityError, StateError, UnreachableError
-from sipfbm import _generated as gen
-from sipfbm import state as S
-from sipfbm.dynamics import SIPFBM
+from sipfbm.model import numeric_generated as gen
+from sipfbm.core import state as S
+from sipfbm.model.dynamics import SIPFBM
 
 MODEL = SIPFBM()
 P = MODEL.params.as_array()

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import Parameters, state as S
-from sipfbm import _simloop
+from sipfbm import Parameters
+from sipfbm.core import state as S
+from sipfbm.engine import simloop as _simloop
 
 RIG = Parameters(b_q1=0.05, b_phi=0.002, b_q2=0.04, Fc_q1=0.01, Fc_theta=0.001, Fc_q2=0.012, Jr1=4e-4, Jr2=3e-4)
 

@@ -20,9 +20,9 @@ import pytest
 import sympy as sp
 
 from sipfbm.control import PAPER_G, PAPER_K, PAPER_Q, lqr
-from sipfbm.linearization import paper_closed_form
-from sipfbm.params import PARAM_NAMES, Parameters
-from sipfbm.state import RHO_OF_Q
+from sipfbm.model.linearization import paper_closed_form
+from sipfbm.core.params import PARAM_NAMES, Parameters
+from sipfbm.core.state import RHO_OF_Q
 from sipfbm.symbolic import constrained as cc
 from sipfbm.symbolic import model as mdl
 from sipfbm.symbolic import paper as pa

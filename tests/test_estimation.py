@@ -16,17 +16,17 @@ import pytest
 
 import sipfbm
 from sipfbm import Parameters, SettingsError, StateError
-from sipfbm import state as S
+from sipfbm.core import state as S
 from sipfbm.control import LQRController
 from sipfbm.control.lqr import zoh
-from sipfbm.dynamics import SIPFBM
+from sipfbm.model.dynamics import SIPFBM
 from sipfbm.estimation import (ESTIMATORS, VARIANCE_FLOOR, Estimated, Estimator, ExtendedKalman, SampleStep,
                                SteadyStateKalman, VelocityFilter, estimator_for, measurement_variance,
                                with_estimator)
 from sipfbm.estimation.base import MAX_GAP_SAMPLES
 from sipfbm.estimation.filters import C_ANGLES
-from sipfbm.sensors import Sensors
-from sipfbm.simulation import simulate
+from sipfbm.scenario.sensors import Sensors
+from sipfbm.sim.simulation import simulate
 
 DT = 1e-3
 MODEL = SIPFBM()

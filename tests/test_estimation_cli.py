@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from sipfbm.cli import main
+from sipfbm.cli.commands import main
 
 
 def _run(tmp_path, capsys, *extra):

@@ -10,7 +10,7 @@ import pytest
 
 import sipfbm
 from sipfbm import SettingsError, StateError
-from sipfbm import state as S
+from sipfbm.core import state as S
 
 MODEL = sipfbm.SIPFBM()
 Z = S.PAPER_EQUILIBRIUM.copy()

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import Parameters, kinematics as kin, state as S
-from sipfbm import references as R
-from sipfbm.feedforward import feedforward, pendulum_axis, pendulum_time_constant
+from sipfbm import Parameters
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
+from sipfbm.tracking import references as R
+from sipfbm.tracking.feedforward import feedforward, pendulum_axis, pendulum_time_constant
 
 P = Parameters()
 

@@ -12,8 +12,8 @@ import pytest
 
 import sipfbm
 from sipfbm import SettingsError, StateError
-from sipfbm.cli import main
-from sipfbm.errors import SipfbmError
+from sipfbm.cli.commands import main
+from sipfbm.core.errors import SipfbmError
 
 MODEL = sipfbm.SIPFBM()
 PAPER = sipfbm.LQRController(sipfbm.PAPER_K)
@@ -179,7 +179,7 @@ def test_a_log_target_that_is_not_a_regular_file_is_refused(capsys, tmp_path):
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from sipfbm import scenario as sc  # noqa: E402
+from sipfbm.scenario import spec as sc  # noqa: E402
 
 ANY_NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**400, 10**400),
                        st.sampled_from([10**400, -10**400, 5e-324, -0.0, 1e308]), st.text(max_size=3),

@@ -12,10 +12,10 @@ from pathlib import Path
 import numba
 
 import sipfbm
-from sipfbm import _jitcache
+from sipfbm.engine import jitcache as _jitcache
 
 PACKAGE = Path(sipfbm.__file__).resolve().parent
-KERNEL_MODULES = ("_kernels", "_events", "_sensing", "_simloop", "_lockstep", "_continuous")
+KERNEL_MODULES = ("kernels", "events", "sensing", "simloop", "lockstep", "continuous")  # of sipfbm.engine
 
 
 def _cached_dispatchers(module):
@@ -31,29 +31,31 @@ def test_every_cached_kernel_is_stamped_with_the_sources_digest():
     digest = _jitcache.sources_digest()
     seen = set()
     for name in KERNEL_MODULES:
-        module = importlib.import_module(f"sipfbm.{name}")
+        module = importlib.import_module(f"sipfbm.engine.{name}")
         for fname, disp in _cached_dispatchers(module):
             stamp = disp._cache._cache_file._source_stamp
             assert isinstance(stamp, tuple) and stamp[1] == digest, f"{name}.{fname}"
             seen.add(f"{name}.{fname}")
     # The walk found the entry points (not a vacuous pass).
-    assert {"_kernels.dynamics_core", "_kernels.forward_one", "_kernels.observables_batch", "_simloop.run_linear",
-            "_lockstep.step_lanes", "_lockstep.sweep_linear", "_continuous.run_lqr", "_continuous._rhs"} <= seen
+    assert {"kernels.dynamics_core", "kernels.forward_one", "kernels.observables_batch", "simloop.run_linear",
+            "lockstep.step_lanes", "lockstep.sweep_linear", "continuous.run_lqr", "continuous._rhs"} <= seen
 
 
 def test_no_module_caches_kernels_with_numbas_own_stamp():
     """A kernel module must decorate through _jitcache.njit, never numba.njit(cache=True)."""
     for path in PACKAGE.rglob("*.py"):
         text = path.read_text(encoding="utf-8")
-        assert "cache=True" not in text or path.name == "_jitcache.py", path
+        assert "cache=True" not in text or path.name == "jitcache.py", path
 
 
 def test_the_digest_covers_every_package_module_the_kernel_modules_import():
     """A kernel compiled from a module outside KERNEL_SOURCES could go stale: the import graph is checked."""
     # What the kernels compile comes from these; the rest (errors, params, state) is Python-side only
     # (its own imports are not followed).
-    python_only = {"errors.py", "params.py", "state.py"}
-    todo, seen = [f"{m}.py" for m in KERNEL_MODULES], set()
+    python_only = {"core/errors.py", "core/params.py", "core/state.py"}
+    modules = {str(p.relative_to(PACKAGE))[:-3].replace("/", "."): str(p.relative_to(PACKAGE))
+               for p in PACKAGE.rglob("*.py") if p.name != "__init__.py"}
+    todo, seen = [f"engine/{m}.py" for m in KERNEL_MODULES], set()
     while todo:
         name = todo.pop()
         if name in seen:
@@ -63,10 +65,15 @@ def test_the_digest_covers_every_package_module_the_kernel_modules_import():
             continue
         tree = ast.parse((PACKAGE / name).read_text(encoding="utf-8"))
         for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
-                todo.append(node.module.replace(".", "/") + ".py")
-            elif isinstance(node, ast.ImportFrom) and node.level == 1:
-                todo.extend(f"{a.name}.py" for a in node.names)
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("sipfbm"):
+                inner = node.module.removeprefix("sipfbm").lstrip(".")
+                for alias in node.names:
+                    target = f"{inner}.{alias.name}".lstrip(".")
+                    target = target if target in modules else inner
+                    if target in modules:
+                        todo.append(modules[target])
+    # The walk followed the imports (not a vacuous pass): the generated kernels are reached.
+    assert "model/numeric_generated.py" in seen
     assert seen - python_only <= set(_jitcache.KERNEL_SOURCES), seen - python_only - set(_jitcache.KERNEL_SOURCES)
 
 
@@ -78,7 +85,7 @@ def test_editing_a_dependency_recompiles_a_cached_kernel(tmp_path):
         import sys
         sys.path.insert(0, {str(PACKAGE.parent)!r})
         import numba
-        from sipfbm import _jitcache
+        from sipfbm.engine import jitcache as _jitcache
         import dep
 
         @numba.njit(cache=True)
@@ -116,7 +123,7 @@ def test_numba_blas_probe_deferred_without_changing_what_numba_can_do():
     # knows BLAS is there (the probe's answer), and np.dot / np.correlate still compile and agree with NumPy.
     out = _in_fresh_process(
         "import sys, numpy as np\n"
-        "import sipfbm._jitcache\n"
+        "import sipfbm.engine.jitcache\n"
         "import numba, numba.np.arraymath as am\n"
         "print('linalg' if 'scipy.linalg' in sys.modules else 'no-linalg', am._HAVE_BLAS)\n"
         "f = numba.njit(lambda a, b: (np.dot(a, b), np.correlate(a, b)))\n"

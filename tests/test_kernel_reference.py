@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import _kernels, _simloop
+from sipfbm.engine import kernels as _kernels, simloop as _simloop
 from sipfbm.control import LQRController
 
 REF = np.load(Path(__file__).parent / "data" / "kernel_reference.npz")

@@ -14,10 +14,10 @@ import pytest
 from hypothesis import HealthCheck, assume, given, reject, settings
 from hypothesis import strategies as st
 
-from sipfbm import kinematics as kin
-from sipfbm.errors import KinematicsError, ParameterError, SingularityError, UnreachableError
-from sipfbm.params import Parameters
-from sipfbm.state import PHI, Q1, Q2, THETA
+from sipfbm.model import kinematics as kin
+from sipfbm.core.errors import KinematicsError, ParameterError, SingularityError, UnreachableError
+from sipfbm.core.params import Parameters
+from sipfbm.core.state import PHI, Q1, Q2, THETA
 
 P = Parameters()
 L = P.L

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from sipfbm import Parameters, StateError
-from sipfbm import state as S
-from sipfbm.dynamics import SIPFBM
-from sipfbm.linearization import paper_closed_form
+from sipfbm.core import state as S
+from sipfbm.model.dynamics import SIPFBM
+from sipfbm.model.linearization import paper_closed_form
 
 
 def _assert_matches_closed_form(A, B, Ap, Bp):

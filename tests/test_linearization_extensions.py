@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import _simloop
-from sipfbm import state as S
-from sipfbm.linearization import design_notes, linearize
+from sipfbm.engine import simloop as _simloop
+from sipfbm.core import state as S
+from sipfbm.model.linearization import design_notes, linearize
 
 RIG = sipfbm.Parameters().replace(Jr1=4e-4, Jr2=6e-4, b_q1=0.02, b_beta1=0.003, b_phi=2e-4, b_theta=3e-4,
                                   b_q2=0.015, b_beta2=0.004)
@@ -63,7 +63,7 @@ def test_what_the_linearization_leaves_out_is_said():
 
 
 def test_gains_for_a_rig_with_coulomb_friction_say_what_the_design_leaves_out(tmp_path, capsys):
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
 
     rig = tmp_path / "rig.toml"
     rig.write_text("Fc_q1 = 0.01\nJr1 = 4e-4\n")

@@ -1,4 +1,4 @@
-"""The lockstep loop (sipfbm._lockstep): its sine, its step against dynamics_rows, its sweep against run_linear."""
+"""The lockstep loop (sipfbm.engine.lockstep): its sine, its step against dynamics_rows, its sweep against run_linear."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import _generated as gen
-from sipfbm import _kernels, _lockstep, _simloop
-from sipfbm import sweep as sw
-from sipfbm._sincos import RANGE
+from sipfbm.model import numeric_generated as gen
+from sipfbm.engine import kernels as _kernels, lockstep as _lockstep, simloop as _simloop
+from sipfbm.sim import sweep as sw
+from sipfbm.engine.sincos import RANGE
 from sipfbm.control import design_controller
-from sipfbm.stops import FALL_LIMIT, SINGULARITY_LIMIT, StopCode
-from sipfbm.trajectory import SETTLING_BAND, settling_index, tilt
+from sipfbm.core.stops import FALL_LIMIT, SINGULARITY_LIMIT, StopCode
+from sipfbm.sim.trajectory import SETTLING_BAND, settling_index, tilt
 
 MODEL = sipfbm.SIPFBM(sipfbm.Parameters())
 P = MODEL.params.as_array()

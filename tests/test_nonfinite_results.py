@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from sipfbm import PAPER_EQUILIBRIUM, SIPFBM, KinematicsError, StateError
 
 pytest.importorskip("numba")
-from sipfbm import _kernels as K  # noqa: E402
+from sipfbm.engine import kernels as K  # noqa: E402
 
 MODEL = SIPFBM()
 

@@ -13,7 +13,7 @@ import signal
 import click
 import pytest
 
-from sipfbm.cli import cli, main
+from sipfbm.cli.commands import cli, main
 
 #: Arguments under which each command finishes quickly when the option's value is fine.
 BASE = {

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from sipfbm.cli import main
+from sipfbm.cli.commands import main
 
 
 def one_line(code, err):

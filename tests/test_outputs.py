@@ -7,9 +7,9 @@ import os
 import numpy as np
 import pytest
 
-from sipfbm.cli import main
-from sipfbm.outputs import OutputError, Staged, dumps, write_text
-from sipfbm.trajectory import Trajectory
+from sipfbm.cli.commands import main
+from sipfbm.core.outputs import OutputError, Staged, dumps, write_text
+from sipfbm.sim.trajectory import Trajectory
 
 
 def cli(capsys, *args):
@@ -105,7 +105,7 @@ def _simulate(out, *extra):
 def test_a_run_directory_lists_its_files_with_their_hashes(tmp_path):
     import hashlib
 
-    from sipfbm.outputs import MANIFEST
+    from sipfbm.core.outputs import MANIFEST
 
     assert _simulate(tmp_path) == 0
     manifest = json.loads((tmp_path / MANIFEST).read_text())
@@ -129,7 +129,7 @@ def test_a_run_killed_between_its_renames_is_refused_by_the_readers(capsys, tmp_
     import sipfbm
 
     run = sipfbm.simulate(sipfbm.SIPFBM(), sipfbm.LQRController(sipfbm.PAPER_K),
-                          sipfbm.state.PAPER_EQUILIBRIUM.copy(), 0.08, 1e-3)
+                          sipfbm.core.state.PAPER_EQUILIBRIUM.copy(), 0.08, 1e-3)
     monkeypatch.setattr(os, "replace", killed_after_the_first)
     with pytest.raises(KeyboardInterrupt):
         run.save(tmp_path, figures=False)
@@ -152,7 +152,7 @@ def test_a_file_of_another_run_beside_the_manifest_is_refused_where_both_are_use
 
 
 def test_a_directory_without_a_manifest_is_read_as_before(tmp_path):
-    from sipfbm.outputs import MANIFEST
+    from sipfbm.core.outputs import MANIFEST
 
     assert _simulate(tmp_path) == 0
     (tmp_path / MANIFEST).unlink()

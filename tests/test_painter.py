@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.painter import Painter, png_figures
-from sipfbm.plots import figure_keys
+from sipfbm.analysis.painter import Painter, png_figures
+from sipfbm.analysis.plots import figure_keys
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="the painter's child needs os.fork (POSIX)")
 

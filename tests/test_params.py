@@ -5,7 +5,7 @@ import math
 import pytest
 
 from sipfbm import ParameterError, Parameters
-from sipfbm.params import PARAM_NAMES
+from sipfbm.core.params import PARAM_NAMES
 
 TABLE_1 = {
     "L": 0.127, "lc1": 0.047, "lc2": 0.069, "lc3": 0.062, "lc4": 0.045,
@@ -108,7 +108,7 @@ def test_the_model_refuses_params_of_a_wrong_type_with_a_parameter_error(bad):
 
 # ------------------------------------------------------------------ the model extensions
 def test_extensions_default_to_zero_and_table_1_files_are_unchanged():
-    from sipfbm.params import EXTENSION_NAMES
+    from sipfbm.core.params import EXTENSION_NAMES
 
     p = Parameters()
     assert all(getattr(p, n) == 0.0 for n in EXTENSION_NAMES) and p.v_s == 0.05
@@ -119,9 +119,9 @@ def test_extensions_default_to_zero_and_table_1_files_are_unchanged():
 
 
 def test_extension_names_follow_the_state_and_the_regressor():
-    from sipfbm import state as S
-    from sipfbm.identification import standard_names
-    from sipfbm.params import COULOMB_NAMES, ROTOR_NAMES, VISCOUS_NAMES
+    from sipfbm.core import state as S
+    from sipfbm.identification.fit import standard_names
+    from sipfbm.core.params import COULOMB_NAMES, ROTOR_NAMES, VISCOUS_NAMES
 
     assert VISCOUS_NAMES == tuple("b_" + n for n in S.RHO_NAMES)
     assert COULOMB_NAMES == tuple("Fc_" + n for n in S.RHO_NAMES)

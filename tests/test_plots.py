@@ -8,9 +8,9 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from sipfbm import Parameters
-from sipfbm import plots
-from sipfbm import state as S
-from sipfbm.trajectory import Trajectory
+from sipfbm.analysis import plots
+from sipfbm.core import state as S
+from sipfbm.sim.trajectory import Trajectory
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

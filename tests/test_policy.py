@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import SettingsError, StateError, state as S
+from sipfbm import SettingsError, StateError
+from sipfbm.core import state as S
 from sipfbm.control import MLPPolicy, PolicyController, save_mlp
 
 LIMIT = 0.5  # N m; a power of two, so that (tau / LIMIT) * LIMIT == tau exactly

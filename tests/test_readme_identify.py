@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import identification as idn
-from sipfbm import scenario
+from sipfbm.identification import fit as idn
+from sipfbm.scenario import spec as scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from sipfbm import Parameters
-from sipfbm import references as R
-from sipfbm.errors import SettingsError
+from sipfbm.tracking import references as R
+from sipfbm.core.errors import SettingsError
 
 P = Parameters()
 REFS = {
@@ -148,8 +148,8 @@ def test_a_long_references_table_is_bounded_and_coarser():
 
 def test_a_move_shorter_than_the_checks_step_does_not_slip_between_its_samples(capsys):
     # 50 mm in 1 ms (a 0.25 ms ramp): between two 1 ms samples the check saw nothing; it ran at 704 N m.
-    from sipfbm.cli import main
-    from sipfbm.references import InfeasibleReferenceError, Line, check_reference
+    from sipfbm.cli.commands import main
+    from sipfbm.tracking.references import InfeasibleReferenceError, Line, check_reference
 
     fast = Line((0.100, 0.127), (0.150, 0.127), 0.001, start=0.5)
     with pytest.raises(InfeasibleReferenceError, match="needs a lean of about"):

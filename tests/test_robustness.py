@@ -15,11 +15,11 @@ from hypothesis import strategies as st
 
 import sipfbm
 from sipfbm import ParameterError, SettingsError, SingularityError, StateError, UnreachableError
-from sipfbm import kinematics as kin
-from sipfbm import scenario as sc
-from sipfbm.cli import main
-from sipfbm.errors import SipfbmError
-from sipfbm.params import PARAM_NAMES
+from sipfbm.model import kinematics as kin
+from sipfbm.scenario import spec as sc
+from sipfbm.cli.commands import main
+from sipfbm.core.errors import SipfbmError
+from sipfbm.core.params import PARAM_NAMES
 
 MODEL = sipfbm.SIPFBM()
 Z0 = np.array([0, math.radians(5), -math.radians(5), math.pi / 2, 0, 0, 0, 0])
@@ -347,7 +347,7 @@ def test_cli_run_options_with_random_values_are_checked_before_anything_starts(c
 
 
 def test_sweep_refuses_runs_too_long_to_hold_in_the_library_too():
-    from sipfbm import sweep as sw
+    from sipfbm.sim import sweep as sw
 
     z0s = sw.random_tilts(2, math.radians(1.0))
     with pytest.raises(sipfbm.SettingsError, match="at most 1e\\+07"):

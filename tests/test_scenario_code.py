@@ -9,9 +9,9 @@ import textwrap
 
 import pytest
 
-from sipfbm import scenario
-from sipfbm.cli import main
-from sipfbm.scenario import ScenarioError
+from sipfbm.scenario import spec as scenario
+from sipfbm.cli.commands import main
+from sipfbm.scenario.spec import ScenarioError
 
 
 def one_line(code, err):

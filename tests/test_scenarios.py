@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from sipfbm import scenario as sc
-from sipfbm.cli import main
+from sipfbm.scenario import spec as sc
+from sipfbm.cli.commands import main
 
 
 def run(capsys, *args):

@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import Parameters, kinematics as kin, state as S
-from sipfbm import references as R
+from sipfbm import Parameters
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
+from sipfbm.tracking import references as R
 from sipfbm.control.schedule import (GainSchedule, ScheduledLQRController, ScheduleError, design_schedule,
                                      workspace_bounds)
 
@@ -104,7 +106,7 @@ def test_outside_the_nodes_is_refused(schedule):
 def test_a_scheduled_regulator_is_the_state_feedback_a_sweep_runs(schedule):
     """Regulating to one set point the schedule gives one gain: as_lqr() is the same controller, and the
     sweep's compiled loop runs it (the sweep takes an LQRController)."""
-    from sipfbm import sweep as sw
+    from sipfbm.sim import sweep as sw
 
     q1, q2 = kin.inverse(0.15, 0.11, P)
     z_eq = S.upright_state(q1, q2)
@@ -118,7 +120,7 @@ def test_a_scheduled_regulator_is_the_state_feedback_a_sweep_runs(schedule):
     alone = sipfbm.simulate(sipfbm.SIPFBM(P), ctrl, z0[0], 2.0, 1e-3)
     assert result.summary()["balanced"] == 1 and alone.status == "completed"
     with pytest.raises(sipfbm.SettingsError, match="plan"):
-        ScheduledLQRController(schedule, plan=sipfbm.feedforward.feedforward(R.Hold((0.127, 0.127)), P)).as_lqr()
+        ScheduledLQRController(schedule, plan=sipfbm.tracking.feedforward.feedforward(R.Hold((0.127, 0.127)), P)).as_lqr()
 
 
 def test_a_schedule_file_that_unpacks_to_gigabytes_is_refused_before_it_is_unpacked(tmp_path):

@@ -93,7 +93,7 @@ def test_a_signal_during_simulate_is_one_line_and_no_child_is_left(tmp_path, sig
 # ------------------------------------------------------------ 3: children die with their parent, SIGKILL included
 _PAINTER_PARENT = textwrap.dedent("""
     import sys, time
-    from sipfbm.painter import Painter
+    from sipfbm.analysis.painter import Painter
 
     class Blocks:  # unpickled by the child: it waits there as long as a long drawing would
         def __reduce__(self):

@@ -7,13 +7,13 @@ import pytest
 
 import sipfbm
 from sipfbm import SettingsError, StateError
-from sipfbm import state as S
+from sipfbm.core import state as S
 from sipfbm.control import LQRController, ZeroController
-from sipfbm.dynamics import SIPFBM
-from sipfbm.sensors import Sensors
-from sipfbm.disturbances import Knock
-from sipfbm.simulation import simulate
-from sipfbm.trajectory import CSV_COLUMNS, Trajectory
+from sipfbm.model.dynamics import SIPFBM
+from sipfbm.scenario.sensors import Sensors
+from sipfbm.scenario.disturbances import Knock
+from sipfbm.sim.simulation import simulate
+from sipfbm.sim.trajectory import CSV_COLUMNS, Trajectory
 
 MODEL = SIPFBM()
 PAPER = LQRController(sipfbm.PAPER_K)
@@ -154,12 +154,12 @@ def test_torque_limit_saturates():
 # --------------------------------------------------------------------- knocks
 def _tip(z, arm):
     """Point at ``arm`` along the pendulum, from the kinematics and the pendulum's centre of mass."""
-    from sipfbm import _generated as gen
+    from sipfbm.model import numeric_generated as gen
 
     rho = MODEL.full_coordinates(z)[:6]
     com = np.empty(3)
     gen.pendulum_com(rho, MODEL.params.as_array(), com)
-    xb, yb = sipfbm.kinematics.direct(z[S.Q1], z[S.Q2])
+    xb, yb = sipfbm.model.kinematics.direct(z[S.Q1], z[S.Q2])
     base = np.array([xb, yb, 0.0])
     return base + arm / MODEL.params.lcp * (com - base)
 
@@ -185,7 +185,7 @@ def test_a_knock_changes_the_generalized_momentum_by_the_applied_impulse():
 
 @pytest.mark.parametrize("t0, duration", [(0.1, 0.02), (0.1003, 0.0005), (0.10025, 0.0012), (0.0, 1e-3)])
 def test_each_step_receives_exactly_the_knock_impulse_over_it(t0, duration):
-    from sipfbm.disturbances import force_schedule
+    from sipfbm.scenario.disturbances import force_schedule
 
     dt = 1e-3
     t = np.arange(300) * dt
@@ -199,7 +199,7 @@ def test_each_step_receives_exactly_the_knock_impulse_over_it(t0, duration):
 def test_an_aligned_knock_gives_exactly_its_force_on_exactly_its_samples():
     # The paper-experiment knocks: 7.2 / 0.001 etc. are not exact in binary; each covered sample must
     # still get exactly the force (the quantized closed loop amplifies a 1e-16 difference).
-    from sipfbm.disturbances import force_schedule
+    from sipfbm.scenario.disturbances import force_schedule
 
     dt = 1e-3
     t = np.arange(12001) * dt

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import sweep as sw
+from sipfbm.sim import sweep as sw
 
 MODEL = sipfbm.SIPFBM()
 PAPER = sipfbm.LQRController(sipfbm.PAPER_K)
@@ -16,7 +16,7 @@ def test_random_tilts_are_seeded_and_within_the_bound():
     a = sw.random_tilts(50, math.radians(5.0), seed=3)
     np.testing.assert_array_equal(a, sw.random_tilts(50, math.radians(5.0), seed=3))
     assert not np.array_equal(a, sw.random_tilts(50, math.radians(5.0), seed=4))
-    tilt = a[:, [sipfbm.state.PHI, sipfbm.state.THETA]]
+    tilt = a[:, [sipfbm.core.state.PHI, sipfbm.core.state.THETA]]
     assert np.all(np.abs(tilt) <= math.radians(5.0)) and np.abs(tilt).max() > math.radians(4.0)
     np.testing.assert_array_equal(np.delete(a, [1, 2], axis=1), np.tile(np.delete(sipfbm.PAPER_EQUILIBRIUM, [1, 2]),
                                                                        (50, 1)))

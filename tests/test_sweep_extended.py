@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import _lockstep
-from sipfbm import sweep as sw
-from sipfbm.cli import main
-from sipfbm.stops import FALL_LIMIT, SINGULARITY_LIMIT, StopCode
-from sipfbm.trajectory import SETTLING_BAND
+from sipfbm.engine import lockstep as _lockstep
+from sipfbm.sim import sweep as sw
+from sipfbm.cli.commands import main
+from sipfbm.core.stops import FALL_LIMIT, SINGULARITY_LIMIT, StopCode
+from sipfbm.sim.trajectory import SETTLING_BAND
 
 PAPER = sipfbm.LQRController(sipfbm.PAPER_K)
 #: An identified rig: every kind of extension (viscous and Coulomb friction, rotors, the actuator lag).

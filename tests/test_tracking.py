@@ -10,9 +10,9 @@ import pytest
 
 import sipfbm
 from sipfbm import Sensors
-from sipfbm import scenario as sc
-from sipfbm.cli import main
-from sipfbm.trajectory import TRACKING_CSV_COLUMNS, Trajectory
+from sipfbm.scenario import spec as sc
+from sipfbm.cli.commands import main
+from sipfbm.sim.trajectory import TRACKING_CSV_COLUMNS, Trajectory
 
 
 def run(capsys, *args):
@@ -59,7 +59,7 @@ def test_shipped_tracking_scenarios_load():
         s = sc.load(name)
         assert s.reference is not None and s.t_final >= s.reference.reference.end
         x, y = s.reference.reference.position(0.0)
-        assert sipfbm.kinematics.direct(s.z0[0], s.z0[3]) == pytest.approx((x, y), abs=1e-12)
+        assert sipfbm.model.kinematics.direct(s.z0[0], s.z0[3]) == pytest.approx((x, y), abs=1e-12)
 
 
 def test_simulate_writes_the_reference_beside_the_state(capsys, tmp_path):
@@ -162,8 +162,8 @@ def test_gains_schedule_and_workspace_commands(capsys, tmp_path):
 
 # ------------------------------------------------------------ one serialised form of a reference
 def _specs(tmp_path):
-    from sipfbm import references as R
-    from sipfbm.tracking import spec_from_table
+    from sipfbm.tracking import references as R
+    from sipfbm.tracking.config import spec_from_table
 
     path = tmp_path / "path.csv"
     t = np.linspace(0, 3, 13)
@@ -182,7 +182,7 @@ def _specs(tmp_path):
 def test_a_reference_is_written_in_its_scenario_table_form_and_rebuilt_from_it(tmp_path):
     """describe() is the [reference] table (every default resolved) plus start_s, end_s; rebuilding it
     gives the same path, the same options, and a TOML scenario made of it loads to the same run."""
-    from sipfbm.tracking import DERIVED_KEYS, spec_from_description, spec_from_table, to_table
+    from sipfbm.tracking.config import DERIVED_KEYS, spec_from_description, spec_from_table, to_table
 
     specs, R = _specs(tmp_path)
     for spec in specs:
@@ -214,7 +214,7 @@ def test_the_run_description_and_the_summary_record_the_same_form():
 
 
 def test_a_description_that_disagrees_with_itself_is_refused():
-    from sipfbm.tracking import spec_from_description
+    from sipfbm.tracking.config import spec_from_description
 
     described = sc.load("track-circle").reference.describe()
     with pytest.raises(sipfbm.SettingsError, match="end_s"):

@@ -9,7 +9,7 @@ Importing this package imports neither SymPy, nor numba, nor matplotlib.
 Where things live (each room imports only rooms listed above it):
 
 * the plant: ``state``, ``params``, ``kinematics``, ``dynamics`` (with the
-  compiled ``_kernels`` from the generated ``_generated``), ``linearization``;
+  compiled ``kernels`` from the generated ``numeric_generated``), ``linearization``;
   ``stops`` (why a run stops), ``disturbances`` (knocks), ``sensors``;
 * control: ``control/`` (``lqr`` design, ``controllers`` the runtime objects,
   ``design`` the named choices);
@@ -24,7 +24,7 @@ Where things live (each room imports only rooms listed above it):
 
 from __future__ import annotations
 
-from .errors import (
+from sipfbm.core.errors import (
     KinematicsError,
     ParameterError,
     SingularityError,
@@ -33,19 +33,34 @@ from .errors import (
     StateError,
     UnreachableError,
 )
-from .params import Parameters
-from . import feedforward, kinematics, references, state
-from .control import (PAPER_G, PAPER_K, PAPER_Q, Controller, GainSchedule, LQRController, LQRDesign,
-                      ScheduledLQRController, TrackingController, ZeroController, design_controller,
-                      design_schedule, dlqr, lqr)
-from .disturbances import Knock
-from .dynamics import SIPFBM
-from .sensors import Sensors
-from .simulation import simulate
-from .stops import StopCode
-from .trajectory import Trajectory
-from .linearization import linearize, paper_closed_form
-from .state import PAPER_EQUILIBRIUM, STATE_NAMES
+from sipfbm.core.params import Parameters
+from sipfbm.tracking import feedforward, references
+from sipfbm.model import kinematics
+from sipfbm.core import state
+from sipfbm.control import (
+    PAPER_G,
+    PAPER_K,
+    PAPER_Q,
+    Controller,
+    GainSchedule,
+    LQRController,
+    LQRDesign,
+    ScheduledLQRController,
+    TrackingController,
+    ZeroController,
+    design_controller,
+    design_schedule,
+    dlqr,
+    lqr,
+)
+from sipfbm.scenario.disturbances import Knock
+from sipfbm.model.dynamics import SIPFBM
+from sipfbm.scenario.sensors import Sensors
+from sipfbm.sim.simulation import simulate
+from sipfbm.core.stops import StopCode
+from sipfbm.sim.trajectory import Trajectory
+from sipfbm.model.linearization import linearize, paper_closed_form
+from sipfbm.core.state import PAPER_EQUILIBRIUM, STATE_NAMES
 
 __all__ = [
     "Controller",

@@ -9,7 +9,7 @@ class Summarised:
     """The paper's gains from Python, with a summary: whether it ran since its reset, and its label."""
 
     def __init__(self):
-        self.K, self.z_eq = sipfbm.PAPER_K, sipfbm.state.PAPER_EQUILIBRIUM
+        self.K, self.z_eq = sipfbm.PAPER_K, sipfbm.core.state.PAPER_EQUILIBRIUM
         self.reset()
 
     def reset(self):

@@ -5,7 +5,7 @@ import pytest
 
 import sipfbm
 from sipfbm.benchmark.actuator import Actuator
-from sipfbm.errors import SettingsError
+from sipfbm.core.errors import SettingsError
 from tests.benchmark.helpers import constant
 
 DT = 1e-3

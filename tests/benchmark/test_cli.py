@@ -2,7 +2,7 @@
 
 import json
 
-from sipfbm.cli import main
+from sipfbm.cli.commands import main
 
 
 def test_benchmark_writes_json_csv_figure_and_prints_json(capsys, tmp_path):

@@ -29,7 +29,7 @@ import pytest
 from sipfbm.benchmark import Plan
 from sipfbm.benchmark.plan import Chunk
 from sipfbm.benchmark.store import ChunkStore, ResumeError, chunk_digest, plan_id
-from sipfbm.errors import SettingsError
+from sipfbm.core.errors import SettingsError
 
 ROOT = str(Path(__file__).resolve().parents[2])
 #: A tiny benchmark: one controller, one criterion, four runs (one chunk); one run of four balances.
@@ -303,7 +303,7 @@ ROA = ["--grid", "3", "--samples", "4", "--t-final", "0.05"]
                                      "ws://127.0.0.1:1", "tcp://127.0.0.1", "tcp://:1", "127.0.0.1:8786",
                                      "tcp://127.0.0.1:8786/x", "tcp://127.0.0.1:1\nsecond line"])
 def test_a_scheduler_address_of_another_form_is_one_line(capsys, command, address):
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
 
     assert main([command, *(TINY if command == "benchmark" else ROA), "--scheduler", address]) == 2
     lines = capsys.readouterr().err.strip().splitlines()

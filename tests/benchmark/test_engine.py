@@ -11,7 +11,7 @@ import pytest
 from sipfbm.benchmark import Plan, run_benchmark
 from sipfbm.benchmark.engine import DaskExecutor, LocalExecutor
 from sipfbm.benchmark.store import ChunkStore, ResumeError
-from sipfbm.cli import main
+from sipfbm.cli.commands import main
 
 ROOT = str(Path(__file__).resolve().parents[2])
 #: Every path: lockstep sweep (mismatch, tilt), compiled lanes (lag, knock), the Python path (python_paper).

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import _lockstep
+from sipfbm.engine import lockstep as _lockstep
 from sipfbm.benchmark import Plan
 from sipfbm.benchmark import _lanes
 from sipfbm.benchmark import runs as R
 from sipfbm.benchmark.plan import Chunk
-from sipfbm.cli import main
-from sipfbm._events import check_events
-from sipfbm.stops import FALL_LIMIT, SINGULARITY_LIMIT, StopCode
+from sipfbm.cli.commands import main
+from sipfbm.engine.events import check_events
+from sipfbm.core.stops import FALL_LIMIT, SINGULARITY_LIMIT, StopCode
 
 #: An identified rig: every kind of extension (viscous and Coulomb friction, rotors, the actuator lag).
 RIG = sipfbm.Parameters(b_q1=0.004, b_q2=0.006, b_phi=2e-4, b_theta=1e-4, Fc_q1=0.002, Fc_q2=0.003,
@@ -26,7 +26,7 @@ _WORD = {c.word: int(c) for c in StopCode}
 
 
 def _lqr(K, z_eq, lim, z):
-    """``clip(-K (z - z_eq))`` summed in the order of ``sipfbm._simloop.lqr_torque``."""
+    """``clip(-K (z - z_eq))`` summed in the order of ``sipfbm.engine.simloop.lqr_torque``."""
     u = np.empty(2)
     for r in range(2):
         s = 0.0
@@ -147,7 +147,7 @@ def test_table_1s_plant_never_runs_the_extended_kernels(name, monkeypatch):
 def test_a_plan_takes_an_identified_rig():
     plan = Plan(params=asdict(RIG))
     assert plan.parameters() == RIG and Plan.from_dict(plan.to_dict()) == plan
-    with pytest.raises(sipfbm.errors.ParameterError, match="T_act"):
+    with pytest.raises(sipfbm.core.errors.ParameterError, match="T_act"):
         Plan(params={**asdict(RIG), "T_act": -1.0})
 
 

@@ -12,16 +12,16 @@ import pytest
 
 pytest.importorskip("casadi", reason="planning a move and its TVLQR need CasADi (pip install 'sipfbm[optimal]')")
 
-from sipfbm import kinematics as kin  # noqa: E402
-from sipfbm import state as S  # noqa: E402
+from sipfbm.model import kinematics as kin  # noqa: E402
+from sipfbm.core import state as S  # noqa: E402
 from sipfbm.benchmark import Plan, run_benchmark  # noqa: E402
 from sipfbm.benchmark.criteria import CRITERIA, run_draws  # noqa: E402
 from sipfbm.benchmark.engine import LocalExecutor  # noqa: E402
 from sipfbm.benchmark.move import GOAL_TOLERANCE, move_data  # noqa: E402
 from sipfbm.benchmark.runs import merge_summaries, success  # noqa: E402
-from sipfbm.cli import main  # noqa: E402
-from sipfbm.params import Parameters  # noqa: E402
-from sipfbm.stops import StopCode  # noqa: E402
+from sipfbm.cli.commands import main  # noqa: E402
+from sipfbm.core.params import Parameters  # noqa: E402
+from sipfbm.core.stops import StopCode  # noqa: E402
 
 START, GOAL = (0.127, 0.127), (0.137, 0.127)
 T_FINAL = 4.0
@@ -59,9 +59,9 @@ def test_torque_noise_leaves_runs_balanced_but_off_the_goal(result):
 
 def _own_run(plan_file, j):
     """Run j of the tilt criterion, rebuilt here: the plan's start plus the run's tilt, TVLQR, ideal loop."""
-    from sipfbm.dynamics import SIPFBM
+    from sipfbm.model.dynamics import SIPFBM
     from sipfbm.optimal.execute import load_plan, plan_controller
-    from sipfbm.simulation import simulate
+    from sipfbm.sim.simulation import simulate
 
     params = Parameters()
     plan = load_plan(plan_file, params)

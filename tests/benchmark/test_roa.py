@@ -9,7 +9,7 @@ import sipfbm
 from sipfbm.benchmark import roa
 from sipfbm.benchmark.engine import LocalExecutor
 from sipfbm.benchmark.runs import run_starts
-from sipfbm.stops import FALL_LIMIT
+from sipfbm.core.stops import FALL_LIMIT
 
 T_FINAL = 3.0
 

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import sweep as sw
+from sipfbm.sim import sweep as sw
 from sipfbm.benchmark import Plan, run_benchmark
 from sipfbm.benchmark import runs as R
 from sipfbm.benchmark.engine import LocalExecutor
 from sipfbm.benchmark.plan import Chunk
-from sipfbm.outputs import dumps
-from sipfbm.stops import FALL_LIMIT
-from sipfbm.trajectory import SETTLING_BAND
+from sipfbm.core.outputs import dumps
+from sipfbm.core.stops import FALL_LIMIT
+from sipfbm.sim.trajectory import SETTLING_BAND
 
 SMALL = dict(runs_per_criterion=24, t_final=2.0)
 

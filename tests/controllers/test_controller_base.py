@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import Parameters, state as S
-from sipfbm._simloop import lqr_torque
+from sipfbm import Parameters
+from sipfbm.core import state as S
+from sipfbm.engine.simloop import lqr_torque
 from sipfbm.control import registry
 from sipfbm.control.controllers import BaseController, LQRController, check_measurement
-from sipfbm.errors import StateError
+from sipfbm.core.errors import StateError
 
 BUILT_IN = ["paper", "lqr", "dlqr", "zero", "ppo"]
 

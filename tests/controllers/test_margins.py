@@ -9,7 +9,7 @@ control = pytest.importorskip("control", reason="python-control (in the [test] e
 
 import sipfbm  # noqa: E402
 from sipfbm.control.margins import input_margins, loop_at_input, response  # noqa: E402
-from sipfbm.errors import SettingsError  # noqa: E402
+from sipfbm.core.errors import SettingsError  # noqa: E402
 
 A, B = sipfbm.SIPFBM().linearize()
 DESIGNS = {"paper": sipfbm.PAPER_K, "lqr": sipfbm.lqr(A, B).K}
@@ -80,7 +80,7 @@ def test_an_lqr_design_keeps_the_return_difference_at_least_one():
 def test_gains_margins_prints_the_librarys_numbers_and_writes_the_figure(tmp_path, capsys):
     import json
 
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
 
     fig = tmp_path / "margins.png"
     assert main(["gains", "--margins", "--margins-figure", str(fig), "--json"]) == 0

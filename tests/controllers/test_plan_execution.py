@@ -13,10 +13,10 @@ import pytest
 
 pytest.importorskip("casadi", reason="plans and TVLQR need CasADi (the [optimal] extra)")
 
-from sipfbm import kinematics as kin  # noqa: E402
-from sipfbm import state as S  # noqa: E402
-from sipfbm.cli import main  # noqa: E402
-from sipfbm.trajectory import Trajectory  # noqa: E402
+from sipfbm.model import kinematics as kin  # noqa: E402
+from sipfbm.core import state as S  # noqa: E402
+from sipfbm.cli.commands import main  # noqa: E402
+from sipfbm.sim.trajectory import Trajectory  # noqa: E402
 
 START, GOAL = (0.120, 0.127), (0.130, 0.127)  # a 10 mm move across the paper's square (not from its start), m
 

@@ -11,10 +11,10 @@ import time
 
 import pytest
 
-from sipfbm.cli import main
+from sipfbm.cli.commands import main
 from sipfbm.control import plugin
 from sipfbm.control.plugin import ControllerError, PluginController
-from sipfbm.readers import read_log
+from sipfbm.analysis.readers import read_log
 
 from . import hostile_factories
 

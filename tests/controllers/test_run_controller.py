@@ -13,7 +13,7 @@ import json
 import numpy as np
 import pytest
 
-from sipfbm.cli import main
+from sipfbm.cli.commands import main
 
 FACTORY = "tests.controllers.factories:python_dlqr"
 

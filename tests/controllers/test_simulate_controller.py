@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from sipfbm import state as S
-from sipfbm.cli import main
-from sipfbm.trajectory import Trajectory
+from sipfbm.core import state as S
+from sipfbm.cli.commands import main
+from sipfbm.sim.trajectory import Trajectory
 
 FACTORY = "tests.controllers.factories:python_dlqr"
 
@@ -162,7 +162,7 @@ def _rest_plan(params):
 def test_a_plan_for_other_parameters_is_refused_naming_the_parameter(tmp_path, capsys):
     import dataclasses
 
-    from sipfbm.params import Parameters
+    from sipfbm.core.params import Parameters
 
     p = Parameters()
     heavier = dataclasses.replace(p, mp=p.mp * 1.1)
@@ -176,7 +176,7 @@ def test_a_plan_for_other_parameters_is_refused_naming_the_parameter(tmp_path, c
 def test_without_casadi_a_plan_says_what_to_install_and_writes_nothing(tmp_path, capsys, monkeypatch):
     import sys
 
-    from sipfbm.params import Parameters
+    from sipfbm.core.params import Parameters
 
     path = _rest_plan(Parameters()).save(tmp_path / "rest.npz")
     monkeypatch.setitem(sys.modules, "casadi", None)  # `import casadi` now raises ImportError

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 import sipfbm
-from sipfbm import _kernels, _simloop
+from sipfbm.engine import kernels as _kernels, simloop as _simloop
 from sipfbm.control import LQRController
 
 HERE = Path(__file__).resolve().parent

@@ -11,7 +11,8 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 
 import sipfbm  # noqa: E402
-from sipfbm import Knock, Sensors, SettingsError, StateError, state as S  # noqa: E402
+from sipfbm import Knock, Sensors, SettingsError, StateError
+from sipfbm.core import state as S  # noqa: E402
 from sipfbm.envs import BalanceEnv  # noqa: E402
 from sipfbm.envs import config as C  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
@@ -71,7 +72,7 @@ def test_ideal_observation_is_the_state_and_physics_is_the_kernel():
     tau = np.array([0.3, -0.2])
     obs, *_ = env.step((tau / env.config.torque_limit).astype(np.float32))
     np.testing.assert_array_equal(obs, env.state.astype(np.float32))
-    from sipfbm import _kernels
+    from sipfbm.engine import kernels as _kernels
 
     out, st = z0[None].copy(), np.zeros(1, np.int64)
     _kernels.dynamics_rows(z0[None], tau[None], np.zeros((1, 3)), 0.0, env.params.as_array(), 1, 0.0005, 10, out,
@@ -178,7 +179,7 @@ def test_reward_is_one_at_the_equilibrium_and_zero_at_the_fall_limit():
 
 def test_scenario_sensors_and_limits():
     env = BalanceEnv(scenario="paper-experiment", sensors="scenario")
-    sc = sipfbm.scenario.load("paper-experiment")
+    sc = sipfbm.scenario.spec.load("paper-experiment")
     assert env.config.sensors == sc.sensors and env.config.fall_limit == sc.fall_limit
     with pytest.raises(SettingsError, match="scenario"):
         BalanceEnv(sensors="scenario")

@@ -1,6 +1,6 @@
 """The environments on a rig with model extensions (``params=``): friction, rotor inertia, actuator lag.
 
-An extended rig follows the sampled simulator's extended step (:func:`sipfbm._simloop.advance_ext`)
+An extended rig follows the sampled simulator's extended step (:func:`sipfbm.engine.simloop.advance_ext`)
 under the same held commands; the native vector env's copies follow single environments; Table 1's
 rig keeps Table 1's kernels; ``params`` takes a Parameters or its TOML file, and refuses anything else
 by name.
@@ -17,7 +17,7 @@ gym = pytest.importorskip("gymnasium", reason="the environments need the [rl] ex
 import sipfbm  # noqa: E402
 import sipfbm.envs  # noqa: E402,F401 - registers the environments
 from sipfbm import Knock, Parameters, SettingsError  # noqa: E402
-from sipfbm import _simloop  # noqa: E402
+from sipfbm.engine import simloop as _simloop  # noqa: E402
 from sipfbm.envs import BalanceEnv, BalanceVectorEnv  # noqa: E402
 
 #: A rig with every kind of extension: viscous and Coulomb friction, rotors, a lag of 15 ms.
@@ -72,11 +72,11 @@ def test_an_extended_rig_knocked_follows_the_extended_step_one_rk4_step_at_a_tim
     env.reset(seed=2, options={"knocks": [knock]})
     z, h, n = env.state, env.config.physics_dt, env.config.substeps
     p, x = rig.as_array(), np.array(rig.extensions())
-    arm = sipfbm.disturbances.knock_arm((knock,), rig.lcp)
+    arm = sipfbm.scenario.disturbances.knock_arm((knock,), rig.lcp)
     applied, znew = np.zeros(2), np.empty(8)
     for k, action in enumerate(ACTIONS[:8]):
         u = np.clip(action.astype(float), -1.0, 1.0)
-        force = sipfbm.disturbances.force_schedule((knock,), k * env.config.control_dt + h * np.arange(n), h)
+        force = sipfbm.scenario.disturbances.force_schedule((knock,), k * env.config.control_dt + h * np.arange(n), h)
         for j in range(n):
             assert _simloop.advance_ext(z, u, applied, np.ascontiguousarray(force[j]), arm, p, x, 1, h, 1, znew) == 0
             z = znew.copy()
@@ -136,7 +136,7 @@ def test_randomized_extensions_give_each_copy_its_own_friction_and_lag():
 
 # ------------------------------------------------------------------ (c) Table 1's rig is Table 1's path
 def test_table_1s_rig_runs_table_1s_kernels_and_never_the_extended_ones(monkeypatch):
-    from sipfbm import _kernels
+    from sipfbm.engine import kernels as _kernels
     from sipfbm.envs import balance, vector
 
     def refuse(*args):
@@ -146,7 +146,7 @@ def test_table_1s_rig_runs_table_1s_kernels_and_never_the_extended_ones(monkeypa
     obs_default, rew_default, z_default = rollout(BalanceEnv(**kw), ACTIONS, seed=3)
     monkeypatch.setattr(balance, "advance_row_ext", refuse)
     monkeypatch.setattr(vector, "step_envs_ext", refuse)
-    explicit = Parameters(**{name: 0.0 for name in sipfbm.params.EXTENSION_NAMES})
+    explicit = Parameters(**{name: 0.0 for name in sipfbm.core.params.EXTENSION_NAMES})
     obs, rew, z = rollout(BalanceEnv(params=explicit, **kw), ACTIONS, seed=3)
     np.testing.assert_array_equal(obs, obs_default)
     np.testing.assert_array_equal(rew, rew_default)

@@ -2,10 +2,10 @@
 
 ``step_envs`` (the native vector env's whole step) is checked here against the
 pieces it replaces, each computed another way: the physics against
-``_kernels.dynamics_rows`` row by row, the stop code against the simulator's
-``_events.check_events`` (libm sines and atan2 passive angles), the reward
+``kernels.dynamics_rows`` row by row, the stop code against the simulator's
+``events.check_events`` (libm sines and atan2 passive angles), the reward
 against the quadratic form in NumPy, the observation against
-``_sensing.measure`` then ``numpy.clip``.
+``sensing.measure`` then ``numpy.clip``.
 """
 
 import math
@@ -16,18 +16,18 @@ import pytest
 pytest.importorskip("gymnasium")
 
 import sipfbm  # noqa: E402
-from sipfbm import _kernels  # noqa: E402
-from sipfbm import state as S  # noqa: E402
-from sipfbm._events import check_events  # noqa: E402
-from sipfbm._sensing import measure  # noqa: E402
+from sipfbm.engine import kernels as _kernels  # noqa: E402
+from sipfbm.core import state as S  # noqa: E402
+from sipfbm.engine.events import check_events  # noqa: E402
+from sipfbm.engine.sensing import measure  # noqa: E402
 from sipfbm.control.lqr import PAPER_G, PAPER_Q  # noqa: E402
 from sipfbm.envs import BalanceVectorEnv  # noqa: E402
 from sipfbm.envs._lanes import settings, step_envs  # noqa: E402
 from sipfbm.envs._rows import stop_rows  # noqa: E402
 from sipfbm.envs.config import Q_BOUND, make_config  # noqa: E402
-from sipfbm.kinematics import W_COINCIDE, W_MERGED, W_UNREACHABLE  # noqa: E402
-from sipfbm.sensors import Sensors  # noqa: E402
-from sipfbm.stops import SINGULARITY_LIMIT, StopCode  # noqa: E402
+from sipfbm.model.kinematics import W_COINCIDE, W_MERGED, W_UNREACHABLE  # noqa: E402
+from sipfbm.scenario.sensors import Sensors  # noqa: E402
+from sipfbm.core.stops import SINGULARITY_LIMIT, StopCode  # noqa: E402
 
 EQ = np.asarray(S.PAPER_EQUILIBRIUM, dtype=float)
 FALL = math.radians(30.0)

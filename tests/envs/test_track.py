@@ -9,9 +9,11 @@ gym = pytest.importorskip("gymnasium")
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
-from sipfbm import SettingsError, kinematics, state as S  # noqa: E402
+from sipfbm import SettingsError
+from sipfbm.model import kinematics
+from sipfbm.core import state as S  # noqa: E402
 from sipfbm.envs import TrackEnv  # noqa: E402
-from sipfbm.references import Hold  # noqa: E402
+from sipfbm.tracking.references import Hold  # noqa: E402
 
 
 def test_check_env_passes_without_warnings():

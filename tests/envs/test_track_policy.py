@@ -9,10 +9,10 @@ gym = pytest.importorskip("gymnasium")
 
 import sipfbm  # noqa: E402
 from sipfbm import SettingsError  # noqa: E402
-from sipfbm import state as S  # noqa: E402
+from sipfbm.core import state as S  # noqa: E402
 from sipfbm.control import MLPPolicy, PolicyController, save_mlp  # noqa: E402
 from sipfbm.envs import TrackEnv  # noqa: E402
-from sipfbm.references import Circle  # noqa: E402
+from sipfbm.tracking.references import Circle  # noqa: E402
 
 LIMIT = 0.5
 #: A linear map from the 12 observed numbers to actions: LQR on the state plus a feed of the reference.

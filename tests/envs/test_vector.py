@@ -83,7 +83,7 @@ def test_each_copy_draws_its_own_rig_at_each_reset():
     assert not np.any(np.all(vec._P == first, axis=1))
     lo = np.array([RANGES[k][0] for k in RANGES])
     hi = np.array([RANGES[k][1] for k in RANGES])
-    cols = [sipfbm.params.PARAM_NAMES.index(k) for k in RANGES]
+    cols = [sipfbm.core.params.PARAM_NAMES.index(k) for k in RANGES]
     assert np.all((vec._P[:, cols] >= lo) & (vec._P[:, cols] <= hi))
 
 

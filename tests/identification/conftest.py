@@ -8,7 +8,7 @@ import pytest
 @pytest.fixture(scope="session")
 def truth_encoder_logs():
     """Six 80 s excited encoder logs of the rig with friction and rotors (test_identify_truth's recipe)."""
-    from sipfbm import scenario
+    from sipfbm.scenario import spec as scenario
 
     from .test_identify_truth import SECONDS, SEEDS, TRUTH, _logs
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.errors import SettingsError
-from sipfbm.excitation import Excitation, ExcitationSpec, Excited, parse_spec
+from sipfbm.core.errors import SettingsError
+from sipfbm.scenario.excitation import Excitation, ExcitationSpec, Excited, parse_spec
 
 
 def test_multisine_is_in_band_at_the_asked_peak_and_its_channels_are_orthogonal():

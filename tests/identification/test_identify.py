@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import identification as idn
-from sipfbm.errors import StateError
-from sipfbm.excitation import ExcitationSpec, Excited
-from sipfbm.params import Parameters
+from sipfbm.identification import fit as idn
+from sipfbm.core.errors import StateError
+from sipfbm.scenario.excitation import ExcitationSpec, Excited
+from sipfbm.core.params import Parameters
 
 P0 = Parameters()
 #: The rig: Table 1 with the five-bar's inertias x 1.25.
@@ -24,7 +24,7 @@ def _run(params, amplitude, t_final=12.0):
     ctrl = sipfbm.LQRController(K)
     if amplitude:
         ctrl = Excited(ctrl, ExcitationSpec(amplitude=amplitude, band=(0.2, 6.0), period=10.0))
-    return sipfbm.simulate(model, ctrl, sipfbm.state.PAPER_EQUILIBRIUM.copy(), t_final, 1e-3)
+    return sipfbm.simulate(model, ctrl, sipfbm.core.state.PAPER_EQUILIBRIUM.copy(), t_final, 1e-3)
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +98,7 @@ def test_cli_identify_bad_input_is_one_line_rc2_nothing_written(tmp_path, traj):
 def measured_logs():
     """Two 40 s excited runs of RIG with the paper-experiment encoders (4096 counts/rev), 1 ms ZOH,
     one-sample delay; the logs hold what the encoders read, not the true angles."""
-    from sipfbm import scenario
+    from sipfbm.scenario import spec as scenario
 
     sensors = scenario.load("paper-experiment").sensors
     model = sipfbm.SIPFBM(RIG)
@@ -107,7 +107,7 @@ def measured_logs():
     for seed in (0, 1):
         ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=0.15, band=(0.2, 6.0), period=10.0,
                                                                seed=seed, phases="random" if seed else "schroeder"))
-        traj = sipfbm.simulate(model, ctrl, sipfbm.state.PAPER_EQUILIBRIUM.copy(), 40.0, 1e-3, sensors=sensors,
+        traj = sipfbm.simulate(model, ctrl, sipfbm.core.state.PAPER_EQUILIBRIUM.copy(), 40.0, 1e-3, sensors=sensors,
                                delay=1)
         assert traj.status == "completed"
         assert np.abs(traj.y[:, :4] - traj.z[:, :4]).max() > 1e-4    # really quantized

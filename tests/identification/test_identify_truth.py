@@ -31,9 +31,9 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import identification as idn
-from sipfbm.excitation import ExcitationSpec, Excited
-from sipfbm.params import Parameters
+from sipfbm.identification import fit as idn
+from sipfbm.scenario.excitation import ExcitationSpec, Excited
+from sipfbm.core.params import Parameters
 
 P0 = Parameters()
 TRUTH = P0.replace(I1=P0.I1 * 1.25, I2=P0.I2 * 1.25, I3=P0.I3 * 1.25, I4=P0.I4 * 1.25, Jr1=4e-4, Jr2=3e-4,
@@ -54,7 +54,7 @@ def _runs(truth, t_final, sensors=None, seeds=(1, 2), amplitude=AMPLITUDE, band=
         ctrl = Excited(sipfbm.LQRController(K), ExcitationSpec(amplitude=amplitude, band=band, period=10.0,
                                                                seed=seed, phases="random"))
         kw = dict(substeps=substeps) if sensors is None else dict(sensors=sensors, delay=1, substeps=substeps)
-        traj = sipfbm.simulate(model, ctrl, sipfbm.state.PAPER_EQUILIBRIUM.copy(), t_final, 1e-3, **kw)
+        traj = sipfbm.simulate(model, ctrl, sipfbm.core.state.PAPER_EQUILIBRIUM.copy(), t_final, 1e-3, **kw)
         assert traj.status == "completed"
         runs.append(traj)
     return runs
@@ -122,7 +122,7 @@ def test_parameter_file_carries_the_friction_and_reproduces_the_fit(encoder_fit,
 def test_a_rig_without_friction_fitted_with_friction_writes_zero_friction():
     """Friction fitted to a frictionless rig's encoder logs: each estimate is a few 1e-6, of either sign,
     far below 1 % of the torques, and the parameter file is written (a negative one as 0)."""
-    from sipfbm import scenario
+    from sipfbm.scenario import spec as scenario
 
     rig = P0.replace(I1=P0.I1 * 1.25, I2=P0.I2 * 1.25, I3=P0.I3 * 1.25, I4=P0.I4 * 1.25)
     logs = _logs(rig, SECONDS, sensors=scenario.load("paper-experiment").sensors)

@@ -33,8 +33,8 @@ from scipy.integrate import quad
 from scipy.signal import savgol_filter
 
 import sipfbm
-from sipfbm import identification as idn
-from sipfbm._simloop import lag as applied_lag
+from sipfbm.identification import fit as idn
+from sipfbm.engine.simloop import lag as applied_lag
 
 from .test_identify_truth import AMPLITUDE, BAND, P0, SECONDS, SEEDS, TRUTH, _relative, _runs
 
@@ -118,7 +118,7 @@ def test_ignoring_the_lag_is_far_off(clean_logs):
 
 
 def test_encoder_logs_with_a_lag_fit_it_within_1_percent():
-    from sipfbm import scenario
+    from sipfbm.scenario import spec as scenario
 
     truth = TRUTH.replace(T_act=T_ACT)
     logs = _logs(_runs(truth, SECONDS, sensors=scenario.load("paper-experiment").sensors, seeds=SEEDS,

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import identification as idn
-from sipfbm.params import PARAM_NAMES, Parameters
+from sipfbm.identification import fit as idn
+from sipfbm.core.params import PARAM_NAMES, Parameters
 
 
 def _states(params, n, seed):
@@ -90,7 +90,7 @@ def test_base_parameters_group_rotors_and_point_masses():
 def test_regressor_with_rotors_and_friction_is_the_extended_simulators_inverse_dynamics():
     # The regressor's friction and rotor columns (sipfbm.symbolic.regressor) against the simulator's
     # extensions (sipfbm.symbolic.extensions, compiled): two derivations of the same terms.
-    from sipfbm import _simloop
+    from sipfbm.engine import simloop as _simloop
 
     P = Parameters(Jr1=4e-4, Jr2=3e-4, b_q1=3e-3, b_beta1=4e-4, b_phi=2e-4, b_theta=2.5e-4, b_q2=3.5e-3,
                    b_beta2=5e-4, Fc_q1=5e-3, Fc_beta1=1e-3, Fc_phi=5e-4, Fc_theta=6e-4, Fc_q2=4e-3,

@@ -17,8 +17,8 @@ from dataclasses import asdict
 import numpy as np
 
 import sipfbm
-from sipfbm import state as S
-from sipfbm.params import Parameters
+from sipfbm.core import state as S
+from sipfbm.core.params import Parameters
 from sipfbm.realtime.simrig import RigConfig, RigPhysics
 
 RIG = Parameters().replace(Jr1=4e-4, Jr2=3e-4, b_q1=2e-3, b_q2=2.5e-3, Fc_q1=3e-3, Fc_q2=4e-3, b_phi=1e-4,

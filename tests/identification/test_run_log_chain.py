@@ -9,7 +9,7 @@ import json
 
 import pytest
 
-from sipfbm.cli import main
+from sipfbm.cli.commands import main
 
 SCENARIO = ('dt = 0.001\ngains = "lqr"\nz0_deg = [0, 0, 0, 90, 0, 0, 0, 0]\n'
             '[sensors]\ncounts_per_rev = [4096, 4096, 4096, 4096]\n')

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import identification as idn
+from sipfbm.identification import fit as idn
 
 
 def _motion(t):

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from sipfbm.cli import main
+from sipfbm.cli.commands import main
 from sipfbm.optimal.plan import Plan
 
 

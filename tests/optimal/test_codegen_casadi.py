@@ -43,7 +43,7 @@ def test_check_detects_a_changed_derivation(tmp_path, monkeypatch):
 
 
 def test_codegen_check_command_covers_the_casadi_module(monkeypatch, capsys):
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
     from sipfbm.symbolic import codegen_casadi
 
     monkeypatch.setattr(codegen_casadi, "check", lambda: (False, "_casadi_generated.py is stale (test)"))
@@ -61,7 +61,7 @@ def test_importing_sipfbm_optimal_does_not_import_casadi():
 
 def test_without_casadi_one_line_names_the_extra(tmp_path):
     code = ("import sys; sys.modules['casadi'] = None\n"
-            "from sipfbm.cli import main\n"
+            "from sipfbm.cli.commands import main\n"
             "sys.exit(main(['plan', '97,127', '157,127', '-o', sys.argv[1]]))")
     out = tmp_path / "plan.npz"
     proc = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True)

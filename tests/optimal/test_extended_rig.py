@@ -13,10 +13,11 @@ import pytest
 pytest.importorskip("casadi", reason="the CasADi model needs the [optimal] extra")
 
 import sipfbm  # noqa: E402
-from sipfbm import Parameters, state as S  # noqa: E402
-from sipfbm.cli import main  # noqa: E402
-from sipfbm.errors import ParameterError, SettingsError  # noqa: E402
-from sipfbm.optimal import model  # noqa: E402
+from sipfbm import Parameters
+from sipfbm.core import state as S  # noqa: E402
+from sipfbm.cli.commands import main  # noqa: E402
+from sipfbm.core.errors import ParameterError, SettingsError  # noqa: E402
+from sipfbm.model import casadi_form as model  # noqa: E402
 
 #: A rig with every term the CasADi model carries: viscous and Coulomb friction at all six coordinates, rotors.
 FULL = Parameters(b_q1=0.05, b_beta1=0.002, b_phi=0.001, b_theta=0.0015, b_q2=0.04, b_beta2=0.003,

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import kinematics as kin
-from sipfbm import state as S
-from sipfbm.optimal.model import casadi_model, linearize, rk4_step
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
+from sipfbm.model.casadi_form import casadi_model, linearize, rk4_step
 
 
 def _random_states(rng, n):
@@ -67,7 +67,7 @@ def test_ad_jacobians_match_finite_differences_of_the_numeric_model(rng):
 
 def test_linearization_at_the_square_equals_the_paper_closed_form():
     A, B = linearize(S.PAPER_EQUILIBRIUM, np.zeros(2))
-    A_ref, B_ref = sipfbm.linearization.paper_closed_form()
+    A_ref, B_ref = sipfbm.model.linearization.paper_closed_form()
     np.testing.assert_allclose(A, A_ref, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(B, B_ref, rtol=1e-10, atol=1e-10)
 
@@ -91,7 +91,7 @@ def test_passive_angles_measures_base_and_energy_match_the_kinematics(rng):
 
 def test_the_generated_passive_angles_close_the_loop(rng):
     """The SymPy closed form (derived in codegen_casadi) satisfies the model's loop constraint gamma = 0."""
-    from sipfbm.optimal import _casadi_generated as gen
+    from sipfbm.model import casadi_generated as gen
 
     p = sipfbm.Parameters().as_array()
     for z in _random_states(rng, 20):

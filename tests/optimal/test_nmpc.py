@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import kinematics as kin
-from sipfbm import state as S
-from sipfbm.errors import SettingsError, StateError
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError, StateError
 from sipfbm.optimal.nmpc import NMPCController, NMPCOptions
-from sipfbm.sweep import random_tilts
+from sipfbm.sim.sweep import random_tilts
 
 
 class FakeClock:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import kinematics as kin
-from sipfbm import state as S
-from sipfbm.errors import SettingsError, SingularityError, UnreachableError
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError, SingularityError, UnreachableError
 from sipfbm.optimal.plan import Plan, PlanError, PlanOptions, plan_move
 
 L = 0.127

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import kinematics as kin
-from sipfbm import state as S
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
 from sipfbm.optimal.plan import Plan, plan_move
 from sipfbm.optimal.tvlqr import TVLQRController
 
@@ -66,5 +66,5 @@ def test_hold_before_and_after(move):
     plan, ctrl, _ = move
     np.testing.assert_allclose(ctrl(0.0, plan.z[0]), 0.0, atol=1e-15)
     np.testing.assert_allclose(ctrl(100.0, plan.z[-1]), 0.0, atol=1e-15)
-    with pytest.raises(sipfbm.errors.StateError):
+    with pytest.raises(sipfbm.core.errors.StateError):
         ctrl(1.0, np.full(8, np.nan))

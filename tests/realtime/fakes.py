@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from sipfbm import state as S
+from sipfbm.core import state as S
 from sipfbm.realtime.plant import Reading
 
 #: The upright pendulum at the paper's operating point: q1, phi, theta, q2, rad.

@@ -17,7 +17,7 @@ import socket
 import sys
 
 import sipfbm
-from sipfbm.outputs import dumps
+from sipfbm.core.outputs import dumps
 from sipfbm.realtime.runner import run_loop
 from sipfbm.realtime.simrig import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor

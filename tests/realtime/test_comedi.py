@@ -21,7 +21,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sipfbm.errors import SipfbmError, StateError
+from sipfbm.core.errors import SipfbmError, StateError
 from sipfbm.realtime.calibration import (
     DRIVE_NAMES,
     ENCODER_NAMES,

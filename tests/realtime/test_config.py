@@ -5,11 +5,11 @@ import math
 import pytest
 
 import sipfbm
-from sipfbm import scenario as sc
+from sipfbm.scenario import spec as sc
 from sipfbm.control.schedule import TrackingController
-from sipfbm.errors import SettingsError
+from sipfbm.core.errors import SettingsError
 from sipfbm.realtime.config import RunConfig
-from sipfbm.references import InfeasibleReferenceError
+from sipfbm.tracking.references import InfeasibleReferenceError
 
 
 def test_a_tracking_scenario_runs_its_tracking_controller_and_records_its_reference():

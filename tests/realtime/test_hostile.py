@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.outputs import dumps
-from sipfbm.readers import read_log
+from sipfbm.core.outputs import dumps
+from sipfbm.analysis.readers import read_log
 from sipfbm.realtime import protocol as P
 from sipfbm.realtime.plant import PlantError
 from sipfbm.realtime.runner import run_loop

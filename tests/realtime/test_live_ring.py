@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import state as S
-from sipfbm.errors import SettingsError
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
 from sipfbm.realtime.ring import SampleRing
 from sipfbm.realtime.runner import run_loop
 from sipfbm.realtime.supervisor import Limits, Supervisor

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import state as S
-from sipfbm.readers import read_log
+from sipfbm.core import state as S
+from sipfbm.analysis.readers import read_log
 from sipfbm.realtime.log import LOG_COLUMNS, LogWriter, sidecar_path
 from sipfbm.realtime.plant import PlantError, PlantTimeout
 from sipfbm.realtime.runner import MAX_MISSED_SHARE, RunResult, run_loop
@@ -415,7 +415,7 @@ def test_the_log_description_carries_the_knocks_and_the_summary(tmp_path):
 
 
 def test_the_log_and_plot_command_work_on_a_run(tmp_path):
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
 
     log = tmp_path / "run.csv"
     described = {"params": dataclasses.asdict(PARAMS)}  # as RunConfig describes a run
@@ -473,7 +473,7 @@ def test_spinning_the_whole_period_under_a_throttled_fifo_is_refused_before_the_
 # ------------------------------------------------------------ a plant's bad reading (finding 17)
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_a_non_finite_reading_is_the_plants_failure_checked_before_the_controller(tmp_path, bad):
-    from sipfbm.outputs import dumps
+    from sipfbm.core.outputs import dumps
 
     calls = []
 
@@ -680,7 +680,7 @@ def test_a_command_ignores_the_signals_after_one_stopped_it():
 # ------------------------------------------------------------ the CLI's report of a slow loop
 def test_cli_run_prints_the_timing_warning_of_a_slow_controller(tmp_path, monkeypatch, capsys):
     """A 5 ms controller in a 1 kHz run: `completed`, and the report's last line says what the rate was."""
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
     from sipfbm.realtime import runner
     from sipfbm.realtime.config import RunConfig
 

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import state as S
-from sipfbm.errors import SettingsError
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
 from sipfbm.realtime import multirate
 from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.multirate import MultiRate, SeqlockBuffer, slow_period

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import sipfbm
-from sipfbm.disturbances import Knock, force_schedule
+from sipfbm.scenario.disturbances import Knock, force_schedule
 from sipfbm.realtime import protocol as P
-from sipfbm.errors import SettingsError
+from sipfbm.core.errors import SettingsError
 from sipfbm.realtime.simrig import LOOP_END_CLOSED, RigConfig, RigPhysics, RigServer, socket_pair
 
 Z0 = [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0]
@@ -108,7 +108,7 @@ def test_tilt_injection_sets_the_tilt():
 
 
 def test_the_rig_of_a_scenario_lives_as_long_as_the_run():
-    from sipfbm import scenario as sc
+    from sipfbm.scenario import spec as sc
 
     experiment = sc.load("paper-experiment")
     cfg = RigConfig.for_scenario(experiment, duration_s=3000.0, loss=0.05, seed=4)

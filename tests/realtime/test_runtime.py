@@ -30,12 +30,12 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.readers import read_log
+from sipfbm.analysis.readers import read_log
 from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.runner import run_loop
 from sipfbm.realtime.simrig import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor
-from sipfbm.sensors import Sensors
+from sipfbm.scenario.sensors import Sensors
 
 Z0 = [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0]
 PARAMS = sipfbm.Parameters()
@@ -175,7 +175,7 @@ def test_end_to_end_run_balances_and_its_log_matches_an_offline_simulation(tmp_p
         if not result.balanced or traj.tilt[-1] >= math.radians(0.5):  # an 86 ms stall at 2.8 s left 3 deg once
             miss.append(("final tilt", float(np.degrees(traj.tilt[-1])), float(result.late_us.max())))
         bounds = idle if result.missed_share < DISTURBED else loaded
-        for j, name in enumerate(sipfbm.state.Q_NAMES):
+        for j, name in enumerate(sipfbm.core.state.Q_NAMES):
             diff = np.degrees(traj.z[:, j] - np.interp(traj.t, offline.t, offline.z[:, j]))
             if np.abs(diff).max() >= bounds[name][0] or np.sqrt(np.mean(diff**2)) >= bounds[name][1]:
                 miss.append((name, float(np.abs(diff).max()), float(np.sqrt(np.mean(diff**2)))))
@@ -367,7 +367,7 @@ def test_cli_run_sigterm_exits_1_with_the_reason_and_the_report(tmp_path):
 
 
 def test_cli_run_json_summary_accounts_for_every_deadline(tmp_path):
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
 
     def attempt(i):
         proc = subprocess.run([sys.executable, "-m", "sipfbm.cli", "run", "--duration", "1", "--log",
@@ -387,7 +387,7 @@ def test_cli_run_json_summary_accounts_for_every_deadline(tmp_path):
 
 
 def test_cli_run_with_almost_every_packet_lost_stops_on_the_watchdog(tmp_path, capsys):
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
 
     code = main(["run", "--loss", "0.99", "--duration", "2", "--log", str(tmp_path / "r.csv"), "--json"])
     summary = json.loads(capsys.readouterr().out)
@@ -396,7 +396,7 @@ def test_cli_run_with_almost_every_packet_lost_stops_on_the_watchdog(tmp_path, c
 
 
 def test_cli_refuses_a_spin_that_rt_throttling_would_punish(monkeypatch, tmp_path, capsys):
-    from sipfbm.cli import main
+    from sipfbm.cli.commands import main
     from sipfbm.realtime import scheduling
 
     monkeypatch.setattr(scheduling, "rt_throttling", lambda: 0.95)

@@ -12,16 +12,16 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import kinematics as kin
-from sipfbm import references as R
-from sipfbm import scenario as sc
-from sipfbm.cli import main
-from sipfbm.readers import read_log, read_run
+from sipfbm.model import kinematics as kin
+from sipfbm.tracking import references as R
+from sipfbm.scenario import spec as sc
+from sipfbm.cli.commands import main
+from sipfbm.analysis.readers import read_log, read_run
 from sipfbm.realtime.config import RunConfig
 from sipfbm.realtime.log import LOG_COLUMNS, TRACKING_LOG_COLUMNS, LogWriter, sidecar_path
 from sipfbm.realtime.runner import run_loop
 from sipfbm.realtime.supervisor import DEFAULT_TRACKING_LIMIT, Limits, Supervisor
-from sipfbm.tracking import ReferenceSpec
+from sipfbm.tracking.config import ReferenceSpec
 
 from .fakes import UPRIGHT, FakeClock, FakePlant
 

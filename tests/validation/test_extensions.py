@@ -26,8 +26,8 @@ from scipy.integrate import solve_ivp
 
 import sipfbm
 from sipfbm import Parameters
-from sipfbm import state as S
-from sipfbm.errors import ParameterError, SettingsError
+from sipfbm.core import state as S
+from sipfbm.core.errors import ParameterError, SettingsError
 
 #: A rig with every extension: Table 1 with five-bar inertia x 1.25, rotors, friction at every joint.
 RIG = Parameters().replace(
@@ -53,7 +53,7 @@ def friction_closed_form(params, rhod):
 
 def full_coordinate_accelerations(params, z, tau):
     """qdd from the full-coordinate matrices (NumPy) of Table 1's terms, the extensions added at rho here."""
-    from sipfbm.params import PARAM_NAMES
+    from sipfbm.core.params import PARAM_NAMES
 
     model = sipfbm.SIPFBM(Parameters(**{n: getattr(params, n) for n in PARAM_NAMES}))
     f = model.full_matrices(z)
@@ -71,7 +71,7 @@ def full_coordinate_accelerations(params, z, tau):
 
 
 def compiled(params, z, tau):
-    from sipfbm import _simloop
+    from sipfbm.engine import simloop as _simloop
 
     out = np.empty(8)
     st = _simloop.forward_ext(np.ascontiguousarray(z, float), np.asarray(tau, float), np.zeros(3), 0.0,
@@ -98,7 +98,7 @@ def test_friction_is_minus_the_gradient_of_the_dissipation_function():
 
 
 def test_generated_extension_terms_equal_the_closed_form(rng):
-    from sipfbm import _generated as gen
+    from sipfbm.model import numeric_generated as gen
 
     for _ in range(20):
         rhod = rng.uniform(-1, 1, 6) * rng.choice([0.01, 0.1, 3.0])
@@ -108,7 +108,7 @@ def test_generated_extension_terms_equal_the_closed_form(rng):
 
 
 def test_zero_extensions_equal_table_1_bit_for_bit(rng):
-    from sipfbm._scalar_dynamics import accelerations_call, accelerations_ext_call
+    from sipfbm.engine.scalar_dynamics import accelerations_call, accelerations_ext_call
 
     p = Parameters()
     P, X = tuple(p.as_array()), p.extensions()
@@ -141,7 +141,7 @@ def test_mass_matrix_stays_spd_and_rotors_reduce_to_the_actuated_diagonal(rng):
 
 def _power_and_energy(params, traj):
     """Total energy (with the rotors) and the power of torque and friction at each row."""
-    from sipfbm import _kernels
+    from sipfbm.engine import kernels as _kernels
 
     z = np.ascontiguousarray(traj.z)
     n = z.shape[0]
@@ -176,7 +176,7 @@ def test_energy_falls_at_the_rate_of_the_dissipation(torque):
 
 
 def test_actuator_lag_is_the_closed_form_step_response():
-    from sipfbm import _simloop
+    from sipfbm.engine import simloop as _simloop
 
     T = 0.012
     p = Parameters().replace(T_act=T)
@@ -191,7 +191,7 @@ def test_actuator_lag_is_the_closed_form_step_response():
 
 def test_plant_with_lag_equals_solve_ivp_with_the_lag_as_states():
     """RK4 (0.1 ms) with the lag exact, against DOP853 on the 10-state system (lag integrated)."""
-    from sipfbm import _simloop
+    from sipfbm.engine import simloop as _simloop
     from sipfbm.control import LQRController
 
     params = RIG.replace(T_act=0.008)
@@ -232,7 +232,7 @@ def test_fast_and_reference_sampled_paths_agree():
 def _continuous_against_solve_ivp(params):
     """1 s of continuous LQR control from 5 deg, compiled, and ``solve_ivp`` (DOP853) of the same
     equations, with the lag's two applied torques as states when ``params`` has one."""
-    from sipfbm import _simloop
+    from sipfbm.engine import simloop as _simloop
     from sipfbm.control import LQRController
 
     ctrl = LQRController(sipfbm.PAPER_K)

@@ -27,12 +27,12 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 import sipfbm  # noqa: E402
-from sipfbm import state as S  # noqa: E402
+from sipfbm.core import state as S  # noqa: E402
 from sipfbm.control import PAPER_K, zoh  # noqa: E402
 from sipfbm.control import LQRController  # noqa: E402
 from sipfbm.export.mjcf import ACTUATOR_NAMES, EQUILIBRIUM_QPOS, JOINT_NAMES, mjcf  # noqa: E402
-from sipfbm.params import Parameters  # noqa: E402
-from sipfbm.simulation import simulate  # noqa: E402
+from sipfbm.core.params import Parameters  # noqa: E402
+from sipfbm.sim.simulation import simulate  # noqa: E402
 
 MODEL = sipfbm.SIPFBM()
 #: MuJoCo step for the trajectory comparisons (RK4), s.

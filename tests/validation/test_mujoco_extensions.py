@@ -24,7 +24,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 import sipfbm  # noqa: E402
-from sipfbm import state as S  # noqa: E402
+from sipfbm.core import state as S  # noqa: E402
 from sipfbm.export.mjcf import mjcf  # noqa: E402
 
 from .test_extensions import RIG, friction_closed_form, random_states  # noqa: E402
@@ -81,7 +81,7 @@ def test_frictionloss_equals_the_saturated_coulomb_force(rng):
 def test_free_motion_with_rotors_and_viscous_friction_agrees():
     from scipy.integrate import solve_ivp
 
-    from sipfbm import _simloop
+    from sipfbm.engine import simloop as _simloop
 
     params = VISCOUS_ROTORS
     model = sipfbm.SIPFBM(params)
@@ -119,7 +119,7 @@ def _held_torques(n: int, seed: int = 5) -> np.ndarray:
 
 
 def test_the_lag_is_a_filter_actuator_equal_to_the_closed_form():
-    from sipfbm import _simloop
+    from sipfbm.engine import simloop as _simloop
 
     rig = Rig(mjcf(LAGGED, timestep=DT_FINE), sipfbm.SIPFBM(LAGGED))
     assert list(rig.m.actuator_dyntype) == [mujoco.mjtDyn.mjDYN_FILTER] * 2
@@ -142,7 +142,7 @@ def _lagged_motion_error(timestep: float, seconds: float = 0.5) -> float:
     """Largest angle difference between MuJoCo and sipfbm under the same held torques behind the lag, rad."""
     from scipy.integrate import solve_ivp
 
-    from sipfbm import _simloop
+    from sipfbm.engine import simloop as _simloop
 
     model = sipfbm.SIPFBM(LAGGED)
     p, x, zd = LAGGED.as_array(), np.array(LAGGED.extensions()), np.empty(8)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import kinematics
-from sipfbm.errors import SettingsError, StateError
-from sipfbm.trajectory import Trajectory
+from sipfbm.model import kinematics
+from sipfbm.core.errors import SettingsError, StateError
+from sipfbm.sim.trajectory import Trajectory
 from sipfbm.viz.frames import KNOCK_SHOWN, Animation, rig_points
 
 MODEL = sipfbm.SIPFBM()

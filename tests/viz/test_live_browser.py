@@ -24,7 +24,7 @@ import pytest
 pytest.importorskip("websockets", reason="the test extra's websockets (the DevTools client) is not installed")
 pytest.importorskip("PIL", reason="the [viz] extra (Pillow, to read screenshots) is not installed")
 
-from sipfbm.readers import read_log  # noqa: E402
+from sipfbm.analysis.readers import read_log  # noqa: E402
 
 from .cdp import Browser, find_browser  # noqa: E402
 

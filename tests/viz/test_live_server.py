@@ -29,9 +29,9 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm import kinematics
-from sipfbm import state as S
-from sipfbm.errors import SettingsError
+from sipfbm.model import kinematics
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
 from sipfbm.realtime.ring import SampleRing
 from sipfbm.viz.frames import rig_points
 from sipfbm.viz.live import CONNECTION_THREAD, LiveServer, accept_key, frame, live_view

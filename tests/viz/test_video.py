@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from sipfbm.cli import main
-from sipfbm.outputs import OutputError
+from sipfbm.cli.commands import main
+from sipfbm.core.outputs import OutputError
 
 iio = pytest.importorskip("imageio_ffmpeg", reason="the [viz] extra (imageio-ffmpeg) is not installed")
 pytest.importorskip("PIL", reason="the [viz] extra (Pillow) is not installed")

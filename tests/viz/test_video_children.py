@@ -17,8 +17,8 @@ import pytest
 
 from process_watch import Command
 
-from sipfbm.cli import main
-from sipfbm.outputs import OutputError
+from sipfbm.cli.commands import main
+from sipfbm.core.outputs import OutputError
 
 pytest.importorskip("imageio_ffmpeg", reason="the [viz] extra (imageio-ffmpeg) is not installed")
 pytest.importorskip("PIL", reason="the [viz] extra (Pillow) is not installed")

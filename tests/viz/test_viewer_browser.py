@@ -22,7 +22,7 @@ import pytest
 pytest.importorskip("websockets", reason="the test extra's websockets (the DevTools client) is not installed")
 pytest.importorskip("PIL", reason="the [viz] extra (Pillow, to read screenshots) is not installed")
 
-from sipfbm import scenario as sc  # noqa: E402
+from sipfbm.scenario import spec as sc  # noqa: E402
 from sipfbm.viz.animate import animate  # noqa: E402
 from sipfbm.viz.frames import Animation  # noqa: E402
 from sipfbm.viz.viewer import frame_batch, live_viewer_html  # noqa: E402

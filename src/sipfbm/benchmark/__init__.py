@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import time
 
-from .controllers import CONTROLLERS, ControllerError
-from .criteria import CRITERIA, Criterion, Setting
-from .plan import Plan
-from .score import BenchmarkResult
+from sipfbm.benchmark.controllers import CONTROLLERS, ControllerError
+from sipfbm.benchmark.criteria import CRITERIA, Criterion, Setting
+from sipfbm.benchmark.plan import Plan
+from sipfbm.benchmark.score import BenchmarkResult
 
 __all__ = ["CONTROLLERS", "CRITERIA", "BenchmarkResult", "ControllerError", "Criterion", "Plan", "Setting",
            "run_benchmark"]
@@ -46,9 +46,9 @@ def run_benchmark(plan: Plan, executor=None, store=None, progress=None) -> Bench
     ControllerError
         A controller that cannot be built (checked before any run).
     """
-    from .engine import LocalExecutor, run_plan
-    from .move import controller_of
-    from .score import assemble
+    from sipfbm.benchmark.engine import LocalExecutor, run_plan
+    from sipfbm.benchmark.move import controller_of
+    from sipfbm.benchmark.score import assemble
 
     for spec in plan.controllers:
         controller_of(spec, plan.parameters(), plan.dt, plan.move)

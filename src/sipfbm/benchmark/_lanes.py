@@ -1,20 +1,20 @@
 """The benchmark's closed loop of many LQR runs in lockstep (numba), with sensor and actuator effects.
 
 :func:`run_lanes` runs ``N`` sampled LQR loops on one plant side by side: at
-each sample it measures every lane (:func:`sipfbm._sensing.measure`), computes
+each sample it measures every lane (:func:`sipfbm.engine.sensing.measure`), computes
 the clipped command ``u = clip(-K (y - z_eq))``, passes it through the lane's
 actuator (:class:`sipfbm.benchmark.actuator.Actuator`'s rule: a delay of
 ``delay`` samples, additive torque noise), and advances all lanes one RK4 step:
 
-* Table 1's model (no model extension): by :func:`sipfbm._lockstep.step_lanes`
-  (SIMD lanes, numba's threads), or by :func:`sipfbm._kernels.dynamics_rows` in
+* Table 1's model (no model extension): by :func:`sipfbm.engine.lockstep.step_lanes`
+  (SIMD lanes, numba's threads), or by :func:`sipfbm.engine.kernels.dynamics_rows` in
   the samples where a knock pushes the pendulum;
 * a plant with model extensions (friction, rotor inertia, the actuator lag ``T_act``):
-  by :func:`sipfbm._lockstep.step_lanes_ext` (the simulator's held sample, the lag exact,
+  by :func:`sipfbm.engine.lockstep.step_lanes_ext` (the simulator's held sample, the lag exact,
   the knocks included), each lane's applied torque carried from sample to sample
   (the drives start at rest).
 
-The events and records are those of :func:`sipfbm._lockstep.sweep_linear`, so
+The events and records are those of :func:`sipfbm.engine.lockstep.sweep_linear`, so
 that both feed one result format.
 """
 
@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _jitcache
-from .._events import check_events
-from .._kernels import STATUS_OK, dynamics_rows, new_work
-from .._lockstep import step_lanes
-from .._sensing import measure
-from .._lockstep import step_lanes_ext
+from sipfbm.engine import jitcache as _jitcache
+from sipfbm.engine.events import check_events
+from sipfbm.engine.kernels import STATUS_OK, dynamics_rows, new_work
+from sipfbm.engine.lockstep import step_lanes
+from sipfbm.engine.sensing import measure
+from sipfbm.engine.lockstep import step_lanes_ext
 
 _jit = _jitcache.njit(nogil=True)
 
@@ -94,7 +94,7 @@ def run_lanes(z0, p, branch, dt, n, K, z_eq, tau_limit, *, steps, noise, filtere
     Parameters
     ----------
     z0 : numpy.ndarray, shape (N, 8)
-        Initial states (:mod:`sipfbm.state`), rad, rad/s.
+        Initial states (:mod:`sipfbm.core.state`), rad, rad/s.
     p : numpy.ndarray, shape (18,)
         The plant, ``Parameters.as_array()``.
     branch : {1, -1}

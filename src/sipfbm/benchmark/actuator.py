@@ -10,7 +10,7 @@ plant is commanded, held over the sample,
 with ``n_d`` the delay in samples and ``w_k`` white torque noise. What the drives then apply is
 the plant's business: an actuator lag is the plant's own ``T_act`` (the ``lag`` criterion runs a
 plant with it, :class:`sipfbm.Parameters`), which the simulator integrates exactly over each held
-sample (:func:`sipfbm._simloop.advance_ext`). The compiled loop of the LQR family
+sample (:func:`sipfbm.engine.simloop.advance_ext`). The compiled loop of the LQR family
 (:mod:`sipfbm.benchmark._lanes`) applies the same rule; ``tests/benchmark`` pins the two together.
 """
 
@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.controllers import check_torque
-from ..errors import SettingsError
+from sipfbm.control.controllers import check_torque
+from sipfbm.core.errors import SettingsError
 
 
 #: Longest actuation delay, samples.

@@ -14,6 +14,6 @@ Another module adds a built-in with one line (the dict is the registry's own)::
 
 from __future__ import annotations
 
-from ..control.registry import CONTROLLERS, ControllerError, Factory, build, factory_of, is_linear
+from sipfbm.control.registry import CONTROLLERS, ControllerError, Factory, build, factory_of, is_linear
 
 __all__ = ["CONTROLLERS", "ControllerError", "Factory", "build", "factory_of", "is_linear"]

@@ -10,7 +10,7 @@ the paper's equilibrium with phi and theta drawn uniform in ``[-tilt, tilt]``
 The criteria that change the plant do it through :class:`sipfbm.Parameters`: a scaled
 parameter (``mismatch``), or model extensions set to a level (``lag``: the plant's actuator
 lag ``T_act``; ``friction``; ``rotor``), simulated by the plant's own extended model
-(:func:`sipfbm._simloop.advance_ext`'s rule: the lag exact over each held sample).
+(:func:`sipfbm.engine.simloop.advance_ext`'s rule: the lag exact over each held sample).
 
 ==============  ============================================================  ==========
 criterion       the condition                                                 unit
@@ -39,7 +39,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..params import Parameters
+from sipfbm.core.params import Parameters
 
 #: Largest initial ``|phi|``, ``|theta|`` of a run of every criterion but ``tilt``, rad (1 deg).
 BASE_TILT = math.radians(1.0)

@@ -28,8 +28,8 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from contextlib import contextmanager
 from typing import Callable, Iterable, Iterator
 
-from .._checks import setting
-from ..errors import SettingsError
+from sipfbm.core.checks import setting
+from sipfbm.core.errors import SettingsError
 
 #: Seconds to wait for a Dask scheduler to answer.
 SCHEDULER_TIMEOUT = 5.0
@@ -423,7 +423,7 @@ def run_plan(plan, executor, store=None, progress: Callable[[int], None] | None 
     dict
         ``{chunk key: records}`` for every chunk of the plan.
     """
-    from .runs import run_chunk
+    from sipfbm.benchmark.runs import run_chunk
 
     results, todo = {}, []
     for chunk in plan.chunks():

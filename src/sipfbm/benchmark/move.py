@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import kinematics as kin
-from .. import state as S
-from ..errors import SettingsError
-from ..params import Parameters
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
 
 #: The controller spec of the plan's own TVLQR (valid only in a benchmark with a plan).
 TVLQR_SPEC = "tvlqr"
@@ -54,16 +54,16 @@ def move_data(path: str | Path, params: Parameters) -> dict:
     ------
     SettingsError
         Naming ``plan``: unreadable (missing, a directory, a FIFO, a device, over
-        :data:`sipfbm.optimal._planio.MAX_PLAN_BYTES`), not a plan, or a plan for other parameters or
+        :data:`sipfbm.optimal.planio.MAX_PLAN_BYTES`), not a plan, or a plan for other parameters or
         the other branch. The file is read once: the bytes checked are the bytes carried.
     """
-    from ..optimal import _planio
-    from ..optimal.execute import check_plan
-    from ..optimal.plan import Plan
+    from sipfbm.optimal import planio
+    from sipfbm.optimal.execute import check_plan
+    from sipfbm.optimal.plan import Plan
 
     path = Path(path)
-    raw = _planio.read(path)
-    check_plan(_planio.load(Plan, raw, str(path)), params, repr(str(path)))
+    raw = planio.read(path)
+    check_plan(planio.load(Plan, raw, str(path)), params, repr(str(path)))
     return {"file": path.name, "sha256": hashlib.sha256(raw).hexdigest(), "npz": base64.b64encode(raw).decode()}
 
 
@@ -91,8 +91,8 @@ def decode(move: dict):
 
 @lru_cache(maxsize=8)
 def _decode(name: str, sha256: str, npz: str):
-    from ..optimal import _planio
-    from ..optimal.plan import Plan
+    from sipfbm.optimal import planio
+    from sipfbm.optimal.plan import Plan
 
     try:
         raw = base64.b64decode(npz.encode(), validate=True)
@@ -100,7 +100,7 @@ def _decode(name: str, sha256: str, npz: str):
         raise SettingsError(f"the plan {name!r} in the benchmark is not base64", ("plan",)) from None
     if hashlib.sha256(raw).hexdigest() != sha256:
         raise SettingsError(f"the plan {name!r} in the benchmark does not match its sha256", ("plan",))
-    return _planio.load(Plan, raw, name)
+    return planio.load(Plan, raw, name)
 
 
 def describe(move: dict) -> dict:
@@ -146,7 +146,7 @@ def controller_of(spec: str, params: Parameters, dt: float, move: dict | None):
     OptionalDependencyError
         ``tvlqr`` without CasADi.
     """
-    from .controllers import ControllerError, build
+    from sipfbm.benchmark.controllers import ControllerError, build
 
     if spec != TVLQR_SPEC:
         return build(spec, params, dt)
@@ -157,7 +157,7 @@ def controller_of(spec: str, params: Parameters, dt: float, move: dict | None):
 
 @lru_cache(maxsize=4)
 def _tvlqr(sha256: str, npz: str, name: str, dt: float):
-    from ..optimal.execute import plan_controller
+    from sipfbm.optimal.execute import plan_controller
 
     return plan_controller(_decode(name, sha256, npz), dt)
 

@@ -12,10 +12,10 @@ import math
 import numbers
 from dataclasses import asdict, dataclass, field
 
-from .._checks import is_real
-from ..errors import SettingsError
-from ..params import Parameters
-from .criteria import CRITERIA, DEFAULT_CRITERIA
+from sipfbm.core.checks import is_real
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
+from sipfbm.benchmark.criteria import CRITERIA, DEFAULT_CRITERIA
 
 #: Runs per chunk (the unit of work, of progress and of the resume files).
 CHUNK_RUNS = 128
@@ -115,7 +115,7 @@ class Plan:
             self._check_move()
 
     def _check_move(self) -> None:
-        from .move import decode
+        from sipfbm.benchmark.move import decode
 
         duration = decode(self.move).duration
         _check(self.t_final > duration, "t_final", f"longer than the plan's {duration:g} s", self.t_final)

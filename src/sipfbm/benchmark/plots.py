@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .criteria import CRITERIA
+from sipfbm.benchmark.criteria import CRITERIA
 
 
 def _axes(ax, size=(9.0, 4.0)):
@@ -45,7 +45,7 @@ def plot_comparison(result, ax=None):
     ax.set_ylabel("success fraction")
     move = ""
     if result.plan.move is not None:
-        from .move import describe
+        from sipfbm.benchmark.move import describe
 
         m = describe(result.plan.move)
         move = (f"\nplan {m['file']}: base ({m['start_mm'][0]:.0f}, {m['start_mm'][1]:.0f}) -> "

@@ -1,13 +1,13 @@
 """The files of a finished benchmark: ``benchmark.json``, ``scores.csv``, ``comparison.png``.
 
-Written together through :class:`sipfbm.outputs.Staged` (nothing half-written).
+Written together through :class:`sipfbm.core.outputs.Staged` (nothing half-written).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..outputs import Staged, check_replaceable, dumps
+from sipfbm.core.outputs import Staged, check_replaceable, dumps
 
 #: The files of a report, in the order they are written.
 REPORT_FILES = ("benchmark.json", "scores.csv", "comparison.png")
@@ -38,8 +38,8 @@ def check_report_targets(directory: str | Path) -> None:
 
     Raises
     ------
-    sipfbm.outputs.OutputError
-        Naming the file (see :func:`sipfbm.outputs.check_replaceable`).
+    sipfbm.core.outputs.OutputError
+        Naming the file (see :func:`sipfbm.core.outputs.check_replaceable`).
     """
     for name in REPORT_FILES:
         check_replaceable(Path(directory) / name)
@@ -64,7 +64,7 @@ def write_report(result, directory: str | Path, *, figure: bool = True) -> list[
         staged.write_text(REPORT_FILES[0], dumps(result.to_dict(), indent=2) + "\n")
         staged.write_text(REPORT_FILES[1], scores_csv(result))
         if figure:
-            from .plots import plot_comparison
+            from sipfbm.benchmark.plots import plot_comparison
 
             fig = plot_comparison(result).figure
             staged.write(REPORT_FILES[2], lambda fh: fig.savefig(fh, format="png", dpi=120), binary=True)

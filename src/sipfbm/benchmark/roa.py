@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import state as S
-from ..stops import FALL_LIMIT
+from sipfbm.core import state as S
+from sipfbm.core.stops import FALL_LIMIT
 
 #: The slices: names, units, the state coordinates (or "base"), and the half-ranges (display units).
 SLICES = {
@@ -91,8 +91,8 @@ def lyapunov_P(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> np.ndarray:
     """
     import scipy.linalg
 
-    from ..control.lqr import PAPER_G, PAPER_Q
-    from ..errors import SettingsError
+    from sipfbm.control.lqr import PAPER_G, PAPER_Q
+    from sipfbm.core.errors import SettingsError
 
     Acl = A - B @ K
     if np.max(np.linalg.eigvals(Acl).real) >= 0:
@@ -114,8 +114,8 @@ def slice_states(name: str, a: np.ndarray, b: np.ndarray, params) -> np.ndarray:
         The two coordinates of each point (deg, rad/s or mm, as the slice's units).
     params : Parameters
     """
-    from .. import kinematics
-    from ..errors import KinematicsError
+    from sipfbm.model import kinematics
+    from sipfbm.core.errors import KinematicsError
 
     _, units, idx, _ = SLICES[name]
     a, b = np.asarray(a, float).ravel(), np.asarray(b, float).ravel()
@@ -296,13 +296,13 @@ def estimate(spec: str = "lqr", params=None, *, grid: int = 41, samples: int = 4
     """
     from dataclasses import asdict
 
-    from .._checks import setting
-    from ..dynamics import SIPFBM
-    from ..errors import SettingsError
-    from ..params import Parameters
-    from .controllers import build, is_linear
-    from .engine import LocalExecutor
-    from .runs import run_starts
+    from sipfbm.core.checks import setting
+    from sipfbm.model.dynamics import SIPFBM
+    from sipfbm.core.errors import SettingsError
+    from sipfbm.core.params import Parameters
+    from sipfbm.benchmark.controllers import build, is_linear
+    from sipfbm.benchmark.engine import LocalExecutor
+    from sipfbm.benchmark.runs import run_starts
 
     if not (isinstance(grid, int) and 3 <= grid <= 401):
         raise SettingsError(f"grid must be an integer in [3, 401], got {grid!r}", ("grid",))

@@ -2,16 +2,16 @@
 
 The LQR family (:func:`sipfbm.benchmark.controllers.is_linear`) runs compiled:
 runs whose loop is ideal (only the plant and the start differ) through
-:func:`sipfbm._lockstep.sweep_linear`, the others through
+:func:`sipfbm.engine.lockstep.sweep_linear`, the others through
 :func:`sipfbm.benchmark._lanes.run_lanes`, grouped by plant. Any other
-controller runs through :func:`sipfbm.simulation.simulate` (sampled, ZOH at
+controller runs through :func:`sipfbm.sim.simulation.simulate` (sampled, ZOH at
 ``dt``) wrapped in :class:`sipfbm.benchmark.actuator.Actuator`. Every path
 returns the same records per run (:data:`RECORDS`).
 
 A plant with model extensions (an identified rig's friction, rotor inertia or actuator lag, or a
 criterion's: ``lag``, ``friction``, ``rotor``) runs on each path's extended model:
-:func:`sipfbm._lockstep.sweep_linear_ext`, the extended lanes of :func:`~sipfbm.benchmark._lanes.run_lanes`,
-and :func:`~sipfbm.simulation.simulate` (which simulates the extensions of a sampled loop); Table 1's
+:func:`sipfbm.engine.lockstep.sweep_linear_ext`, the extended lanes of :func:`~sipfbm.benchmark._lanes.run_lanes`,
+and :func:`~sipfbm.sim.simulation.simulate` (which simulates the extensions of a sampled loop); Table 1's
 plant runs the kernels it always ran.
 """
 
@@ -21,15 +21,15 @@ import math
 
 import numpy as np
 
-from .. import state as S
-from ..disturbances import Knock, force_schedule
-from ..sensors import Sensors, filter_gain
-from ..stops import SINGULARITY_LIMIT, StopCode
-from .controllers import build, is_linear
-from .criteria import CRITERIA, CUTOFF_HZ, KNOCK_DURATION, KNOCK_T, Setting, condition_of, run_draws
-from .move import GOAL_TOLERANCE, controller_of, goal_distance
-from .move import start_state as move_start
-from .plan import Chunk, Plan
+from sipfbm.core import state as S
+from sipfbm.scenario.disturbances import Knock, force_schedule
+from sipfbm.scenario.sensors import Sensors, filter_gain
+from sipfbm.core.stops import SINGULARITY_LIMIT, StopCode
+from sipfbm.benchmark.controllers import build, is_linear
+from sipfbm.benchmark.criteria import CRITERIA, CUTOFF_HZ, KNOCK_DURATION, KNOCK_T, Setting, condition_of, run_draws
+from sipfbm.benchmark.move import GOAL_TOLERANCE, controller_of, goal_distance
+from sipfbm.benchmark.move import start_state as move_start
+from sipfbm.benchmark.plan import Chunk, Plan
 
 #: The records of every run: StopCode, samples done, peak tilt (rad), peak commanded ``|tau_i|`` (N m),
 #: last sample whose tilt is outside the plan's end band (-1: none), the base's distance from a planned
@@ -153,7 +153,7 @@ def run_chunk(plan_data: dict, chunk: tuple[int, int, int, int]) -> dict[str, np
         for name in RECORDS:
             rec[name][idx] = out[name]
     if any(s is not None for s in summaries):
-        from ..outputs import dumps
+        from sipfbm.core.outputs import dumps
 
         rec["summary"] = np.array(dumps(merge_summaries([s for s in summaries if s is not None])))
     return rec
@@ -195,9 +195,9 @@ def _is_number(v) -> bool:
 
 
 def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.ndarray]:
-    from .. import _lockstep
-    from ..dynamics import SIPFBM
-    from ._lanes import run_lanes
+    from sipfbm.engine import lockstep as _lockstep
+    from sipfbm.model.dynamics import SIPFBM
+    from sipfbm.benchmark._lanes import run_lanes
 
     model = SIPFBM(plant)
     n, N = plan.samples, len(settings)
@@ -248,10 +248,10 @@ def _forces(settings, plan) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _python_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.ndarray]:
-    from ..control.registry import summary_of
-    from ..dynamics import SIPFBM
-    from ..simulation import simulate
-    from .actuator import Actuator
+    from sipfbm.control.registry import summary_of
+    from sipfbm.model.dynamics import SIPFBM
+    from sipfbm.sim.simulation import simulate
+    from sipfbm.benchmark.actuator import Actuator
 
     model = SIPFBM(plant)
     rows, summaries = [], []
@@ -271,7 +271,7 @@ def _python_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
 
 
 def _stop_code(traj) -> StopCode:
-    """The :class:`~sipfbm.stops.StopCode` of a sampled run from its status word and when it stopped.
+    """The :class:`~sipfbm.core.stops.StopCode` of a sampled run from its status word and when it stopped.
 
     The word ``singular`` names both a step that failed on a singular five-bar (``SINGULAR``, the
     event one sample after the last state) and a state within the singularity limit
@@ -322,7 +322,7 @@ _STOP_CODES = np.array(sorted(int(c) for c in StopCode))
 def check_records(plan: Plan, chunk: Chunk, rec: dict[str, np.ndarray]) -> None:
     """Refuse records that no run of ``chunk`` can have (a chunk file read back must pass this).
 
-    The rules of :data:`RECORDS`, for each run: ``code`` is a :class:`~sipfbm.stops.StopCode`;
+    The rules of :data:`RECORDS`, for each run: ``code`` is a :class:`~sipfbm.core.stops.StopCode`;
     ``0 <= done <= plan.samples``; ``-1 <= last_out <= done``; ``peak_tilt`` (rad) and ``peak_tau``
     (N m) are finite and >= 0; ``goal_distance`` (m) is NaN without a move, else NaN or finite and
     >= 0. A run that completed (``code == OK``) ran every sample, never passed the tilt limit, and
@@ -340,7 +340,7 @@ def check_records(plan: Plan, chunk: Chunk, rec: dict[str, np.ndarray]) -> None:
     StateError
         Naming the first record at fault (and its run).
     """
-    from ..errors import StateError
+    from sipfbm.core.errors import StateError
 
     extra = sorted(set(rec) - set(RECORDS) - {"summary"})
     missing = [name for name in RECORDS if name not in rec]
@@ -380,7 +380,7 @@ def _allowed(plan: Plan, rec: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 def _check_summary(summary: np.ndarray) -> None:
     import json
 
-    from ..errors import StateError
+    from sipfbm.core.errors import StateError
 
     if summary.shape != () or summary.dtype.kind != "U":
         raise StateError(f"record 'summary' is {summary.dtype} of shape {summary.shape}, not one text")
@@ -421,7 +421,7 @@ def run_starts(spec: str, params_data: dict, z0: np.ndarray, dt: float, n: int, 
     -------
     numpy.ndarray of bool, shape (N,)
     """
-    from ..params import Parameters
+    from sipfbm.core.params import Parameters
 
     params = Parameters.from_dict(params_data)
     controller = build(spec, params, dt)

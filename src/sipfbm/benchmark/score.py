@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .criteria import CRITERIA, condition_of
-from .plan import Plan
-from .runs import RECORDS, merge_summaries, success
+from sipfbm.benchmark.criteria import CRITERIA, condition_of
+from sipfbm.benchmark.plan import Plan
+from sipfbm.benchmark.runs import RECORDS, merge_summaries, success
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ class BenchmarkResult:
         """JSON-ready: the plan, each controller's scores (overall, per criterion, per condition), timing."""
         plan = self.plan.to_dict()
         if self.plan.move is not None:
-            from .move import describe
+            from sipfbm.benchmark.move import describe
 
             plan["move"] = describe(self.plan.move)  # its file, hash, start, goal and duration; not its bytes
         out = {"plan": plan, "runs": self.plan.total_runs, "wall_time_s": self.wall_time_s,

@@ -4,7 +4,7 @@
 ``DIR/chunks/<key>.npz`` the records of each finished chunk and their SHA-256
 (:func:`chunk_digest`: over the plan, the chunk's key and its arrays, so that a
 file of another chunk or another benchmark does not pass either), written
-atomically (:class:`sipfbm.outputs.Staged`) as it finishes, so that an
+atomically (:class:`sipfbm.core.outputs.Staged`) as it finishes, so that an
 interrupted benchmark loses at most the chunks in flight. A directory holding
 another plan, or a ``plan.json`` that is not one (empty, cut, not JSON, nested
 too deeply, a FIFO, a device, a directory), is refused, and nothing in it is touched.
@@ -28,12 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .._files import npz_arrays, read_bytes, read_text
-from ..errors import SettingsError, StateError
-from ..optimal._planio import MAX_PLAN_BYTES
-from ..outputs import Staged, dumps, prepare_directory
-from .plan import CHUNK_RUNS, Chunk, Plan
-from .runs import RECORDS, check_records
+from sipfbm.core.files import npz_arrays, read_bytes, read_text
+from sipfbm.core.errors import SettingsError, StateError
+from sipfbm.optimal.planio import MAX_PLAN_BYTES
+from sipfbm.core.outputs import Staged, dumps, prepare_directory
+from sipfbm.benchmark.plan import CHUNK_RUNS, Chunk, Plan
+from sipfbm.benchmark.runs import RECORDS, check_records
 
 #: Largest chunk file, bytes (the records of 128 runs are about 7 kB; a controller's summary adds its JSON).
 MAX_CHUNK_BYTES = 16 << 20
@@ -55,7 +55,7 @@ class ResumeError(SettingsError):
     message : str
         One line naming what is wrong.
     settings : tuple of str
-        The settings at fault (as :class:`sipfbm.errors.SettingsError`).
+        The settings at fault (as :class:`sipfbm.core.errors.SettingsError`).
     """
 
 
@@ -124,7 +124,7 @@ class ChunkStore:
     ResumeError
         The directory holds another plan (named: the first setting that differs), a ``plan.json`` that
         is not a benchmark plan, a benchmark when none was expected, or none on a resume.
-    sipfbm.outputs.OutputError
+    sipfbm.core.outputs.OutputError
         ``DIR/chunks`` cannot be made a directory to write in.
     """
 

@@ -5,7 +5,7 @@ A controller maps what the rig measures to joint torques::
     controller.reset()                 # before a run
     tau = controller(t, y)             # t in s, y (8,) measured state, tau (2,) N m
 
-``y`` is ordered like the state (see :mod:`sipfbm.state`); on a rig or in a
+``y`` is ordered like the state (see :mod:`sipfbm.core.state`); on a rig or in a
 simulation with a sensor model its angles are quantized and its rates estimated.
 
 The package's controllers derive from :class:`BaseController`: its ``__call__`` checks the
@@ -21,8 +21,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .. import state as S
-from ..errors import SettingsError, StateError
+from sipfbm.core.checks import real_array
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError, StateError
 
 
 @runtime_checkable
@@ -42,7 +43,7 @@ def check_measurement(y) -> np.ndarray:
     Parameters
     ----------
     y : array_like, shape (8,)
-        Measured state, :mod:`sipfbm.state`.
+        Measured state, :mod:`sipfbm.core.state`.
 
     Returns
     -------
@@ -63,7 +64,7 @@ def check_measurement(y) -> np.ndarray:
         if arr is not None:
             text = (f"shape {arr.shape}, expected (8,): {text}" if arr.shape != (S.N_STATE,)
                     else f"non-finite entries: {text}")
-        raise StateError(f"the measured state y must be 8 finite numbers (the state of sipfbm.state), got {text}")
+        raise StateError(f"the measured state y must be 8 finite numbers (the state of sipfbm.core.state), got {text}")
     return arr
 
 
@@ -118,26 +119,6 @@ class BaseController:
         return np.clip(self.law(t, check_measurement(y)), -self.tau_limit, self.tau_limit)
 
 
-def _real_array(value, name: str, shape: tuple[int, ...], *, broadcast: bool = False,
-                allow_inf: bool = False) -> np.ndarray:
-    """``value`` as a float array of ``shape`` (finite unless ``allow_inf``), else a SettingsError naming ``name``."""
-    try:
-        if np.iscomplexobj(value):
-            raise TypeError("complex")
-        arr = np.array(value, dtype=float)
-        if broadcast:
-            arr = np.broadcast_to(arr, shape).copy()
-    except (TypeError, ValueError, OverflowError):
-        arr = None
-    ok = arr is not None and arr.shape == shape and not np.any(np.isnan(arr))
-    ok = ok and (allow_inf or bool(np.all(np.isfinite(arr))))
-    if not ok:
-        text = repr(value)
-        text = text if len(text) <= 80 else text[:77] + "..."
-        raise SettingsError(f"{name} must be a finite real array of shape {shape}, got {text}", (name,))
-    return arr
-
-
 class LQRController(BaseController):
     """State feedback ``tau = -K (y - z_eq)``, clipped to ``+-tau_limit``.
 
@@ -159,12 +140,12 @@ class LQRController(BaseController):
     """
 
     def __init__(self, K, z_eq=None, tau_limit=None) -> None:
-        K = _real_array(K, "K", (S.N_INPUT, S.N_STATE))
-        z_eq = S.PAPER_EQUILIBRIUM.copy() if z_eq is None else _real_array(z_eq, "z_eq", (S.N_STATE,))
+        K = real_array(K, "K", (S.N_INPUT, S.N_STATE))
+        z_eq = S.PAPER_EQUILIBRIUM.copy() if z_eq is None else real_array(z_eq, "z_eq", (S.N_STATE,))
         if tau_limit is None:
             limit = np.full(S.N_INPUT, np.inf)
         else:
-            limit = _real_array(tau_limit, "tau_limit", (S.N_INPUT,), broadcast=True, allow_inf=True)
+            limit = real_array(tau_limit, "tau_limit", (S.N_INPUT,), broadcast=True, allow_inf=True)
             if not np.all(limit > 0):
                 raise SettingsError(f"tau_limit must be positive (N m), got {tau_limit!r}", ("tau_limit",))
         self.K = K
@@ -174,7 +155,7 @@ class LQRController(BaseController):
             a.setflags(write=False)
 
     def law(self, t: float, y: np.ndarray) -> np.ndarray:
-        """``-K (y - z_eq)``, N m, (2,) (the compiled loops apply the same law: :func:`sipfbm._simloop.lqr_torque`).
+        """``-K (y - z_eq)``, N m, (2,) (the compiled loops apply the same law: :func:`sipfbm.engine.simloop.lqr_torque`).
 
         Parameters
         ----------

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from ..errors import SettingsError
-from ..params import Parameters
-from .controllers import LQRController, ZeroController
-from .lqr import PAPER_K, dlqr, lqr
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
+from sipfbm.control.controllers import LQRController, ZeroController
+from sipfbm.control.lqr import PAPER_K, dlqr, lqr
 
 #: The gain choices :func:`design_controller` knows.
 GAINS = ("paper", "lqr", "dlqr", "zero")
@@ -38,7 +38,7 @@ def design_controller(gains: str, params: Parameters, dt: float | None = None,
     SettingsError
         An unknown ``gains`` (``exc.settings == ("gains",)``), or a bad ``dt`` / ``tau_limit``.
     """
-    from ..dynamics import SIPFBM
+    from sipfbm.model.dynamics import SIPFBM
 
     if gains not in GAINS:
         raise SettingsError(f"gains must be one of {', '.join(GAINS)}, got {gains!r}", ("gains",))

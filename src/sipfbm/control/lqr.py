@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import state as S
-from .._checks import is_real
-from ..errors import SettingsError
+from sipfbm.core import state as S
+from sipfbm.core.checks import is_real
+from sipfbm.core.errors import SettingsError
 
 #: The paper's state weight Q = diag(7, 6, 6, 7, 1e-4, 1e-4, 1e-4, 1e-4) (Sec. 4.3.1).
 PAPER_Q = np.diag([7.0, 6.0, 6.0, 7.0, 1e-4, 1e-4, 1e-4, 1e-4])
@@ -227,7 +227,7 @@ def gain_comparison(K) -> list[dict]:
     Parameters
     ----------
     K : array_like, shape (2, 8)
-        A gain matrix, N m per unit of the state (:mod:`sipfbm.state`).
+        A gain matrix, N m per unit of the state (:mod:`sipfbm.core.state`).
 
     Returns
     -------

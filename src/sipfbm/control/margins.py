@@ -32,8 +32,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .. import state as S
-from ..errors import SettingsError
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
 
 #: Frequencies searched for crossings, rad/s (the loops' dynamics lie within 0.1-1000 rad/s).
 W_MIN, W_MAX, N_GRID = 1e-3, 1e5, 20001
@@ -82,7 +82,7 @@ class LoopMargins:
     disk_phase_margin_deg: float
 
     def to_dict(self) -> dict:
-        """The margins as plain data (JSON: infinities become None through :func:`sipfbm.outputs.dumps`)."""
+        """The margins as plain data (JSON: infinities become None through :func:`sipfbm.core.outputs.dumps`)."""
         return asdict(self)
 
 

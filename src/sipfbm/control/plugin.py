@@ -25,7 +25,7 @@ import traceback
 from contextlib import contextmanager, redirect_stdout
 from typing import Any, Callable, Iterator
 
-from ..errors import SettingsError
+from sipfbm.core.errors import SettingsError
 
 #: A plug-in call that lasts longer than this is interrupted (main thread only), s.
 CALL_LIMIT_S = 10.0
@@ -41,7 +41,7 @@ class ControllerError(SettingsError):
     message : str
         One line naming what is wrong.
     settings : tuple of str
-        The settings at fault (as :class:`sipfbm.errors.SettingsError`).
+        The settings at fault (as :class:`sipfbm.core.errors.SettingsError`).
     """
 
 
@@ -119,7 +119,7 @@ def guarded(spec: str, what: str, fn: Callable, *args: Any, limit_s: float | Non
         also for ``sys.exit``, recursion, memory and the time limit. sipfbm's own errors (SettingsError,
         StateError, ...) raised by the plug-in pass unchanged. Ctrl-C (KeyboardInterrupt) passes too.
     """
-    from ..errors import SipfbmError
+    from sipfbm.core.errors import SipfbmError
 
     try:
         with redirect_stdout(sys.stderr), _time_limit(limit_s):

@@ -29,9 +29,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .. import state as S
-from ..errors import SettingsError, StateError
-from .controllers import BaseController, check_measurement
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError, StateError
+from sipfbm.control.controllers import BaseController, check_measurement
 
 #: Activations an :class:`MLPPolicy` knows (between hidden layers; the last layer is linear).
 ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0), "identity": lambda x: x}
@@ -57,12 +57,12 @@ def _bounds(value: Any, name: str, default: float, n: int = S.N_STATE) -> np.nda
 
 
 def _reference(reference: Any) -> Any:
-    """``reference`` if it is None or a :class:`sipfbm.references.Reference`, else a SettingsError."""
+    """``reference`` if it is None or a :class:`sipfbm.tracking.references.Reference`, else a SettingsError."""
     if reference is not None:
-        from ..references import Reference
+        from sipfbm.tracking.references import Reference
 
         if not isinstance(reference, Reference):
-            raise SettingsError(f"reference must be a sipfbm.references.Reference or None, got {reference!r}",
+            raise SettingsError(f"reference must be a sipfbm.tracking.references.Reference or None, got {reference!r}",
                                 ("reference",))
     return reference
 
@@ -91,7 +91,7 @@ class PolicyController(BaseController):
         policy that wants the exact measurement).
     deterministic : bool
         Passed to ``predict``.
-    reference : sipfbm.references.Reference, optional
+    reference : sipfbm.tracking.references.Reference, optional
         For a policy of ``sipfbm/Track-v0``: the observation is ``y`` then the reference's
         position (m) and velocity (m/s) at the call's time ``t`` (12 numbers).
 
@@ -191,7 +191,7 @@ class PolicyController(BaseController):
         Parameters
         ----------
         y : numpy.ndarray, shape (8,)
-            The measured state (:mod:`sipfbm.state`'s order), rad and rad/s.
+            The measured state (:mod:`sipfbm.core.state`'s order), rad and rad/s.
         t : float
             Time of the measurement, s (read only with a ``reference``: the reference at ``t`` is observed).
 
@@ -336,7 +336,7 @@ class MLPPolicy:
         SettingsError
             A missing file, or one that is not such a policy (naming what is wrong).
         """
-        from .._files import npz_arrays, read_bytes
+        from sipfbm.core.files import npz_arrays, read_bytes
 
         def refused(why: str) -> SettingsError:
             return SettingsError(f"cannot read the policy file {str(path)!r}: {why}", ("policy",))
@@ -406,7 +406,7 @@ def save_mlp(path: str | Path, weights: Sequence[tuple[Any, Any]], *, activation
     str
         The path written.
     """
-    from ..outputs import Staged
+    from sipfbm.core.outputs import Staged
 
     mlp = MLPPolicy(weights, activation, obs_mean, obs_scale, obs_clip)  # validates
     data: dict[str, Any] = {"format": MLP_FORMAT, "layers": len(mlp.layers), "activation": activation,

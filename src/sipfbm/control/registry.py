@@ -24,11 +24,11 @@ import sys
 from contextlib import contextmanager, redirect_stdout
 from typing import Callable, Iterator
 
-from .controllers import LQRController
-from .design import GAINS, design_controller
-from .plugin import BUILD_LIMIT_S, ControllerError, PluginController, guarded
-from ..errors import SettingsError
-from ..params import Parameters
+from sipfbm.control.controllers import LQRController
+from sipfbm.control.design import GAINS, design_controller
+from sipfbm.control.plugin import BUILD_LIMIT_S, ControllerError, PluginController, guarded
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
 
 Factory = Callable[[Parameters, float], object]
 
@@ -50,7 +50,7 @@ def _zero(params: Parameters, dt: float) -> LQRController:
 
 
 def _ppo(params: Parameters, dt: float):
-    from .policy import ppo_balance  # the shipped learned policy (NumPy only)
+    from sipfbm.control.policy import ppo_balance  # the shipped learned policy (NumPy only)
 
     return ppo_balance(params, dt)
 
@@ -72,7 +72,7 @@ def _stdout_to_stderr() -> Iterator[None]:
 
 
 def _nmpc(params: Parameters, dt: float):
-    from ..optimal.nmpc import benchmark_factory  # needs CasADi: imported only when asked for
+    from sipfbm.optimal.nmpc import benchmark_factory  # needs CasADi: imported only when asked for
 
     return benchmark_factory(params, dt)
 

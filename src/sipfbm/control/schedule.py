@@ -1,7 +1,7 @@
 r"""Gain scheduling over the workspace, and the controllers that track a reference.
 
 **The schedule.** The linearization of the SIP+FBM is exact at every upright equilibrium
-(:func:`sipfbm.linearization.linearize`), and it changes across the workspace: the five-bar's inertia seen
+(:func:`sipfbm.model.linearization.linearize`), and it changes across the workspace: the five-bar's inertia seen
 at the base and the base Jacobian vary with the base position. :func:`design_schedule` designs an LQR
 (continuous, or discrete on the ZOH model at ``dt``) at each node of a rectangular grid in
 ``(xb, yb)`` where the five-bar assembles in the working mode with some margin from its
@@ -26,7 +26,7 @@ A schedule records the parameters of the rig it was designed for; :meth:`GainSch
 to hand it to another rig.
 
 **The controllers.** :class:`TrackingController` follows a *plan*: any object with
-``at(t) -> (z_ref (8,), tau_ff (2,))``, e.g. a :class:`sipfbm.feedforward.Feedforward` or a
+``at(t) -> (z_ref (8,), tau_ff (2,))``, e.g. a :class:`sipfbm.tracking.feedforward.Feedforward` or a
 :class:`MovingSetPoint`, with
 
 .. math::
@@ -47,12 +47,13 @@ from typing import Any
 
 import numpy as np
 
-from .. import state as S
-from .._checks import real
-from ..errors import KinematicsError, SettingsError
-from ..params import PARAM_NAMES, Parameters
-from .controllers import BaseController, _real_array
-from .lqr import PAPER_G, PAPER_Q, dlqr, lqr
+from sipfbm.core import state as S
+from sipfbm.core.checks import real
+from sipfbm.core.errors import KinematicsError, SettingsError
+from sipfbm.core.params import PARAM_NAMES, Parameters
+from sipfbm.control.controllers import BaseController
+from sipfbm.core.checks import real_array
+from sipfbm.control.lqr import PAPER_G, PAPER_Q, dlqr, lqr
 
 __all__ = ["DESIGN_MARGIN", "GainSchedule", "MovingSetPoint", "ScheduleError", "ScheduledLQRController",
            "TrackingController", "design_schedule", "workspace_bounds"]
@@ -96,7 +97,7 @@ def workspace_bounds(params: Parameters) -> tuple[float, float, float, float]:
 
 def _feasible(params: Parameters, x, y, mode: str, branch: int, margin: float) -> np.ndarray:
     """Whether each base position assembles in ``mode`` on ``branch`` with both singularity measures >= margin."""
-    from .. import kinematics as kin
+    from sipfbm.model import kinematics as kin
 
     x, y = np.broadcast_arrays(np.atleast_1d(np.asarray(x, float)), np.atleast_1d(np.asarray(y, float)))
     out = np.zeros(x.shape, dtype=bool)
@@ -119,7 +120,7 @@ def _feasible(params: Parameters, x, y, mode: str, branch: int, margin: float) -
 
 def _node_design(model, xb: float, yb: float, mode: str, dt, Q, G):
     """The LQR design at the upright equilibrium with the base at (xb, yb)."""
-    from .. import kinematics as kin
+    from sipfbm.model import kinematics as kin
 
     q1, q2 = kin.inverse(xb, yb, model.params, mode=mode)
     z_eq = S.upright_state(q1, q2)
@@ -230,7 +231,7 @@ class GainSchedule:
         xb, yb : float
             Base position, m.
         """
-        from ..dynamics import SIPFBM
+        from sipfbm.model.dynamics import SIPFBM
 
         return _node_design(SIPFBM(self.params, branch=self.branch), float(xb), float(yb), self.mode, self.dt,
                             self.Q, self.G).K
@@ -267,7 +268,7 @@ class GainSchedule:
         -------
         pathlib.Path
         """
-        from ..outputs import Staged
+        from sipfbm.core.outputs import Staged
 
         path = Path(path)
         arrays = {"format_version": np.array(FORMAT_VERSION), "nodes": self.nodes, "K": self.K,
@@ -296,7 +297,7 @@ class GainSchedule:
         ScheduleError
             Unreadable, not a schedule, another format version, or another rig's.
         """
-        from .._files import npz_arrays, read_bytes
+        from sipfbm.core.files import npz_arrays, read_bytes
 
         raw = read_bytes(path, MAX_NPZ_BYTES, lambda m: ScheduleError(m, ("schedule",)), "schedule file")
         arrays = npz_arrays(raw, MAX_NPZ_BYTES, lambda why: ScheduleError(
@@ -380,7 +381,7 @@ def design_schedule(params: Parameters, *, grid: int = DEFAULT_GRID, bounds=None
     SettingsError
         Bad weights or ``dt`` (from the LQR design).
     """
-    from ..dynamics import SIPFBM
+    from sipfbm.model.dynamics import SIPFBM
 
     grid = real(grid, "grid", error=lambda n, d: ScheduleError(f"{n} {d}", ("grid",)), integer=True,
                 minimum=4, maximum=201)
@@ -416,7 +417,7 @@ class MovingSetPoint:
     Parameters
     ----------
     reference : Reference
-        The base path (:mod:`sipfbm.references`).
+        The base path (:mod:`sipfbm.tracking.references`).
     params : Parameters
         The rig (``L``).
     mode : str
@@ -434,7 +435,7 @@ class MovingSetPoint:
         t : float
             Time, s.
         """
-        from .. import kinematics as kin
+        from sipfbm.model import kinematics as kin
 
         xb, yb = self.reference.position(float(t))
         q1, q2 = kin.inverse(xb, yb, self.params, mode=self.mode)
@@ -455,7 +456,7 @@ class TrackingController(BaseController):
     ----------
     plan : object
         ``plan.at(t) -> (z_ref (8,), tau_ff (2,))`` and ``plan.reference`` (its base path); a
-        :class:`sipfbm.feedforward.Feedforward` or a :class:`MovingSetPoint`.
+        :class:`sipfbm.tracking.feedforward.Feedforward` or a :class:`MovingSetPoint`.
     gains : array_like of shape (2, 8), or GainSchedule
         A fixed gain, or a schedule evaluated at the reference's base position, precomputed along the
         plan's samples (every 5 ms of the reference when the plan has none) and interpolated in time.
@@ -472,9 +473,9 @@ class TrackingController(BaseController):
         self.plan = plan
         self.direct_designs = 0
         self.schedule = gains if isinstance(gains, GainSchedule) else None
-        self.K = None if self.schedule else _real_array(gains, "K", (S.N_INPUT, S.N_STATE))
+        self.K = None if self.schedule else real_array(gains, "K", (S.N_INPUT, S.N_STATE))
         self.tau_limit = np.full(S.N_INPUT, np.inf) if tau_limit is None else \
-            _real_array(tau_limit, "tau_limit", (S.N_INPUT,), broadcast=True, allow_inf=True)
+            real_array(tau_limit, "tau_limit", (S.N_INPUT,), broadcast=True, allow_inf=True)
         if not np.all(self.tau_limit > 0):
             raise SettingsError(f"tau_limit must be positive (N m), got {tau_limit!r}", ("tau_limit",))
         self._gain_spline = self._precompute_gains()
@@ -537,7 +538,7 @@ class _Fixed:
     """A plan that stays at one set point with no feedforward."""
 
     def __init__(self, z_eq: np.ndarray, base: tuple[float, float]) -> None:
-        from ..references import Hold
+        from sipfbm.tracking.references import Hold
 
         self.z_eq, self.reference = z_eq, Hold(base)
 
@@ -564,12 +565,12 @@ class ScheduledLQRController(TrackingController):
     """
 
     def __init__(self, schedule: GainSchedule, z_eq=None, plan=None, tau_limit=None) -> None:
-        from .. import kinematics as kin
+        from sipfbm.model import kinematics as kin
 
         if not isinstance(schedule, GainSchedule):
             raise SettingsError(f"schedule must be a GainSchedule, got {type(schedule).__name__}", ("schedule",))
         if plan is None:
-            z = S.PAPER_EQUILIBRIUM.copy() if z_eq is None else _real_array(z_eq, "z_eq", (S.N_STATE,))
+            z = S.PAPER_EQUILIBRIUM.copy() if z_eq is None else real_array(z_eq, "z_eq", (S.N_STATE,))
             xb, yb = kin.direct(z[S.Q1], z[S.Q2], schedule.params, branch=schedule.branch)
             plan = _Fixed(z, (float(xb), float(yb)))
         super().__init__(plan, schedule, tau_limit)
@@ -594,7 +595,7 @@ class ScheduledLQRController(TrackingController):
         """The same controller as a :class:`~sipfbm.control.LQRController`, for a fixed set point.
 
         Regulating to one set point, the schedule gives one gain: ``tau = -K(z_eq) (y - z_eq)``, the
-        state feedback that :func:`sipfbm.sweep.sweep`'s compiled loop runs.
+        state feedback that :func:`sipfbm.sim.sweep.sweep`'s compiled loop runs.
 
         Returns
         -------
@@ -606,7 +607,7 @@ class ScheduledLQRController(TrackingController):
         SettingsError
             A controller that follows a plan (its gain changes along it).
         """
-        from .controllers import LQRController
+        from sipfbm.control.controllers import LQRController
 
         if self._fixed_gain is None:
             raise SettingsError("a scheduled controller that follows a plan has no single gain; only one regulating "

@@ -14,10 +14,10 @@ try:
 except ImportError as exc:  # pragma: no cover - exercised by a subprocess test
     raise ImportError("sipfbm.envs needs Gymnasium 1.x: pip install 'sipfbm[rl]'") from exc
 
-from .balance import BalanceEnv
-from .config import EnvConfig
-from .track import TrackEnv
-from .vector import BalanceVectorEnv
+from sipfbm.envs.balance import BalanceEnv
+from sipfbm.envs.config import EnvConfig
+from sipfbm.envs.track import TrackEnv
+from sipfbm.envs.vector import BalanceVectorEnv
 
 __all__ = ["BalanceEnv", "BalanceVectorEnv", "EnvConfig", "TrackEnv"]
 

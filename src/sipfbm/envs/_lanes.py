@@ -2,7 +2,7 @@
 
 :func:`step_envs` (and :func:`step_envs_pushed`, the same with a knock force) runs,
 for each block of :data:`LANES` environments: the action (clipped to [-1, 1], scaled, held one period with ``delay``), the RK4 of each
-lane's own :class:`~sipfbm.params.Parameters` with the knock force of each substep
+lane's own :class:`~sipfbm.core.params.Parameters` with the knock force of each substep
 applied, as the generalized force ``J^T F`` of the point ``arm`` along the
 pendulum, to the lanes marked ``pushed``; then the rules of
 :mod:`sipfbm.envs._rows` that the single environment applies too: the stop code,
@@ -11,18 +11,18 @@ step count and the time limit. Lanes marked ``fresh`` have just been reset (thei
 new start written by the caller): they are not stepped, only observed (their
 first sample of the episode), with reward 0 and no end.
 
-The dynamics of one lane are :func:`sipfbm._scalar_dynamics.accelerations`, the
+The dynamics of one lane are :func:`sipfbm.engine.scalar_dynamics.accelerations`, the
 one scalar implementation that every compiled path inlines (push included), so
-the lanes agree with :func:`sipfbm._kernels.dynamics_rows` to round-off.
-The physics statuses are those of :func:`~sipfbm._lockstep.step_lanes`: the first
+the lanes agree with :func:`sipfbm.engine.kernels.dynamics_rows` to round-off.
+The physics statuses are those of :func:`~sipfbm.engine.lockstep.step_lanes`: the first
 failure of a lane is kept and the lane keeps the state before the step that failed.
 
 **A rig with model extensions** (friction, rotor inertia, actuator lag;
 :meth:`sipfbm.Parameters.extensions`) has its own kernel, :func:`step_envs_ext`, used only
 then, so that Table 1's lanes above stay as they are. Its lanes share the loading, the
 judging and the observing above; their physics is :func:`period_ext`: the sampled
-simulator's extended RK4 step (:func:`sipfbm._simloop._rk4_ext`, the extended
-accelerations called, not inlined) with the actuator lag of :func:`sipfbm._simloop.lag`,
+simulator's extended RK4 step (:func:`sipfbm.engine.simloop.rk4_ext`, the extended
+accelerations called, not inlined) with the actuator lag of :func:`sipfbm.engine.simloop.lag`,
 exact over the held command, the applied torque carried from period to period as each
 copy's state. The single environment's extended rigs run :func:`advance_row_ext`, the same
 :func:`period_ext`, so that both follow one rule.
@@ -35,11 +35,11 @@ import math
 import numba
 import numpy as np
 
-from .. import _jitcache
-from .._scalar_dynamics import accelerations, extensions_tuple, params_tuple
-from .._simloop import _rk4_ext, lag
-from ..stops import StopCode
-from ._rows import SOURCES, reward_of, row_measure, stop_code
+from sipfbm.engine import jitcache as _jitcache
+from sipfbm.engine.scalar_dynamics import accelerations, extensions_tuple, params_tuple
+from sipfbm.engine.simloop import rk4_ext, lag
+from sipfbm.core.stops import StopCode
+from sipfbm.envs._rows import SOURCES, reward_of, row_measure, stop_code
 
 #: Lanes per block.
 LANES = 32
@@ -91,7 +91,7 @@ def _store(wk, l, st, z4, z5, z6, z7, x0, x1, x2, x3, wt):
 
 @_inl
 def _stage_free(wk, nl, branch, cs, wt):
-    """One RK4 stage of lanes ``[0, nl)`` without force (branch-free over lanes, as ``_lockstep``'s)."""
+    """One RK4 stage of lanes ``[0, nl)`` without force (branch-free over lanes, as ``lockstep``'s)."""
     for l in range(nl):
         z0 = wk[0, l] + cs * wk[_K, l]
         z1 = wk[1, l] + cs * wk[_K + 1, l]
@@ -287,7 +287,7 @@ def step_envs(z, action, held, P, arm, pushed, fresh, force, noise, y_prev, v, s
     Parameters
     ----------
     z : numpy.ndarray, shape (N, 8)
-        States, see :mod:`sipfbm.state` (updated in place; a lane whose step failed keeps the
+        States, see :mod:`sipfbm.core.state` (updated in place; a lane whose step failed keeps the
         state before the RK4 step that failed).
     action : numpy.ndarray, shape (N, 2)
         Finite actions (torques over the torque limit; clipped here to [-1, 1]), float64.
@@ -395,16 +395,16 @@ def settings(config, branch: int, singularity_limit: float, q_bound: float) -> n
 def period_ext(y, ua, force, on, arm, pt, xt, branch, clock):
     """One control period of the extended model: the command held, one RK4 step per row of ``force``, the lag exact.
 
-    The steps are those of :func:`sipfbm._simloop.advance_ext` (the ``j``-th starts ``j h`` s into the
+    The steps are those of :func:`sipfbm.engine.simloop.advance_ext` (the ``j``-th starts ``j h`` s into the
     period, its stages see the applied torque of their own time), with the force of row ``j``
-    (times ``on``) during step ``j``; the applied torque at the end is :func:`sipfbm._simloop.lag`
+    (times ``on``) during step ``j``; the applied torque at the end is :func:`sipfbm.engine.simloop.lag`
     over the whole period ``dt``. On a failed step the state is the one before it and the applied
     torque is unchanged.
 
     Parameters
     ----------
     y : tuple of 8 float
-        State at the period's start, see :mod:`sipfbm.state`.
+        State at the period's start, see :mod:`sipfbm.core.state`.
     ua : tuple of 4 float
         ``(u0, u1, a0, a1)``: the commanded torques, held, and the applied torques at the start, N m.
     force : numpy.ndarray, shape (nsub, 3)
@@ -414,9 +414,9 @@ def period_ext(y, ua, force, on, arm, pt, xt, branch, clock):
     arm : float
         Where the force acts along the pendulum's axis, m.
     pt : tuple of 18 float
-        The parameters (:func:`sipfbm._scalar_dynamics.params_tuple`).
+        The parameters (:func:`sipfbm.engine.scalar_dynamics.params_tuple`).
     xt : tuple of 16 float
-        The extensions (:func:`sipfbm._scalar_dynamics.extensions_tuple`; ``xt[14]`` is ``T_act``, s).
+        The extensions (:func:`sipfbm.engine.scalar_dynamics.extensions_tuple`; ``xt[14]`` is ``T_act``, s).
     branch : int
         Assembly branch, +1 or -1.
     clock : tuple of 2 float
@@ -432,7 +432,7 @@ def period_ext(y, ua, force, on, arm, pt, xt, branch, clock):
     h, dt = clock
     st = _OK
     for j in range(force.shape[0]):
-        ynew, st = _rk4_ext(y, h, j * h, u0, u1, a0, a1, on * force[j, 0], on * force[j, 1], on * force[j, 2],
+        ynew, st = rk4_ext(y, h, j * h, u0, u1, a0, a1, on * force[j, 0], on * force[j, 1], on * force[j, 2],
                             arm, pt, xt, branch)
         if st != _OK:
             break

@@ -6,12 +6,12 @@ single environment here (:func:`stop_rows`, :func:`reward_rows`,
 :func:`measure_rows`) and into the vector env's one compiled step
 (:func:`sipfbm.envs._lanes.step_envs`):
 
-* the stop code is the rule of :func:`sipfbm._events.check_events` written as
-  :mod:`sipfbm._lockstep`'s lanes write it (sines of the link angles from
-  :func:`sipfbm._sincos.sincos` and the links' unit vectors, no ``atan2``): the
+* the stop code is the rule of :func:`sipfbm.engine.events.check_events` written as
+  :mod:`sipfbm.engine.lockstep`'s lanes write it (sines of the link angles from
+  :func:`sipfbm.engine.sincos.sincos` and the links' unit vectors, no ``atan2``): the
   same codes, in the same order, up to round-off at a limit's edge
   (``tests/envs/test_rows.py`` pins the two);
-* the sensor sample is :func:`sipfbm._sensing.measure` itself (its Python source
+* the sensor sample is :func:`sipfbm.engine.sensing.measure` itself (its Python source
   compiled inline), then clipped to the observation's bounds;
 * the reward is the one of :mod:`sipfbm.envs.config`.
 """
@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numba
 
-from .. import _jitcache
-from .._scalar_dynamics import links, sincos
-from .._sensing import measure
-from ..stops import StopCode
+from sipfbm.engine import jitcache as _jitcache
+from sipfbm.engine.scalar_dynamics import links, sincos
+from sipfbm.engine.sensing import measure
+from sipfbm.core.stops import StopCode
 
 #: The files the env kernels are compiled from: the package's kernel sources and the envs' own two.
-SOURCES = tuple(Path(_jitcache.__file__).resolve().parent / name for name in _jitcache.KERNEL_SOURCES) + (
+SOURCES = tuple(Path(_jitcache.__file__).resolve().parent.parent / name for name in _jitcache.KERNEL_SOURCES) + (
     Path(__file__).resolve().parent / "_rows.py", Path(__file__).resolve().parent / "_lanes.py")
 
 _inl = numba.njit(inline="always", error_model="numpy", cache=False)
@@ -39,7 +39,7 @@ _FELL = float(StopCode.FELL)
 _NEAR_SINGULAR = float(StopCode.NEAR_SINGULAR)
 _UNREACHABLE = float(StopCode.UNREACHABLE)
 
-#: :func:`sipfbm._sensing.measure` inlined (the same source, so the same arithmetic).
+#: :func:`sipfbm.engine.sensing.measure` inlined (the same source, so the same arithmetic).
 _measure = _inl(measure.py_func)
 
 
@@ -109,7 +109,7 @@ def reward_of(e0, e1, e2, e3, e4, e5, e6, e7, t0, t1, Q, G, cost_ref):
 
 @_inl
 def row_measure(z, n, steps, noise, filtered, alpha, dt, first, y_prev, v, y, low, high, obs):
-    """:func:`sipfbm._sensing.measure` of row ``n`` into ``y[n]``, clipped to ``[low, high]`` into ``obs[n]``.
+    """:func:`sipfbm.engine.sensing.measure` of row ``n`` into ``y[n]``, clipped to ``[low, high]`` into ``obs[n]``.
 
     Parameters
     ----------
@@ -173,7 +173,7 @@ def stop_rows(z, status, P, branch, fall_limit, singularity_limit, q_bound, code
 
 @_jit
 def measure_rows(z, steps, noise, filtered, alpha, dt, first, y_prev, v, y):
-    """:func:`sipfbm._sensing.measure` on each row.
+    """:func:`sipfbm.engine.sensing.measure` on each row.
 
     Parameters
     ----------

@@ -8,15 +8,24 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from .. import _kernels
-from .. import state as S
-from ..disturbances import force_schedule, knock_arm
-from ..errors import SettingsError
-from ..stops import SINGULARITY_LIMIT, StopCode
-from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, initial_state, config_of,
-                     reward, sample_params)
-from ._lanes import advance_row_ext
-from ._rows import measure_rows, stop_rows
+from sipfbm.engine import kernels as _kernels
+from sipfbm.core import state as S
+from sipfbm.scenario.disturbances import force_schedule, knock_arm
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.stops import SINGULARITY_LIMIT, StopCode
+from sipfbm.envs.config import (
+    Q_BOUND,
+    check_action,
+    check_knocks,
+    check_options,
+    check_ranges,
+    initial_state,
+    config_of,
+    reward,
+    sample_params,
+)
+from sipfbm.envs._lanes import advance_row_ext
+from sipfbm.envs._rows import measure_rows, stop_rows
 
 #: Assembly branch of the environments' five-bar (that of :class:`sipfbm.SIPFBM` by default).
 BRANCH = 1
@@ -34,7 +43,7 @@ class BalanceEnv(gymnasium.Env):
     as :func:`sipfbm.simulate` integrates it (the sampled simulator's extended step).
 
     ## Observation space
-    The measured state, ``Box(low, high, (8,), float32)``, in the order of :mod:`sipfbm.state`.
+    The measured state, ``Box(low, high, (8,), float32)``, in the order of :mod:`sipfbm.core.state`.
     With ideal sensors (default) it is the true state; with a sensor model
     (``sensors=``) the angles are noisy and quantized and the rates are
     filtered differences. Observations are clipped to the bounds below.
@@ -73,7 +82,7 @@ class BalanceEnv(gymnasium.Env):
 
     ## Episode end
     ``terminated``: ``|phi|`` or ``|theta|`` past ``fall_limit`` (default 30 deg), within
-    :data:`sipfbm.stops.SINGULARITY_LIMIT` of a parallel singularity, the five-bar
+    :data:`sipfbm.core.stops.SINGULARITY_LIMIT` of a parallel singularity, the five-bar
     cannot assemble or ``|q1|``, ``|q2|`` reach 2 pi (left the workspace), or a non-finite step
     (the state stays the last finite one). ``truncated``: ``time_limit`` (default 5 s).
     ``info["stop"]`` is the :class:`sipfbm.StopCode` word, ``info["t"]`` the time, s.
@@ -211,7 +220,7 @@ class BalanceEnv(gymnasium.Env):
     def _advance(self, tau: np.ndarray) -> int:
         """Integrate one control period under ``tau`` and the knocks; the physics status.
 
-        On a failed RK4 step the state is the one before that step (as :func:`sipfbm._lockstep.step_lanes`).
+        On a failed RK4 step the state is the one before that step (as :func:`sipfbm.engine.lockstep.step_lanes`).
         """
         cfg, n = self.config, self.config.substeps
         h = cfg.physics_dt
@@ -287,7 +296,7 @@ class BalanceEnv(gymnasium.Env):
 
     @property
     def state(self) -> np.ndarray:
-        """The true state, shape (8,), a copy (see :mod:`sipfbm.state`)."""
+        """The true state, shape (8,), a copy (see :mod:`sipfbm.core.state`)."""
         return self._z.copy()
 
     def render(self):
@@ -302,7 +311,7 @@ class BalanceEnv(gymnasium.Env):
             return None
         if self._renderer is None:
             self._renderer = _renderer(self.params)
-        from ..dynamics import SIPFBM
+        from sipfbm.model.dynamics import SIPFBM
 
         rho = SIPFBM(self.params, branch=BRANCH).full_coordinates(self._z)[:S.N_RHO]
         return self._renderer.render(rho)
@@ -325,10 +334,10 @@ def _start(z0: Any) -> np.ndarray:
 
 def _renderer(params):
     """A :class:`sipfbm.viz.render.RigRenderer`, or a DependencyNotInstalled naming the extra."""
-    from ..viz.deps import VizError
+    from sipfbm.viz.deps import VizError
 
     try:
-        from ..viz.render import RigRenderer
+        from sipfbm.viz.render import RigRenderer
 
         return RigRenderer(params)
     except (ImportError, VizError) as exc:

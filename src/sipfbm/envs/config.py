@@ -23,15 +23,15 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import state as S
-from .._checks import is_real
-from ..control.lqr import PAPER_G, PAPER_Q
-from ..disturbances import Knock
-from ..errors import ParameterError, SettingsError
-from ..params import EXTENSION_NAMES, PARAM_NAMES, Parameters
-from ..sensors import Sensors
-from ..stops import FALL_LIMIT
-from ._rows import reward_rows
+from sipfbm.core import state as S
+from sipfbm.core.checks import is_real
+from sipfbm.control.lqr import PAPER_G, PAPER_Q
+from sipfbm.scenario.disturbances import Knock
+from sipfbm.core.errors import ParameterError, SettingsError
+from sipfbm.core.params import EXTENSION_NAMES, PARAM_NAMES, Parameters
+from sipfbm.scenario.sensors import Sensors
+from sipfbm.core.stops import FALL_LIMIT
+from sipfbm.envs._rows import reward_rows
 
 #: Torque limit when neither the caller nor the scenario gives one, N m (the rig supervisor's default).
 DEFAULT_TORQUE_LIMIT = 1.0
@@ -238,8 +238,8 @@ def sample_rig_arrays(ranges: Mapping[str, tuple[float, float]], rng: np.random.
     Returns
     -------
     tuple of numpy.ndarray
-        The parameters, shape (18,) (SI units, :data:`sipfbm.params.PARAM_NAMES`), and the
-        extensions, shape (16,) (:data:`sipfbm.params.EXTENSION_NAMES`, then ``v_s``).
+        The parameters, shape (18,) (SI units, :data:`sipfbm.core.params.PARAM_NAMES`), and the
+        extensions, shape (16,) (:data:`sipfbm.core.params.EXTENSION_NAMES`, then ``v_s``).
     """
     row, xrow = nominal.copy(), nominal_x.copy()
     for name, (lo, hi) in ranges.items():
@@ -358,7 +358,7 @@ def check_action(action: Any, n: int | None = None, *, clip: bool = True) -> np.
     StateError
         Wrong shape, a non-floating dtype, or a NaN/inf entry.
     """
-    from ..errors import StateError
+    from sipfbm.core.errors import StateError
 
     a = np.asarray(action)
     shape = (S.N_INPUT,) if n is None else (n, S.N_INPUT)
@@ -446,7 +446,7 @@ def make_config(*, scenario: str | None = None, params: Any = None, sensors: Any
     time_limit : float
         Episode length, s.
     fall_limit : float, optional
-        rad; default the scenario's, else :data:`sipfbm.stops.FALL_LIMIT`.
+        rad; default the scenario's, else :data:`sipfbm.core.stops.FALL_LIMIT`.
     init_tilt : float
         Half-width of the start's phi and theta, rad.
     randomize : Mapping, optional
@@ -466,7 +466,7 @@ def make_config(*, scenario: str | None = None, params: Any = None, sensors: Any
     """
     rig, tau, fall, sens, lag = Parameters(), None, FALL_LIMIT, Sensors(), 0
     if scenario is not None:
-        from ..scenario import load
+        from sipfbm.scenario.spec import load
 
         sc = load(scenario)
         rig, tau, fall, sens, lag = sc.params, sc.tau_limit, sc.fall_limit, sc.sensors, sc.delay

@@ -7,13 +7,13 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from .. import kinematics
-from .. import state as S
-from ..control.lqr import PAPER_G, PAPER_Q
-from ..errors import SettingsError
-from ..references import Reference
-from .balance import BRANCH, BalanceEnv
-from .config import initial_state
+from sipfbm.model import kinematics
+from sipfbm.core import state as S
+from sipfbm.control.lqr import PAPER_G, PAPER_Q
+from sipfbm.core.errors import SettingsError
+from sipfbm.tracking.references import Reference
+from sipfbm.envs.balance import BRANCH, BalanceEnv
+from sipfbm.envs.config import initial_state
 
 #: Weight of the squared base-position error in the cost, 1/m^2 (a 30 mm error costs 0.9, about a 22 deg tilt).
 TRACK_WEIGHT = 1000.0
@@ -24,7 +24,7 @@ DEFAULT_SCENARIO = "track-circle"
 
 
 class TrackEnv(BalanceEnv):
-    """Keep the pendulum upright while its base follows a reference path (:mod:`sipfbm.references`).
+    """Keep the pendulum upright while its base follows a reference path (:mod:`sipfbm.tracking.references`).
 
     Everything is as in :class:`BalanceEnv` except what follows.
 
@@ -63,7 +63,7 @@ class TrackEnv(BalanceEnv):
 
     def __init__(self, render_mode: str | None = None, reference: Reference | None = None, **kwargs: Any) -> None:
         if reference is None:
-            from ..scenario import load
+            from sipfbm.scenario.spec import load
 
             kwargs.setdefault("scenario", DEFAULT_SCENARIO)
             spec = load(kwargs["scenario"]).reference
@@ -72,7 +72,7 @@ class TrackEnv(BalanceEnv):
                                     ("reference",))
             reference = spec.reference
         if not isinstance(reference, Reference):
-            raise SettingsError(f"reference must be a sipfbm.references.Reference, got {reference!r}", ("reference",))
+            raise SettingsError(f"reference must be a sipfbm.tracking.references.Reference, got {reference!r}", ("reference",))
         self.reference = reference
         end = getattr(reference, "end", None)
         kwargs.setdefault("time_limit", 5.0 if end is None else float(end) + 1.0)

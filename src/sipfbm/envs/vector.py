@@ -2,7 +2,7 @@
 
 A step is one call of :func:`sipfbm.envs._lanes.step_envs` (``step_envs_pushed`` while a knock pushes): the RK4 of every
 environment (each with its rig, the knock force on the knocked ones; the RK4 of
-:func:`sipfbm._kernels.dynamics_rows` in SIMD lanes, equal to round-off), then the
+:func:`sipfbm.engine.kernels.dynamics_rows` in SIMD lanes, equal to round-off), then the
 single environment's rules of :mod:`sipfbm.envs._rows` (stop code, reward, sensor
 sample) written into the float32 observations. What stays in Python is what the
 generators draw: each environment has its own, seeded ``seed + i`` as
@@ -26,16 +26,25 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .. import state as S
-from ..control.lqr import PAPER_G, PAPER_Q
-from ..disturbances import force_schedule, knock_arm
-from ..errors import SettingsError
-from ..params import PARAM_NAMES
-from ..stops import SINGULARITY_LIMIT, StopCode
-from ._lanes import observe_envs, settings, step_envs, step_envs_ext, step_envs_pushed
-from .balance import BRANCH, BalanceEnv, _start
-from .config import (Q_BOUND, check_action, check_knocks, check_options, check_ranges, config_of, extended_rig,
-                     initial_state, sample_rig_arrays)
+from sipfbm.core import state as S
+from sipfbm.control.lqr import PAPER_G, PAPER_Q
+from sipfbm.scenario.disturbances import force_schedule, knock_arm
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import PARAM_NAMES
+from sipfbm.core.stops import SINGULARITY_LIMIT, StopCode
+from sipfbm.envs._lanes import observe_envs, settings, step_envs, step_envs_ext, step_envs_pushed
+from sipfbm.envs.balance import BRANCH, BalanceEnv, _start
+from sipfbm.envs.config import (
+    Q_BOUND,
+    check_action,
+    check_knocks,
+    check_options,
+    check_ranges,
+    config_of,
+    extended_rig,
+    initial_state,
+    sample_rig_arrays,
+)
 
 #: Most copies one vector env may hold (about 1 kB of state each).
 MAX_NUM_ENVS = 2**20

@@ -14,10 +14,16 @@ afresh; whatever rates the sensors give in ``y[4:]`` are ignored:
 
 from __future__ import annotations
 
-from .base import VARIANCE_FLOOR, Estimator, measurement_variance
-from .ekf import ExtendedKalman, SampleStep
-from .filters import DEFAULT_TORQUE_STD, SteadyStateKalman, VelocityFilter, kalman_gain, noise_covariances
-from .wrapper import ESTIMATORS, Estimated, estimator_for, with_estimator
+from sipfbm.estimation.base import VARIANCE_FLOOR, Estimator, measurement_variance
+from sipfbm.estimation.ekf import ExtendedKalman, SampleStep
+from sipfbm.estimation.filters import (
+    DEFAULT_TORQUE_STD,
+    SteadyStateKalman,
+    VelocityFilter,
+    kalman_gain,
+    noise_covariances,
+)
+from sipfbm.estimation.wrapper import ESTIMATORS, Estimated, estimator_for, with_estimator
 
 __all__ = [
     "DEFAULT_TORQUE_STD",

@@ -1,6 +1,6 @@
 """What every estimator shares: the protocol, the input checks and the noise model of the encoders.
 
-What a controller receives (:func:`sipfbm._sensing.measure`, the same rule in the simulator and the
+What a controller receives (:func:`sipfbm.engine.sensing.measure`, the same rule in the simulator and the
 real-time loop): ``y[:4]`` the encoder angles ``q1, phi, theta, q2`` (noise added, then rounded to the
 nearest count), and ``y[4:]`` either the true rates (``Sensors(velocity="true")``, only possible in
 simulation) or their first-order filtered backward difference (``velocity="filtered"``, what a rig
@@ -15,11 +15,11 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .. import state as S
-from .._checks import setting
-from ..errors import SettingsError, StateError
-from ..params import Parameters
-from ..sensors import Sensors
+from sipfbm.core import state as S
+from sipfbm.core.checks import setting
+from sipfbm.core.errors import SettingsError, StateError
+from sipfbm.core.params import Parameters
+from sipfbm.scenario.sensors import Sensors
 
 #: Floor of the variance of an angle measurement, rad^2: exact angles (no quantization, no noise) are
 #: taken as a 2**24-count encoder's (std 1.1e-7 rad), so that the filters' Riccati equations stay
@@ -75,7 +75,7 @@ def measurement_variance(sensors: Sensors | None) -> np.ndarray:
     Raises
     ------
     SettingsError
-        ``sensors`` is not a :class:`~sipfbm.sensors.Sensors` or None.
+        ``sensors`` is not a :class:`~sipfbm.scenario.sensors.Sensors` or None.
     """
     sensors = check_sensors(sensors)
     var = sensors.steps ** 2 / 12.0 + np.asarray(sensors.noise_std) ** 2
@@ -83,7 +83,7 @@ def measurement_variance(sensors: Sensors | None) -> np.ndarray:
 
 
 def check_sensors(sensors) -> Sensors:
-    """``sensors`` as a :class:`~sipfbm.sensors.Sensors` (None: exact), else a SettingsError.
+    """``sensors`` as a :class:`~sipfbm.scenario.sensors.Sensors` (None: exact), else a SettingsError.
 
     Parameters
     ----------
@@ -101,7 +101,7 @@ def check_sensors(sensors) -> Sensors:
 
 
 def check_params(params) -> Parameters:
-    """``params`` as a :class:`~sipfbm.params.Parameters` (None: Table 1), else a SettingsError.
+    """``params`` as a :class:`~sipfbm.core.params.Parameters` (None: Table 1), else a SettingsError.
 
     Parameters
     ----------
@@ -156,7 +156,7 @@ def check_update(t, y_measured, tau_applied) -> tuple[float, np.ndarray, np.ndar
     """
     if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not math.isfinite(t):
         raise StateError(f"the time t of an estimator update must be a finite number of seconds, got {t!r}")
-    from ..control.controllers import check_measurement
+    from sipfbm.control.controllers import check_measurement
 
     if np.iscomplexobj(y_measured):
         raise StateError("the measured state y must be real, got a complex array")

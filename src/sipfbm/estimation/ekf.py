@@ -2,8 +2,8 @@
 
 The prediction is the simulator's own compiled step: ``nsub`` classic RK4 steps of the reduced
 model's forward dynamics (the function :meth:`sipfbm.SIPFBM.forward_dynamics` evaluates) with the
-torque held over the sample -- :func:`sipfbm._kernels.dynamics_rows` for Table 1's rig and
-:func:`sipfbm._simloop.advance_ext` for a rig with friction, rotor inertia or an actuator lag (the
+torque held over the sample -- :func:`sipfbm.engine.kernels.dynamics_rows` for Table 1's rig and
+:func:`sipfbm.engine.simloop.advance_ext` for a rig with friction, rotor inertia or an actuator lag (the
 lag integrated exactly over the sample, as the simulator does). No second integrator is written
 here. The Jacobians are central finite differences of that step, all rows in one batch.
 """
@@ -12,12 +12,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import state as S
-from .._checks import setting
-from ..dynamics import SIPFBM
-from .base import (MAX_GAP_SAMPLES, check_estimate, check_params, check_period, check_sensors, check_update,
-                   samples_since)
-from .filters import C_ANGLES, DEFAULT_ACCEL_STD, DEFAULT_TORQUE_STD, check_torque_std, noise_covariances
+from sipfbm.core import state as S
+from sipfbm.core.checks import setting
+from sipfbm.model.dynamics import SIPFBM
+from sipfbm.estimation.base import (
+    MAX_GAP_SAMPLES,
+    check_estimate,
+    check_params,
+    check_period,
+    check_sensors,
+    check_update,
+    samples_since,
+)
+from sipfbm.estimation.filters import (
+    C_ANGLES,
+    DEFAULT_ACCEL_STD,
+    DEFAULT_TORQUE_STD,
+    check_torque_std,
+    noise_covariances,
+)
 
 #: Default standard deviation of the initial rate estimate (zero), rad/s.
 DEFAULT_RATE_STD0 = 1.0
@@ -61,7 +74,7 @@ class SampleStep:
         out : numpy.ndarray, shape (N, 8)
             States at the sample's end (rows whose status is not 0 are undefined).
         status : numpy.ndarray of int64, shape (N,)
-            0 or a :class:`~sipfbm.stops.StopCode` value per row.
+            0 or a :class:`~sipfbm.core.stops.StopCode` value per row.
         a_end : numpy.ndarray, shape (2,)
             The applied torque at the end of row 0's sample, N m.
         """
@@ -70,13 +83,12 @@ class SampleStep:
         out, status = np.zeros((n, S.N_STATE)), np.zeros(n, dtype=np.int64)
         m = self.model
         if self._x is None:
-            from ..dynamics import _k
+            from sipfbm.engine import kernels as k
 
-            k = _k()
             k.dynamics_rows(Z, TAU, np.zeros((n, 3)), 0.0, m._p, m.branch, h, self.substeps, out, status,
                             k.new_work())
             return out, status, TAU[0].copy()
-        from .. import _simloop
+        from sipfbm.engine import simloop as _simloop
 
         force, a_end = np.zeros(3), a.copy()
         for row in range(n):

@@ -7,12 +7,20 @@ import warnings
 
 import numpy as np
 
-from .. import state as S
-from .._checks import setting
-from ..errors import SettingsError, StateError
-from ..sensors import filter_gain
-from .base import (MAX_GAP_SAMPLES, check_estimate, check_params, check_period, check_sensors, check_update,
-                   measurement_variance, samples_since)
+from sipfbm.core import state as S
+from sipfbm.core.checks import setting
+from sipfbm.core.errors import SettingsError, StateError
+from sipfbm.scenario.sensors import filter_gain
+from sipfbm.estimation.base import (
+    MAX_GAP_SAMPLES,
+    check_estimate,
+    check_params,
+    check_period,
+    check_sensors,
+    check_update,
+    measurement_variance,
+    samples_since,
+)
 
 #: Default standard deviation of the torque noise the Kalman filters assume on each input channel, N m
 #: (white, held over each sample): their main tuning knob. Smaller trusts the model more (smoother rates
@@ -33,8 +41,8 @@ C_ANGLES.setflags(write=False)
 class VelocityFilter:
     """Today's rates: the first-order filtered backward difference of the measured angles (the baseline).
 
-    The very rule of the sensor model (:func:`sipfbm._sensing.measure`, compiled, with the gain
-    :func:`sipfbm.sensors.filter_gain`): ``v_k = v_{k-1} + alpha ((y_k - y_{k-1}) / dt - v_{k-1})``, ``v = 0`` at
+    The very rule of the sensor model (:func:`sipfbm.engine.sensing.measure`, compiled, with the gain
+    :func:`sipfbm.scenario.sensors.filter_gain`): ``v_k = v_{k-1} + alpha ((y_k - y_{k-1}) / dt - v_{k-1})``, ``v = 0`` at
     the first sample. Fed the angles of a ``Sensors(velocity="filtered")`` run at the same ``dt`` and
     cutoff, it returns the measurement itself, bit for bit. The torque is not used.
 
@@ -87,7 +95,7 @@ class VelocityFilter:
         numpy.ndarray, shape (8,)
             ``[y[:4], v]``: rad and rad/s.
         """
-        from .._sensing import measure
+        from sipfbm.engine.sensing import measure
 
         t, angles, _ = check_update(t, y_measured, tau_applied)
         k = samples_since(t, self._t_prev, self.dt, self)
@@ -234,7 +242,7 @@ class SteadyStateKalman:
 
     The first update takes the measured angles and zero rates. Of a rig's extensions the linearization
     holds the rotor inertias and the viscous friction; Coulomb friction and an actuator lag are not modelled
-    (:func:`sipfbm.linearization.design_notes`).
+    (:func:`sipfbm.model.linearization.design_notes`).
 
     Parameters
     ----------
@@ -262,8 +270,8 @@ class SteadyStateKalman:
 
     def __init__(self, params=None, dt: float = 1e-3, sensors=None, *, z_eq=None,
                  torque_std=DEFAULT_TORQUE_STD, accel_std: float = DEFAULT_ACCEL_STD, branch: int = 1) -> None:
-        from ..control.lqr import zoh
-        from ..dynamics import SIPFBM
+        from sipfbm.control.lqr import zoh
+        from sipfbm.model.dynamics import SIPFBM
 
         self.params, self.dt = check_params(params), check_period(dt)
         self.z_eq = S.PAPER_EQUILIBRIUM.copy() if z_eq is None else _equilibrium(z_eq)

@@ -7,12 +7,12 @@ import inspect
 
 import numpy as np
 
-from .. import state as S
-from ..control.controllers import check_torque
-from ..errors import SettingsError
-from .base import Estimator, check_params, check_period, check_sensors
-from .ekf import ExtendedKalman
-from .filters import SteadyStateKalman, VelocityFilter
+from sipfbm.core import state as S
+from sipfbm.control.controllers import check_torque
+from sipfbm.core.errors import SettingsError
+from sipfbm.estimation.base import Estimator, check_params, check_period, check_sensors
+from sipfbm.estimation.ekf import ExtendedKalman
+from sipfbm.estimation.filters import SteadyStateKalman, VelocityFilter
 
 #: The estimators :func:`estimator_for` knows, by name.
 ESTIMATORS = ("filter", "kalman", "ekf")
@@ -23,7 +23,7 @@ class Estimated:
 
     Follows the controller protocol (``reset()``, ``__call__(t, y) -> tau``), so :func:`sipfbm.simulate`
     (sampled, ``dt`` given), the benchmark and the real-time loop take it unchanged, like
-    :class:`sipfbm.excitation.Excited`. At each call the estimator gets the measurement ``y`` and the torque
+    :class:`sipfbm.scenario.excitation.Excited`. At each call the estimator gets the measurement ``y`` and the torque
     this wrapper returned ``1 + delay`` calls before (zero before there was one): the torque that acted over
     the last sample, the loop's own actuation delay counted. It is called once per sample, at the
     estimator's period; the estimators of this package bridge a missed deadline by prediction and refuse
@@ -112,7 +112,7 @@ class Estimated:
         Returns
         -------
         dict
-            ``{state name: RMS}`` in the state's unit (rad, rad/s), :data:`sipfbm.state.STATE_NAMES`.
+            ``{state name: RMS}`` in the state's unit (rad, rad/s), :data:`sipfbm.core.state.STATE_NAMES`.
         """
         if not self._estimates:
             return {}

@@ -101,9 +101,9 @@ from __future__ import annotations
 import math
 from typing import Final
 
-from .._checks import is_real
-from ..errors import SettingsError
-from ..params import PARAM_NAMES, Parameters
+from sipfbm.core.checks import is_real
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import PARAM_NAMES, Parameters
 
 __all__ = ["mjcf", "JOINT_NAMES", "ACTUATOR_NAMES", "SITE_NAMES", "EQUILIBRIUM_QPOS", "SOLIMP", "CAMERA_NAMES",
            "FLOOR_Z"]
@@ -196,7 +196,7 @@ def mjcf(
     Raises
     ------
     TypeError
-        ``params`` is not a :class:`~sipfbm.params.Parameters`.
+        ``params`` is not a :class:`~sipfbm.core.params.Parameters`.
     SettingsError
         A non-positive or non-finite ``timestep``, ``planar_inertia`` too
         small for MuJoCo's triangle inequality, or an invalid ``solref`` /

@@ -1,7 +1,7 @@
 """Optimal control of the SIP+FBM with CasADi (the ``[optimal]`` extra): model, plans, TVLQR, NMPC.
 
 * :mod:`.model`: the reduced dynamics ``f(z, tau, p)`` as CasADi functions,
-  generated from the SymPy derivation (``_casadi_generated.py``), with their
+  generated from the SymPy derivation (``casadi_generated.py``), with their
   AD linearization and an RK4 step;
 * :mod:`.plan`: point-to-point base moves by multiple shooting and IPOPT
   (fixed time with minimum effort, or minimum time), with torque, tilt and

@@ -22,8 +22,8 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from .._children import preexec
-from .deps import require_casadi
+from sipfbm.core.children import preexec
+from sipfbm.optimal.deps import require_casadi
 
 
 def cache_dir() -> Path:

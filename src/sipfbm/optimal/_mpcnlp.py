@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import state as S
-from .deps import call_solver, require_casadi
-from .model import model_for, rk4_step
+from sipfbm.core import state as S
+from sipfbm.optimal.deps import call_solver, require_casadi
+from sipfbm.model.casadi_form import model_for, rk4_step
 
 _NX, _NU = S.N_STATE, S.N_INPUT
 #: IPOPT statuses whose solution is used.

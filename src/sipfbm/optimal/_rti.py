@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import state as S
-from .deps import native_output_dropped, require_casadi
-from .model import model_for, rk4_step
+from sipfbm.core import state as S
+from sipfbm.optimal.deps import native_output_dropped, require_casadi
+from sipfbm.model.casadi_form import model_for, rk4_step
 
 _NX, _NU, _NM = S.N_STATE, S.N_INPUT, 3
 
@@ -44,7 +44,7 @@ class RTIStep:
         RK4 steps per interval.
     branch : int
     p : numpy.ndarray, shape (18,) or (34,)
-        The CasADi model's parameters (:func:`sipfbm.optimal.model.parameter_vector`).
+        The CasADi model's parameters (:func:`sipfbm.model.casadi_form.parameter_vector`).
     compile : bool
         Compile the linearization to C (cached, :mod:`sipfbm.optimal._compile`); else CasADi's VM.
     soft : bool
@@ -59,7 +59,7 @@ class RTIStep:
     def __init__(self, n: int, h: float, substeps: int, branch: int, p: np.ndarray, compile: bool = True,
                  soft: bool = True) -> None:
         ca = require_casadi("NMPC")
-        from ._compile import compiled
+        from sipfbm.optimal._compile import compiled
 
         model = model_for(p, branch)
         F = rk4_step(model, substeps)

@@ -12,9 +12,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from .. import state as S
-from .deps import call_solver, require_casadi
-from .model import N_EXTENDED, casadi_model, rk4_step
+from sipfbm.core import state as S
+from sipfbm.optimal.deps import call_solver, require_casadi
+from sipfbm.model.casadi_form import N_EXTENDED, casadi_model, rk4_step
 
 _NX = S.N_STATE
 _NU = S.N_INPUT
@@ -24,7 +24,7 @@ _NM = 3  # singularity measures
 @lru_cache(maxsize=8)
 def _solver(objective: str, n: int, substeps: int, branch: int, n_p: int, ipopt_items: tuple):
     ca = require_casadi("trajectory optimization")
-    from .plan_options import TIME_EFFORT_WEIGHT
+    from sipfbm.optimal.plan_options import TIME_EFFORT_WEIGHT
 
     model = casadi_model(branch, extended=n_p == N_EXTENDED)
     F = rk4_step(model, substeps).map(n)
@@ -74,7 +74,7 @@ def solve(z0, zN, guess, p, options, branch: int, ipopt_options: dict) -> dict:
     guess : (numpy.ndarray (N + 1, 8), numpy.ndarray (N, 2))
         Initial guess of the node states and torques.
     p : numpy.ndarray, shape (18,) or (34,)
-        The CasADi model's parameters (:func:`sipfbm.optimal.model.parameter_vector`).
+        The CasADi model's parameters (:func:`sipfbm.model.casadi_form.parameter_vector`).
     options : PlanOptions
     branch : int
     ipopt_options : dict

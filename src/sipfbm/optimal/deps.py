@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import importlib
 import io
 import os
 import sys
@@ -11,18 +10,17 @@ import threading
 from types import ModuleType
 from typing import Any
 
-from ..errors import SipfbmError
+from sipfbm.core.extras import MissingExtraError, install_hint, require
 
 #: What to install, said in the missing-dependency message.
-INSTALL_HINT = "pip install 'sipfbm[optimal]'"
+INSTALL_HINT = install_hint("optimal")
 
-
-class OptionalDependencyError(SipfbmError):
-    """CasADi (with IPOPT) is not installed; the message says how to get it."""
+#: CasADi (with IPOPT) is not installed: the one error of every extra, under this package's old name.
+OptionalDependencyError = MissingExtraError
 
 
 def require_casadi(purpose: str = "optimal control") -> ModuleType:
-    """Import CasADi, or raise :class:`OptionalDependencyError` naming the extra to install.
+    """Import CasADi, or raise :class:`~sipfbm.core.extras.MissingExtraError` naming the extra to install.
 
     Parameters
     ----------
@@ -36,13 +34,10 @@ def require_casadi(purpose: str = "optimal control") -> ModuleType:
 
     Raises
     ------
-    OptionalDependencyError
+    MissingExtraError
         ``<purpose> needs CasADi, which is not installed: pip install 'sipfbm[optimal]'``.
     """
-    try:
-        return importlib.import_module("casadi")
-    except ImportError:
-        raise OptionalDependencyError(f"{purpose} needs CasADi, which is not installed: {INSTALL_HINT}") from None
+    return require("casadi", extra="optimal", purpose=purpose, dist="CasADi")
 
 
 @contextlib.contextmanager

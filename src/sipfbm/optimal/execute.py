@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import kinematics as kin
-from .. import state as S
-from ..errors import SettingsError
-from ..params import Parameters
-from ..params import COULOMB_NAMES
-from .model import parameter_vector, parameters_of
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
+from sipfbm.core.params import COULOMB_NAMES
+from sipfbm.model.casadi_form import parameter_vector, parameters_of
 
 #: A plan's rig and the run's rig agree when every parameter agrees to this relative tolerance.
 PARAMS_RTOL = 1e-12
@@ -53,7 +53,7 @@ def load_plan(path: str | Path, params: Parameters):
         Naming ``plan``: not a plan file, a plan for other parameters (the first differing field is named),
         or a plan on the other assembly branch.
     """
-    from .plan import Plan
+    from sipfbm.optimal.plan import Plan
 
     try:
         plan = Plan.load(path)
@@ -122,8 +122,8 @@ def plan_controller(plan, dt: float, tau_limit: float | None = None):
     OptionalDependencyError
         CasADi is not installed (``pip install 'sipfbm[optimal]'``).
     """
-    from .deps import require_casadi
-    from .tvlqr import TVLQRController
+    from sipfbm.optimal.deps import require_casadi
+    from sipfbm.optimal.tvlqr import TVLQRController
 
     require_casadi("running a plan (TVLQR)")
     return TVLQRController(plan, dt=dt, tau_limit=tau_limit)
@@ -138,7 +138,7 @@ def report(plan, t: np.ndarray, z: np.ndarray, tau: np.ndarray, params: Paramete
     t : numpy.ndarray, shape (n,)
         Times of the execution, s (t = 0 at the plan's start).
     z : numpy.ndarray, shape (n, 8)
-        States (true in a simulation, measured in a real-time run), :mod:`sipfbm.state`.
+        States (true in a simulation, measured in a real-time run), :mod:`sipfbm.core.state`.
     tau : numpy.ndarray, shape (n, 2)
         Applied torques, N m.
     params : Parameters

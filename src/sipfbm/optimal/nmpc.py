@@ -40,14 +40,14 @@ from typing import Callable
 
 import numpy as np
 
-from .. import state as S
-from .._checks import real
-from ..control.controllers import BaseController
-from ..control.lqr import PAPER_G, PAPER_Q
-from ..errors import SettingsError
-from ..params import Parameters
-from .deps import call_solver
-from .model import linearize, model_for, parameter_vector, rk4_step
+from sipfbm.core import state as S
+from sipfbm.core.checks import real
+from sipfbm.control.controllers import BaseController
+from sipfbm.control.lqr import PAPER_G, PAPER_Q
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
+from sipfbm.optimal.deps import call_solver
+from sipfbm.model.casadi_form import linearize, model_for, parameter_vector, rk4_step
 
 #: NMPC variants.
 VARIANTS = ("rti", "full")
@@ -191,7 +191,7 @@ class NMPCController(BaseController):
     def _terminal(self) -> tuple[np.ndarray, np.ndarray]:
         import scipy.linalg
 
-        from ..control.lqr import zoh
+        from sipfbm.control.lqr import zoh
 
         A, B = zoh(*linearize(self.z_ref, np.zeros(S.N_INPUT), self.params, self.branch), self.options.period)
         P = scipy.linalg.solve_discrete_are(A, B, self.Q, self.G)
@@ -200,11 +200,11 @@ class NMPCController(BaseController):
     def _make_solver(self):
         o = self.options
         if o.variant == "rti":
-            from ._rti import RTIStep
+            from sipfbm.optimal._rti import RTIStep
 
             return RTIStep(o.horizon, o.period, o.substeps, self.branch, self._p, o.compile,
                            soft=o.soft_penalty is not None)
-        from ._mpcnlp import FullNMPC
+        from sipfbm.optimal._mpcnlp import FullNMPC
 
         return FullNMPC(o, self.branch, self._p, self.Q, self.G, self.P)
 
@@ -272,7 +272,7 @@ class NMPCController(BaseController):
         return self._ubar[0].copy()
 
     def _rti(self, y: np.ndarray) -> np.ndarray | None:
-        from ._rti import condense, qp_matrices, soften
+        from sipfbm.optimal._rti import condense, qp_matrices, soften
 
         o = self.options
         Fk, A, B, m, C = self._solver.linearize(self._xbar, self._ubar)

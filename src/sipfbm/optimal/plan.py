@@ -4,7 +4,7 @@ The base goes from rest, upright, at ``start`` to rest, upright, at ``goal``
 (both in the base plane, m; working mode "++" on the model's branch). The
 decision variables are the states at ``N + 1`` nodes and a torque held over each
 of the ``N`` intervals (zero-order hold); each interval is ``substeps`` RK4 steps
-of the CasADi model (:mod:`sipfbm.optimal.model`), whose end must meet the next
+of the CasADi model (:mod:`sipfbm.model.casadi_form`), whose end must meet the next
 node. Constraints at every node: ``|tau_i| <= tau_limit``, ``|phi|, |theta| <=
 tilt_limit``, and the singularity measures ``sin beta1``, ``sin beta2``
 (serial) and ``branch sin(psi2 - psi1)`` (parallel) at least ``margin``.
@@ -27,12 +27,20 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import kinematics as kin
-from .. import state as S
-from ..errors import SettingsError, SingularityError, SipfbmError
-from ..params import Parameters
-from .model import parameter_vector
-from .plan_options import MARGIN, OBJECTIVES, SOLVED, TAU_LIMIT, TILT_LIMIT, TIME_EFFORT_WEIGHT, PlanOptions
+from sipfbm.model import kinematics as kin
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError, SingularityError, SipfbmError
+from sipfbm.core.params import Parameters
+from sipfbm.model.casadi_form import parameter_vector
+from sipfbm.optimal.plan_options import (
+    MARGIN,
+    OBJECTIVES,
+    SOLVED,
+    TAU_LIMIT,
+    TILT_LIMIT,
+    TIME_EFFORT_WEIGHT,
+    PlanOptions,
+)
 
 __all__ = ["MARGIN", "OBJECTIVES", "SOLVED", "TAU_LIMIT", "TILT_LIMIT", "TIME_EFFORT_WEIGHT", "Plan", "PlanError",
            "PlanOptions", "plan_move"]
@@ -62,7 +70,7 @@ class Plan:
     t : numpy.ndarray, shape (N + 1,)
         Node times, s (``t[0] = 0``, ``t[-1] = T``).
     z : numpy.ndarray, shape (N + 1, 8)
-        States at the nodes, :mod:`sipfbm.state`.
+        States at the nodes, :mod:`sipfbm.core.state`.
     tau : numpy.ndarray, shape (N, 2)
         Torque on ``[t[k], t[k+1])``, N m.
     status : str
@@ -77,7 +85,7 @@ class Plan:
     branch : int
         Assembly branch of the model.
     params : numpy.ndarray, shape (18,) or (34,)
-        The rig's parameters as the CasADi model takes them (:func:`sipfbm.optimal.model.parameter_vector`:
+        The rig's parameters as the CasADi model takes them (:func:`sipfbm.model.casadi_form.parameter_vector`:
         Table 1's 18, then the friction and rotor terms for a rig that has them).
     iterations : int
         IPOPT iterations.
@@ -133,9 +141,9 @@ class Plan:
         -------
         Path
         """
-        from . import _planio
+        from sipfbm.optimal import planio
 
-        return _planio.save(self, Path(path))
+        return planio.save(self, Path(path))
 
     @classmethod
     def load(cls, path: str | Path) -> "Plan":
@@ -154,9 +162,9 @@ class Plan:
         SettingsError
             The file is not a plan (missing or malformed arrays).
         """
-        from . import _planio
+        from sipfbm.optimal import planio
 
-        return _planio.load(cls, Path(path))
+        return planio.load(cls, Path(path))
 
 
 def _check_point(point, name: str, params: Parameters, margin: float, branch: int) -> tuple[float, float, float]:
@@ -230,7 +238,7 @@ def plan_move(start, goal, params: Parameters | None = None, options: PlanOption
     OptionalDependencyError
         CasADi is not installed.
     """
-    from ._transcription import solve
+    from sipfbm.optimal._transcription import solve
 
     params = params or Parameters()
     p = parameter_vector(params)  # a rig the CasADi model does not describe is refused, not planned as Table 1

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .._checks import real
-from ..errors import SettingsError
+from sipfbm.core.checks import real
+from sipfbm.core.errors import SettingsError
 
 #: IPOPT statuses that count as a solution.
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")

@@ -24,12 +24,13 @@ import math
 
 import numpy as np
 
-from .. import state as S
-from ..control.controllers import BaseController, _real_array
-from ..control.lqr import PAPER_G, PAPER_Q
-from ..errors import SettingsError
-from .deps import require_casadi
-from .model import model_for, parameters_of, rk4_step
+from sipfbm.core import state as S
+from sipfbm.control.controllers import BaseController
+from sipfbm.core.checks import real_array
+from sipfbm.control.lqr import PAPER_G, PAPER_Q
+from sipfbm.core.errors import SettingsError
+from sipfbm.optimal.deps import require_casadi
+from sipfbm.model.casadi_form import model_for, parameters_of, rk4_step
 
 
 def _nominal(plan, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -96,10 +97,10 @@ class TVLQRController(BaseController):
         if not (isinstance(t0, (int, float)) and math.isfinite(t0) and t0 >= 0):
             raise SettingsError(f"t0 must be a time >= 0 s, got {t0!r}", ("t0",))
         self.plan, self.dt, self.t0 = plan, float(dt), float(t0)
-        self.Q = PAPER_Q.copy() if Q is None else _real_array(Q, "Q", (S.N_STATE, S.N_STATE))
-        self.G = PAPER_G.copy() if G is None else _real_array(G, "G", (S.N_INPUT, S.N_INPUT))
+        self.Q = PAPER_Q.copy() if Q is None else real_array(Q, "Q", (S.N_STATE, S.N_STATE))
+        self.G = PAPER_G.copy() if G is None else real_array(G, "G", (S.N_INPUT, S.N_INPUT))
         limit = plan.options.tau_limit if tau_limit is None else tau_limit
-        self.tau_limit = float(_real_array(limit, "tau_limit", ()))
+        self.tau_limit = float(real_array(limit, "tau_limit", ()))
         self.z_nominal, self.tau_nominal = _nominal(plan, self.dt)
         A, B = self._sampled_jacobians()
         P_goal, self.K_goal = self._stationary(plan.z[-1])
@@ -119,8 +120,8 @@ class TVLQRController(BaseController):
         return A, B
 
     def _stationary(self, z_eq) -> tuple[np.ndarray, np.ndarray]:
-        from .model import linearize
-        from ..control.lqr import dlqr
+        from sipfbm.model.casadi_form import linearize
+        from sipfbm.control.lqr import dlqr
 
         params = parameters_of(self.plan.params)
         design = dlqr(*linearize(z_eq, np.zeros(S.N_INPUT), params, self.plan.branch), self.dt, self.Q, self.G,

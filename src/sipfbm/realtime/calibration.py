@@ -51,8 +51,8 @@ from typing import Any, Final, Mapping, NamedTuple
 
 import numpy as np
 
-from .._checks import real
-from ..errors import SipfbmError, StateError
+from sipfbm.core.checks import real
+from sipfbm.core.errors import SipfbmError, StateError
 
 #: Encoders in the order of :attr:`sipfbm.realtime.plant.Reading.angles`.
 ENCODER_NAMES: Final = ("q1", "phi", "theta", "q2")
@@ -163,7 +163,7 @@ class Encoder:
         revolutions per joint revolution; 1 when the encoder sits on the joint).
     sign : int
         +1 if increasing counts mean an increasing joint angle (the sense of
-        :mod:`sipfbm.state`), -1 otherwise.
+        :mod:`sipfbm.core.state`), -1 otherwise.
     offset : float
         The joint angle when the counter reads 0, rad. The backend loads 0 into
         every counter at ``open()``, so this is the joint angle the rig holds when
@@ -287,7 +287,7 @@ class Drive:
         Joint torque per motor torque (1 for direct drive, the default).
     sign : int
         +1 if a positive voltage produces a positive joint torque (the sense of
-        :mod:`sipfbm.state`), -1 otherwise.
+        :mod:`sipfbm.core.state`), -1 otherwise.
     voltage_limit : float
         Largest command magnitude, V (default 10, the Sensoray 626's +-10 V range).
         Commands beyond it are clipped and reported.
@@ -481,7 +481,7 @@ class Calibration:
         CalibrationError
             If the file cannot be read or parsed, or holds an invalid key.
         """
-        from .._toml import read_toml
+        from sipfbm.core.tomlfiles import read_toml
 
         return cls.from_dict(read_toml(path, CalibrationError, "calibration file"), source=str(path))
 

@@ -49,8 +49,8 @@ from typing import Any, Callable, Final, NamedTuple
 
 import numpy as np
 
-from ..errors import StateError
-from .calibration import (
+from sipfbm.core.errors import StateError
+from sipfbm.realtime.calibration import (
     DRIVE_NAMES,
     ENCODER_NAMES,
     Calibration,
@@ -61,7 +61,7 @@ from .calibration import (
     unwrap_counts,
     volts_to_raw,
 )
-from .plant import PlantError, PlantTimeout, Reading
+from sipfbm.realtime.plant import PlantError, PlantTimeout, Reading
 
 #: What to install when ``import comedi`` fails.
 INSTALL_HINT: Final = (

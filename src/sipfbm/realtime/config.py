@@ -1,7 +1,7 @@
 """One real-time run, described as data: checked once, and the one place that builds its pieces.
 
 :class:`RunConfig` holds every setting of ``sipfbm run`` in SI units, refuses a
-bad one with a :class:`~sipfbm.errors.SettingsError` naming the field, derives
+bad one with a :class:`~sipfbm.core.errors.SettingsError` naming the field, derives
 the supervisor's limits and the controller, builds the plant, opens the log,
 and writes the run's description (the ``LOG.json`` beside the log).
 """
@@ -15,16 +15,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .._checks import is_real
-from ..control.design import GAINS, design_controller
-from ..disturbances import knock_arm
-from ..errors import SettingsError
-from ..params import Parameters
-from ..scenario import Scenario
-from ..outputs import OutputError, check_replaceable
-from .log import LogWriter, sidecar_path
-from .runner import check_spin, check_timing
-from .supervisor import DEFAULT_TRACKING_LIMIT, Limits, Supervisor
+from sipfbm.core.checks import is_real
+from sipfbm.control.design import GAINS, design_controller
+from sipfbm.scenario.disturbances import knock_arm
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
+from sipfbm.scenario.spec import Scenario
+from sipfbm.core.outputs import OutputError, check_replaceable
+from sipfbm.realtime.log import LogWriter, sidecar_path
+from sipfbm.realtime.runner import check_spin, check_timing
+from sipfbm.realtime.supervisor import DEFAULT_TRACKING_LIMIT, Limits, Supervisor
 
 #: Longest watchdog accepted, s: beyond it a silent plant or a stuck loop would go unnoticed for minutes.
 MAX_WATCHDOG_S = 10.0
@@ -176,17 +176,17 @@ class RunConfig:
 
         For a scenario with a ``[reference]`` table, its tracking controller (feedforward and
         scheduled gains for this rig); an infeasible reference is refused here, before the plant
-        is touched (:class:`~sipfbm.references.InfeasibleReferenceError`, a SettingsError).
+        is touched (:class:`~sipfbm.tracking.references.InfeasibleReferenceError`, a SettingsError).
         """
         if self.scenario.reference is not None:
-            from ..tracking import build_controller
+            from sipfbm.tracking.config import build_controller
 
             return build_controller(self.scenario.reference, self.rig_params, gains=self.gains, dt=self.period_s)
         return design_controller(self.gains, self.rig_params, self.period_s)
 
     def supervisor(self) -> Supervisor:
         """A fresh supervisor with :attr:`limits` for :attr:`rig_params` (and the scenario's reference, if any)."""
-        from ..references import Tabulated
+        from sipfbm.tracking.references import Tabulated
 
         spec = self.scenario.reference  # tabulated over the run (the plant's clock starts at 0), at its period
         table = None if spec is None else Tabulated(spec.reference, step=self.period_s, until=self.duration_s + 1.0)
@@ -200,8 +200,8 @@ class RunConfig:
         SettingsError
             Naming ``scenario``, with the kinematics error's message.
         """
-        from ..dynamics import SIPFBM, check_start
-        from ..errors import SipfbmError
+        from sipfbm.model.dynamics import SIPFBM, check_start
+        from sipfbm.core.errors import SipfbmError
 
         if self.plant != "sim":
             return
@@ -216,14 +216,14 @@ class RunConfig:
         :class:`~sipfbm.realtime.comedi.ComediPlant` (comedilib is imported here: a missing one is an error now,
         not in the loop)."""
         if self.plant == "sim":
-            from .simrig import RigConfig, SimPlant
+            from sipfbm.realtime.simrig import RigConfig, SimPlant
 
             self.check_start()
             scenario = dataclasses.replace(self.scenario, params=self.rig_params)
             return SimPlant(RigConfig.for_scenario(scenario, duration_s=self.duration_s, latency_s=self.latency_s,
                                                    loss=self.loss, seed=self.seed, watchdog_s=self.watchdog_s))
-        from .calibration import Calibration
-        from .comedi import ComediPlant, import_comedi
+        from sipfbm.realtime.calibration import Calibration
+        from sipfbm.realtime.comedi import ComediPlant, import_comedi
 
         plant = ComediPlant(Calibration.from_toml(self.calibration))
         import_comedi()
@@ -231,7 +231,7 @@ class RunConfig:
 
     def description(self) -> dict[str, Any]:
         """What the run is, JSON-ready: the ``run`` part of ``LOG.json``."""
-        from .. import __version__
+        from sipfbm import __version__
 
         arm = knock_arm(self.scenario.knocks, self.rig_params.lcp)
         knocks = [dict(k.to_dict(), arm=arm) for k in self.scenario.knocks] if self.plant == "sim" else []

@@ -1,7 +1,7 @@
 """A real-time run with any controller: a registry name, ``module:factory``, or a plan with TVLQR.
 
 :class:`ControlledRunConfig` is :class:`~sipfbm.realtime.config.RunConfig` whose
-controller is chosen by :func:`sipfbm.scenario.with_controller` (the same rule
+controller is chosen by :func:`sipfbm.scenario.spec.with_controller` (the same rule
 as ``sipfbm simulate``): ``--controller SPEC`` or ``--gains NAME`` (not both),
 else the scenario's ``controller`` key, else its ``gains``; or ``--plan FILE``,
 which moves the simulated rig's start to the plan's start state and runs TVLQR
@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from ..control.registry import choose, factory_of, is_gains
-from ..errors import SettingsError
-from ..scenario import Controlled, check_tracking, with_controller
-from .config import RunConfig
+from sipfbm.control.registry import choose, factory_of, is_gains
+from sipfbm.core.errors import SettingsError
+from sipfbm.scenario.spec import Controlled, check_tracking, with_controller
+from sipfbm.realtime.config import RunConfig
 
 
 def run_config(*, gains: str | None = None, controller: str | None = None, plan=None,
@@ -86,7 +86,7 @@ class ControlledRunConfig(RunConfig):
             factory_of(self.controller_spec)  # an unknown name fails now, before the plant is touched
         check_tracking(self.scenario, self.controller_spec, self.plan)
         if self.plan is not None:
-            from ..optimal.execute import check_plan, load_plan
+            from sipfbm.optimal.execute import check_plan, load_plan
 
             plan = self.plan
             plan = check_plan(plan, self.rig_params) if hasattr(plan, "z") else load_plan(plan, self.rig_params)
@@ -173,8 +173,8 @@ def run_extra(config: ControlledRunConfig, log_path) -> dict[str, Any]:
     chosen = config.chosen()
     if chosen.plan is None:
         return chosen.extra(None, None, None)
-    from ..errors import SipfbmError
-    from ..readers import read_log
+    from sipfbm.core.errors import SipfbmError
+    from sipfbm.analysis.readers import read_log
 
     try:
         traj = read_log(log_path, params=config.rig_params)

@@ -3,12 +3,12 @@
 Beside each log ``LOG`` a small JSON file ``LOG.json`` describes the run: what
 was started (plant, gains, scenario, knocks) as soon as the log is opened, and
 the run's summary (stop reason, timing) when the loop ends. It is replaced
-atomically, so it is never half-written; :func:`sipfbm.readers.read_log` uses it
+atomically, so it is never half-written; :func:`sipfbm.analysis.readers.read_log` uses it
 to shade the knocks and mark the stop on the figures.
 
 A disk that fills up during the run: the failing write raises ``OSError``
 (the loop stops on it, saying so), the CSV keeps what reached the disk (its
-last line may be cut; :func:`~sipfbm.readers.read_log` reads the complete
+last line may be cut; :func:`~sipfbm.analysis.readers.read_log` reads the complete
 rows), and the summary still reaches ``LOG.json``: the space for it is taken
 when the log is opened (:data:`SUMMARY_RESERVE` bytes beyond the description,
 preallocated in ``LOG.json.tmp``) and the summary is written into that space
@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import state as S
-from ..outputs import check_replaceable, dumps
+from sipfbm.core import state as S
+from sipfbm.core.outputs import check_replaceable, dumps
 
 #: Columns of a run log. ``t`` is the plant's clock (s since the drives were
 #: enabled), the angles are the (quantized) readings, the rates the estimates;

@@ -54,8 +54,8 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from .. import state as S
-from ..errors import SettingsError
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
 
 __all__ = ["SeqlockBuffer", "MultiRate", "slow_period", "switch_interval", "STALE_PERIODS", "SWITCH_INTERVAL_S",
            "DEFAULT_WORKER"]
@@ -481,8 +481,8 @@ class MultiRate:
     def __init__(self, controller, params, loop_period_s: float, *, period_s: float | None = None,
                  tau_limit: float = math.inf, stale_s: float | None = None, z_eq=None, worker: str = "thread",
                  timer: Callable[[], float] = time.perf_counter) -> None:
-        from ..control.lqr import dlqr
-        from ..dynamics import SIPFBM
+        from sipfbm.control.lqr import dlqr
+        from sipfbm.model.dynamics import SIPFBM
 
         period_s = slow_period(controller, loop_period_s) if period_s is None else float(period_s)
         if period_s is None or not period_s > 0:

@@ -5,7 +5,7 @@ universal joint), writes the two motor torques, and enables or disables the
 drives. Every reading carries the time it was taken.
 
 The angles come in the order of the independent coordinates of
-:mod:`sipfbm.state` (q1, phi, theta, q2), in rad; torques are [tau1, tau2] in
+:mod:`sipfbm.core.state` (q1, phi, theta, q2), in rad; torques are [tau1, tau2] in
 N m on the joints of q1 and q2.
 """
 
@@ -16,7 +16,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..errors import SipfbmError
+from sipfbm.core.errors import SipfbmError
 
 
 class PlantError(SipfbmError, RuntimeError):

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import state as S
-from ..errors import SettingsError
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,7 @@ class Samples:
     t : numpy.ndarray, shape (n,)
         Time of each sample, s.
     y : numpy.ndarray, shape (n, 8)
-        Measured state in the order of :mod:`sipfbm.state`, rad and rad/s.
+        Measured state in the order of :mod:`sipfbm.core.state`, rad and rad/s.
     tau : numpy.ndarray, shape (n, 2)
         Torque sent, N m.
     lost : int

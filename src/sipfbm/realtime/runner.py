@@ -31,18 +31,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import state as S
-from .._checks import is_real
-from .._sensing import measure
-from ..errors import SettingsError
-from ..sensors import filter_gain
-from .clock import SYSTEM_CLOCK, Clock
-from .log import TRACKING_LOG_COLUMNS, LogWriter
-from .plant import Plant, PlantError, PlantTimeout
-from .ring import SampleRing
-from .scheduling import (StopFlag, check_spin, collector_paused, fifo_scheduling, locked_memory,  # noqa: F401
-                         rt_throttling, stop_on_signals, wait_until)
-from .supervisor import Supervisor
+from sipfbm.core import state as S
+from sipfbm.core.checks import is_real
+from sipfbm.engine.sensing import measure
+from sipfbm.core.errors import SettingsError
+from sipfbm.scenario.sensors import filter_gain
+from sipfbm.realtime.clock import SYSTEM_CLOCK, Clock
+from sipfbm.realtime.log import TRACKING_LOG_COLUMNS, LogWriter
+from sipfbm.realtime.plant import Plant, PlantError, PlantTimeout
+from sipfbm.realtime.ring import SampleRing
+from sipfbm.realtime.scheduling import (
+    StopFlag,
+    check_spin,
+    collector_paused,
+    fifo_scheduling,
+    locked_memory,
+    rt_throttling,
+    stop_on_signals,
+    wait_until,
+)
+from sipfbm.realtime.supervisor import Supervisor
 
 # check_spin, rt_throttling and wait_until live in .scheduling; importable from here as before.
 __all__ = ["RunResult", "run_loop", "check_timing", "check_spin", "rt_throttling", "wait_until",
@@ -309,7 +317,7 @@ def _two_floats(tau) -> tuple[float, float]:
 def _controller_failure(exc: Exception) -> str:
     """The stop reason for a controller that raised ``exc``: sipfbm's own message (a plug-in's failure, named
     by :mod:`sipfbm.control.plugin`), else the exception's type and message."""
-    from ..errors import SipfbmError
+    from sipfbm.core.errors import SipfbmError
 
     return str(exc) if isinstance(exc, SipfbmError) else f"controller raised {type(exc).__name__}: {exc}"
 
@@ -335,8 +343,8 @@ def _slow_host(controller, supervisor: Supervisor, period_s: float):
     declared period is longer than ``period_s`` (:func:`~.multirate.slow_period`), its fast law limited to the
     supervisor's torque limit (and the controller's own ``options.tau_limit``, if smaller).
     """
-    from . import multirate
-    from .multirate import MultiRate, slow_period
+    from sipfbm.realtime import multirate
+    from sipfbm.realtime.multirate import MultiRate, slow_period
 
     if isinstance(controller, MultiRate):
         if abs(controller.loop_period_s - period_s) > 1e-12:
@@ -555,7 +563,7 @@ def run_loop(plant: Plant, controller, supervisor: Supervisor, *, duration_s: fl
         The rig's I/O (:class:`~sipfbm.realtime.plant.Plant`).
     controller : callable
         ``controller(t, y) -> tau``: t in s, y (8,) the measured state in the
-        order of :mod:`sipfbm.state`, tau (2,) in N m. Its ``reset()``, if
+        order of :mod:`sipfbm.core.state`, tau (2,) in N m. Its ``reset()``, if
         any, is called before the run. One that declares an update period
         (``control_period`` or ``options.period``, s) longer than
         ``period_s`` runs beside the loop, in a worker, and the cycle applies

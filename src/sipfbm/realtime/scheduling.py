@@ -31,10 +31,10 @@ import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from .._checks import is_real
-from .._children import libc as _libc
-from ..errors import SettingsError
-from .clock import SYSTEM_CLOCK, Clock
+from sipfbm.core.checks import is_real
+from sipfbm.core.children import libc as _libc
+from sipfbm.core.errors import SettingsError
+from sipfbm.realtime.clock import SYSTEM_CLOCK, Clock
 
 _MCL_CURRENT, _MCL_FUTURE = 1, 2  # <sys/mman.h> on Linux
 

@@ -56,10 +56,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from . import protocol as P
-from ..errors import SettingsError
-from ..stops import StopCode
-from .plant import PlantError, PlantTimeout, Reading
+from sipfbm.realtime import protocol as P
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.stops import StopCode
+from sipfbm.realtime.plant import PlantError, PlantTimeout, Reading
 
 #: The rig's first line of stdout: it serves from then on.
 READY = "ready"
@@ -87,10 +87,10 @@ class RigConfig:
     Attributes
     ----------
     z0 : list of 8 floats
-        Start state in the order of :mod:`sipfbm.state`, rad and rad/s; held
+        Start state in the order of :mod:`sipfbm.core.state`, rad and rad/s; held
         until the drives are first enabled.
     params : dict
-        The rig's :class:`~sipfbm.params.Parameters` as a dict (empty: Table 1).
+        The rig's :class:`~sipfbm.core.params.Parameters` as a dict (empty: Table 1).
     counts_per_rev : list of 4 floats or None
         Encoder counts per revolution of q1, phi, theta, q2 (None: exact angles).
     tick_s : float
@@ -102,7 +102,7 @@ class RigConfig:
     seed : int
         Seed of the packet loss.
     knocks : list of dict
-        Knocks in :meth:`sipfbm.disturbances.Knock.to_dict` form, times in s
+        Knocks in :meth:`sipfbm.scenario.disturbances.Knock.to_dict` form, times in s
         on the rig's clock (from the first enable); all at one arm.
     report_limit : float
         Torques beyond this (N m) are counted in the statistics' ``over_limit``.
@@ -137,7 +137,7 @@ class RigConfig:
     @classmethod
     def for_scenario(cls, scenario, *, duration_s: float, latency_s: float = 0.0, loss: float = 0.0,
                      seed: int = 0, watchdog_s: float = 5e-3) -> "RigConfig":
-        """The rig of a :class:`~sipfbm.scenario.Scenario`: its start, parameters, encoders and knocks.
+        """The rig of a :class:`~sipfbm.scenario.spec.Scenario`: its start, parameters, encoders and knocks.
 
         Parameters
         ----------
@@ -169,7 +169,7 @@ class RigPhysics:
     last commanded while enabled (zero while disabled), the knocks' force for
     each tick (precomputed: tick ``i``, the time ``[i tick_s, (i + 1) tick_s)``,
     holds each knock's mean force over it by
-    :func:`~sipfbm.disturbances.force_schedule`'s rule, so that it gets the
+    :func:`~sipfbm.scenario.disturbances.force_schedule`'s rule, so that it gets the
     knock's exact impulse; only a knock's first and last ticks can be partial),
     and the encoders (:meth:`angles`, quantized).
 
@@ -186,16 +186,16 @@ class RigPhysics:
     """
 
     def __init__(self, config: RigConfig) -> None:
-        from .. import _kernels as kernels
-        from ..disturbances import Knock, edge_shares, knock_arm
-        from ..dynamics import SIPFBM
-        from ..params import Parameters
+        from sipfbm.engine import kernels
+        from sipfbm.scenario.disturbances import Knock, edge_shares, knock_arm
+        from sipfbm.model.dynamics import SIPFBM
+        from sipfbm.core.params import Parameters
 
         params = Parameters.from_dict(config.params)
         model = SIPFBM(params)
         self._kernels = kernels
         self._p, self._branch = params.as_array(), model.branch
-        # The model extensions (friction, rotors, actuator lag): sipfbm._simloop.advance_ext, the lag's state in
+        # The model extensions (friction, rotors, actuator lag): sipfbm.engine.simloop.advance_ext, the lag's state in
         # self._applied; Table 1's rig keeps the kernel it always had.
         self.extended = params.extended
         self._x = np.array(params.extensions())
@@ -221,7 +221,7 @@ class RigPhysics:
 
     @property
     def z(self) -> np.ndarray:
-        """The true state, shape (8,), in the order of :mod:`sipfbm.state` (a copy)."""
+        """The true state, shape (8,), in the order of :mod:`sipfbm.core.state` (a copy)."""
         return self._z[0].copy()
 
     @property
@@ -309,7 +309,7 @@ class RigPhysics:
         A failure of the model (e.g. the five-bar out of its workspace, or a
         state that became non-finite) freezes the state and is reported in
         :attr:`status` (``"ok"`` until then), named by its
-        :class:`~sipfbm.stops.StopCode`.
+        :class:`~sipfbm.core.stops.StopCode`.
         """
         if not self.started:
             return
@@ -333,7 +333,7 @@ class RigPhysics:
             self._kernels.dynamics_rows(self._z, self._tau, F, self.arm, self._p, self._branch, self.tick_s, 1,
                                         self._out, self._status, self._work)
             return
-        from .._simloop import advance_ext
+        from sipfbm.engine.simloop import advance_ext
 
         a = self._applied if commit else self._applied.copy()
         self._status[0] = advance_ext(self._z[0], self._tau[0], a, F[0], self.arm, self._p, self._x,

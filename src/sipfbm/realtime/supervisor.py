@@ -29,12 +29,12 @@ import numpy as np
 
 from typing import Any
 
-from .._checks import is_real
-from .. import state as S
-from ..errors import SettingsError
-from ..params import Parameters
-from ..references import Reference, Tabulated
-from ..stops import StopCode
+from sipfbm.core.checks import is_real
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
+from sipfbm.tracking.references import Reference, Tabulated
+from sipfbm.core.stops import StopCode
 
 
 #: Default largest distance of the base from its reference on a tracking run, m. Measured (docs/realtime.md,
@@ -131,7 +131,7 @@ class Supervisor:
     branch : int
         The five-bar's assembly branch, +1 or -1.
     reference : Reference or Tabulated, optional
-        Keyword-only: a tracking run's base path (:mod:`sipfbm.references`; tabulated every 1 ms
+        Keyword-only: a tracking run's base path (:mod:`sipfbm.tracking.references`; tabulated every 1 ms
         for the cycle's lookup). With it, a base farther than ``limits.tracking_limit`` from the
         reference trips, and :meth:`reference_at` says where the base should be.
     tripped : bool
@@ -151,7 +151,7 @@ class Supervisor:
     reference: Any = field(default=None, kw_only=True)
 
     def __post_init__(self) -> None:
-        from .._events import check_events
+        from sipfbm.engine.events import check_events
 
         if not isinstance(self.params, Parameters):  # on the hardware path a missing rig is an error, not Table 1
             raise SettingsError(f"the supervisor needs the rig's Parameters, got {type(self.params).__name__}",
@@ -242,7 +242,7 @@ class Supervisor:
         t : float
             Time of the measurement, s.
         y : numpy.ndarray, shape (8,)
-            The measured state, see :mod:`sipfbm.state`.
+            The measured state, see :mod:`sipfbm.core.state`.
         tau : array_like, shape (2,)
             The controller's torque, N m (anything else trips).
 

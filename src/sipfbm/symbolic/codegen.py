@@ -1,9 +1,9 @@
-"""Code generation: SymPy expressions of the SIP+FBM -> ``sipfbm/_generated.py``.
+"""Code generation: SymPy expressions of the SIP+FBM -> ``sipfbm/model/numeric_generated.py``.
 
 The generated module holds plain-Python functions on ``math`` scalars, each
 writing into a preallocated output array. They run as they are (used by the
 linearization, so that ``sipfbm gains`` needs no JIT) and are compiled by numba
-in :mod:`sipfbm._kernels` for the fast paths.
+in :mod:`sipfbm.engine.kernels` for the fast paths.
 
 Run ``sipfbm codegen`` to regenerate, ``sipfbm codegen --check`` to verify that
 the committed file matches what the derivation produces now.
@@ -20,12 +20,12 @@ from typing import Callable
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from ..params import EXTENSION_NAMES, PARAM_NAMES
-from ..state import RHO_NAMES, RHO_OF_Q
-from . import extensions as ext
-from . import model as mdl
+from sipfbm.core.params import EXTENSION_NAMES, PARAM_NAMES
+from sipfbm.core.state import RHO_NAMES, RHO_OF_Q
+from sipfbm.symbolic import extensions as ext
+from sipfbm.symbolic import model as mdl
 
-GENERATED_PATH = Path(__file__).resolve().parent.parent / "_generated.py"
+GENERATED_PATH = Path(__file__).resolve().parent.parent / "model" / "numeric_generated.py"
 _SOURCES = (
     Path(__file__).resolve(),
     Path(mdl.__file__).resolve(),
@@ -46,7 +46,7 @@ class Kernel:
     name : str
         Name of the generated function.
     doc : str
-        Its docstring (generated into ``_generated.py``: part of the code, not
+        Its docstring (generated into ``numeric_generated.py``: part of the code, not
         of this module's documentation).
     args : tuple of str
         Its inputs before ``p``, among ``"rho"`` and ``"rhod"``.
@@ -113,14 +113,14 @@ class ScalarKernel:
     sum of coordinates is expanded by the angle-addition formulas), then the
     rates ``dq1, ...`` it uses, then ``p`` (any sequence of the 18 parameters).
     It calls no transcendental function, so that the lockstep loop of
-    :mod:`sipfbm._lockstep` can evaluate it for many runs at once in SIMD lanes.
+    :mod:`sipfbm.engine.lockstep` can evaluate it for many runs at once in SIMD lanes.
 
     Attributes
     ----------
     name : str
         Name of the generated function.
     doc : str
-        Its docstring (generated into ``_generated.py``).
+        Its docstring (generated into ``numeric_generated.py``).
     build : callable
         Returns the SymPy matrix (or tuple of matrices) to generate; the flat
         result is their entries, row by row, one matrix after another.
@@ -151,7 +151,7 @@ def code_of(source: str) -> str:
     dumped with :func:`ast.dump` (no line numbers). Comments, blank lines,
     formatting and docstrings thus leave it unchanged; any change to the code,
     a constant or a string that is not a docstring (the ``doc`` of a
-    :class:`Kernel`, which is generated into ``_generated.py``) changes it.
+    :class:`Kernel`, which is generated into ``numeric_generated.py``) changes it.
 
     Parameters
     ----------
@@ -317,7 +317,7 @@ def _extension_source() -> str:
 
 
 def generate() -> str:
-    """The full text of ``_generated.py``."""
+    """The full text of ``numeric_generated.py``."""
     body = "\n\n".join([_kernel_source(k) for k in KERNELS] + [_scalar_source(k) for k in SCALAR_KERNELS]
                         + [_extension_source()])
     body_hash = hashlib.sha256(body.encode()).hexdigest()
@@ -359,7 +359,7 @@ def write_generated(path: Path, text: str) -> Path:
     pathlib.Path
         ``path``.
     """
-    from ..outputs import write_text
+    from sipfbm.core.outputs import write_text
 
     return write_text(path, text)
 
@@ -406,12 +406,12 @@ def check_generated(path: Path, *, source_sha256: str, body_mark: str,
 
 
 def write(path: Path = GENERATED_PATH) -> Path:
-    """Regenerate ``_generated.py``.
+    """Regenerate ``numeric_generated.py``.
 
     Parameters
     ----------
     path : pathlib.Path
-        Where to write it (default the package's ``_generated.py``).
+        Where to write it (default the package's ``numeric_generated.py``).
 
     Returns
     -------
@@ -427,7 +427,7 @@ def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
     Parameters
     ----------
     path : pathlib.Path
-        The generated module to check (default the package's ``_generated.py``).
+        The generated module to check (default the package's ``numeric_generated.py``).
 
     Returns
     -------

@@ -1,8 +1,8 @@
-"""Code generation, CasADi target: SymPy expressions of the SIP+FBM -> ``sipfbm/optimal/_casadi_generated.py``.
+"""Code generation, CasADi target: SymPy expressions of the SIP+FBM -> ``sipfbm/model/casadi_generated.py``.
 
 The generated module holds plain-Python functions that build CasADi expressions
 (``casadi.SX`` or ``casadi.MX``) from the same SymPy derivation as the numeric
-kernels of ``_generated.py`` (:mod:`sipfbm.symbolic.model`): the inertia
+kernels of ``numeric_generated.py`` (:mod:`sipfbm.symbolic.model`): the inertia
 matrix, the Coriolis and gravity terms, the projection matrix R and its rate,
 the energies and the base position. Nothing is transcribed: each expression is
 printed from SymPy after common-subexpression elimination, with ``casadi.sin``
@@ -30,13 +30,13 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from ..params import EXTENSION_NAMES, PARAM_NAMES
-from ..state import RHO_NAMES, RHO_OF_Q
-from . import extensions as ext
-from . import model as mdl
-from .codegen import check_generated, code_of, write_generated
+from sipfbm.core.params import EXTENSION_NAMES, PARAM_NAMES
+from sipfbm.core.state import RHO_NAMES, RHO_OF_Q
+from sipfbm.symbolic import extensions as ext
+from sipfbm.symbolic import model as mdl
+from sipfbm.symbolic.codegen import check_generated, code_of, write_generated
 
-GENERATED_PATH = Path(__file__).resolve().parent.parent / "optimal" / "_casadi_generated.py"
+GENERATED_PATH = Path(__file__).resolve().parent.parent / "model" / "casadi_generated.py"
 _SOURCES = (
     Path(__file__).resolve(),
     Path(mdl.__file__).resolve(),
@@ -197,7 +197,7 @@ def _function_source(name: str, doc: str, args: tuple[str, ...], build, last: st
 
 
 def generate() -> str:
-    """The full text of ``optimal/_casadi_generated.py``.
+    """The full text of ``model/casadi_generated.py``.
 
     Returns
     -------
@@ -225,7 +225,7 @@ def generate() -> str:
 
 
 def write(path: Path = GENERATED_PATH) -> Path:
-    """Regenerate ``optimal/_casadi_generated.py``.
+    """Regenerate ``model/casadi_generated.py``.
 
     Parameters
     ----------

@@ -12,9 +12,9 @@ Both are written at rho and reach the reduced dynamics like every other term, th
   (constant) to M; it adds nothing to C (M's added part does not depend on rho) or g.
 
 The actuator lag is a first-order filter on the torque: it is not a term of the mechanics
-and is integrated by the simulator (:mod:`sipfbm._simloop`).
+and is integrated by the simulator (:mod:`sipfbm.engine.simloop`).
 
-The symbols of the extensions are those of :data:`sipfbm.params.EXTENSION_NAMES` then ``v_s``,
+The symbols of the extensions are those of :data:`sipfbm.core.params.EXTENSION_NAMES` then ``v_s``,
 the order of :meth:`sipfbm.Parameters.extensions`.
 """
 
@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..params import COULOMB_NAMES, EXTENSION_NAMES, VISCOUS_NAMES
-from . import model as mdl
+from sipfbm.core.params import COULOMB_NAMES, EXTENSION_NAMES, VISCOUS_NAMES
+from sipfbm.symbolic import model as mdl
 
 #: The extension symbols, in the order of ``Parameters.extensions()`` (all >= 0; v_s > 0).
 ext = sp.Matrix(sp.symbols(" ".join(EXTENSION_NAMES + ("v_s",)), nonnegative=True))

@@ -19,9 +19,9 @@ from functools import lru_cache
 
 import sympy as sp
 
-from ..params import PARAM_NAMES
-from ..state import N_RHO, RHO_NAMES, RHO_OF_BETA, RHO_OF_Q
-from . import constrained as cc
+from sipfbm.core.params import PARAM_NAMES
+from sipfbm.core.state import N_RHO, RHO_NAMES, RHO_OF_BETA, RHO_OF_Q
+from sipfbm.symbolic import constrained as cc
 
 # Symbols --------------------------------------------------------------------
 rho = sp.Matrix(sp.symbols(" ".join(RHO_NAMES), real=True))

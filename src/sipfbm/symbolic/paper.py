@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from .constrained import time_derivative
-from .model import P, rho, rhod
+from sipfbm.symbolic.constrained import time_derivative
+from sipfbm.symbolic.model import P, rho, rhod
 
 S, C = sp.sin, sp.cos
 q1, beta1, phi, theta, q2, beta2 = rho
@@ -530,4 +530,4 @@ def reduced_coriolis(c, m, Jb, Jbd, *, p=1) -> dict[str, sp.Expr]:
 
 # ------------------------------------------ linearization (Sec. 4.2.1)
 # The printed closed form (h1..h4, a53 .. b82) is kept once, numerically, as
-# sipfbm.linearization.paper_closed_form; tests/test_errata.py compares with it.
+# sipfbm.model.linearization.paper_closed_form; tests/test_errata.py compares with it.

@@ -10,12 +10,12 @@ at all, plus rotor inertias and joint friction. This module builds the kinetic a
 potential energies directly in theta from the bodies' kinematics of
 :mod:`.model` (``K_theta``, ``U_theta``; a test checks that they equal
 :func:`.model.kinetic_energy` and :func:`.model.potential_energy` when theta is
-computed from :class:`~sipfbm.params.Parameters`), derives M, C, g from them with
+computed from :class:`~sipfbm.core.params.Parameters`), derives M, C, g from them with
 the tools of :mod:`.constrained`, and differentiates by theta:
 ``tau_rho = Y_rho(rho, rhod, rhodd) theta``, shape (6, 26).
 
 The reduced model (13) follows as ``tau_bar = R^T Y_rho(rho, R qd, R qdd + Rdot qd) theta``,
-evaluated numerically (:mod:`sipfbm.identification`), so R, Rdot qd are generated
+evaluated numerically (:mod:`sipfbm.identification.fit`), so R, Rdot qd are generated
 here too.
 
 Standard parameters (SI units; "about joint" = about the proximal joint of the
@@ -59,10 +59,10 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from ..params import PARAM_NAMES
-from ..state import RHO_NAMES, RHO_OF_Q
-from . import constrained as cc
-from . import model as mdl
+from sipfbm.core.params import PARAM_NAMES
+from sipfbm.core.state import RHO_NAMES, RHO_OF_Q
+from sipfbm.symbolic import constrained as cc
+from sipfbm.symbolic import model as mdl
 
 #: The inertial standard parameters, in the order of the columns of Y.
 INERTIAL_NAMES = ("zz1", "m2", "mx2", "zz2", "m3", "mx3", "zz3", "zz4", "mp", "mzp", "xxp", "zzp")
@@ -80,7 +80,7 @@ TH = dict(zip(STANDARD_NAMES, theta))
 rhodd = sp.Matrix(sp.symbols(" ".join("dd" + n for n in RHO_NAMES), real=True))
 eps = sp.Symbol("eps", positive=True)
 
-GENERATED_PATH = Path(__file__).resolve().parent.parent / "_regressor_generated.py"
+GENERATED_PATH = Path(__file__).resolve().parent.parent / "model" / "regressor_generated.py"
 _SOURCES = (Path(__file__).resolve(), Path(mdl.__file__).resolve(), Path(cc.__file__).resolve())
 
 
@@ -145,7 +145,7 @@ def standard_from_physical(P: dict) -> dict:
     Parameters
     ----------
     P : dict
-        ``{name: value}`` for the names of :data:`sipfbm.params.PARAM_NAMES` (numbers
+        ``{name: value}`` for the names of :data:`sipfbm.core.params.PARAM_NAMES` (numbers
         or SymPy symbols).
 
     Returns
@@ -238,9 +238,9 @@ def source_hash() -> str:
     Returns
     -------
     str
-        Hexadecimal digest, the ``source-sha256`` line of ``_regressor_generated.py``'s header.
+        Hexadecimal digest, the ``source-sha256`` line of ``regressor_generated.py``'s header.
     """
-    from .codegen import code_of
+    from sipfbm.symbolic.codegen import code_of
 
     h = hashlib.sha256()
     for path in _SOURCES:
@@ -251,7 +251,7 @@ def source_hash() -> str:
 
 
 def generate() -> str:
-    """The full text of ``_regressor_generated.py``.
+    """The full text of ``regressor_generated.py``.
 
     Returns
     -------
@@ -282,24 +282,24 @@ import numpy
 
 
 def write(path: Path = GENERATED_PATH) -> Path:
-    """Regenerate ``_regressor_generated.py``.
+    """Regenerate ``regressor_generated.py``.
 
     Parameters
     ----------
     path : pathlib.Path
-        Where to write it (default the package's ``_regressor_generated.py``).
+        Where to write it (default the package's ``regressor_generated.py``).
 
     Returns
     -------
     pathlib.Path
     """
-    from .codegen import write_generated
+    from sipfbm.symbolic.codegen import write_generated
 
     return write_generated(path, generate())
 
 
 def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
-    """Whether the committed ``_regressor_generated.py`` is what the derivation produces now.
+    """Whether the committed ``regressor_generated.py`` is what the derivation produces now.
 
     Compares hashes only (regenerating takes a few seconds more and gives the same answer):
     the header's source hash with :func:`source_hash`, its body hash with its body.
@@ -313,6 +313,6 @@ def check(path: Path = GENERATED_PATH) -> tuple[bool, str]:
     (bool, str)
         Whether it is current, and a one-line message saying so (as ``codegen.check``).
     """
-    from .codegen import check_generated
+    from sipfbm.symbolic.codegen import check_generated
 
     return check_generated(path, source_sha256=source_hash(), body_mark="import numpy\n\n")

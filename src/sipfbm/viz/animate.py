@@ -17,9 +17,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import SettingsError
-from ..params import Parameters
-from .frames import Animation, check_speed
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
+from sipfbm.viz.frames import Animation, check_speed
 
 #: Output kinds by extension.
 FORMATS = (".mp4", ".gif", ".html")
@@ -92,7 +92,7 @@ def load_source(source: str | Path, params: Parameters | None = None, *, allow_c
         The rig, for a file (a scenario carries its own). Default: what a run log's
         description records, else Table 1.
     allow_code : bool
-        Let a scenario file name a ``package.module:factory`` controller (:func:`sipfbm.scenario.load`).
+        Let a scenario file name a ``package.module:factory`` controller (:func:`sipfbm.scenario.spec.load`).
 
     Returns
     -------
@@ -104,8 +104,8 @@ def load_source(source: str | Path, params: Parameters | None = None, *, allow_c
     ScenarioError, StateError
         An unknown scenario, an unreadable, truncated or foreign file (one line, naming it).
     """
-    from .. import scenario as sc
-    from ..readers import read_run
+    from sipfbm.scenario import spec as sc
+    from sipfbm.analysis.readers import read_run
 
     text = str(source)
     if text.endswith(".toml") or ("/" not in text and not Path(text).exists() and "." not in Path(text).name):
@@ -171,7 +171,7 @@ def animate(traj, path: str | Path, *, params: Parameters | None = None, speed: 
 
 
 def _check_video(kind: str, fps: float, width: int, height: int) -> None:
-    from .video import GIF_FPS
+    from sipfbm.viz.video import GIF_FPS
 
     if kind == ".gif" and fps not in GIF_FPS:
         raise SettingsError(f"a GIF plays at {', '.join(map(str, GIF_FPS))} frames/s (whole hundredths of a "
@@ -181,10 +181,10 @@ def _check_video(kind: str, fps: float, width: int, height: int) -> None:
 
 
 def _video(kind, traj, path, params, speed, fps, width, height, hold) -> AnimateResult:
-    from .deps import require
-    from .overlay import SWATCH, Overlay
-    from .render import RigRenderer
-    from .video import write_gif, write_mp4
+    from sipfbm.viz.deps import require
+    from sipfbm.viz.overlay import SWATCH, Overlay
+    from sipfbm.viz.render import RigRenderer
+    from sipfbm.viz.video import write_gif, write_mp4
 
     require("PIL.Image", f"{kind[1:].upper()} output")
     if kind == ".mp4":
@@ -204,8 +204,8 @@ def _video(kind, traj, path, params, speed, fps, width, height, hold) -> Animate
 
 
 def _html(traj, path, params, speed, fps, title) -> AnimateResult:
-    from ..outputs import write_text
-    from .viewer import viewer_html
+    from sipfbm.core.outputs import write_text
+    from sipfbm.viz.viewer import viewer_html
 
     t0 = time.perf_counter()
     anim = Animation.from_trajectory(traj, params, fps=fps, speed=1.0, hold=0.0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from ..errors import SipfbmError
+from sipfbm.core.errors import SipfbmError
 
 #: What to install, said in every missing-dependency message.
 INSTALL_HINT = "pip install 'sipfbm[viz]'"

@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import state as S
-from ..errors import SettingsError, StateError
-from ..params import Parameters
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError, StateError
+from sipfbm.core.params import Parameters
 
 #: Names of the rows of :func:`rig_points`.
 POINT_NAMES = ("A", "C1", "B", "C2", "D", "B3", "P")
@@ -50,7 +50,7 @@ def rig_points(rho: np.ndarray, params: Parameters) -> np.ndarray:
     Parameters
     ----------
     rho : numpy.ndarray, shape (6,) or (n, 6)
-        Full coordinates ``[q1, beta1, phi, theta, q2, beta2]``, rad (see :mod:`sipfbm.state`).
+        Full coordinates ``[q1, beta1, phi, theta, q2, beta2]``, rad (see :mod:`sipfbm.core.state`).
     params : Parameters
         Uses ``L`` and ``lcp``, m.
 
@@ -192,7 +192,7 @@ class Animation:
     @classmethod
     def from_trajectory(cls, traj, params: Parameters, *, fps: float = 30.0, speed: float = 1.0,
                         hold: float = 1.0) -> "Animation":
-        """Resample a :class:`~sipfbm.trajectory.Trajectory` at the frames of a video.
+        """Resample a :class:`~sipfbm.sim.trajectory.Trajectory` at the frames of a video.
 
         Parameters
         ----------

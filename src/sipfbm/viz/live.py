@@ -29,7 +29,7 @@ printed: a failing connection is dropped and counted (:attr:`LiveServer.errors`)
 
 The loop never waits for the server: it writes the ring and goes on. The server's
 threads (daemons, closed by :meth:`LiveServer.close`) read the ring, assemble the poses
-(:meth:`~sipfbm.dynamics.SIPFBM.observables`) and send; a client that stops reading is
+(:meth:`~sipfbm.model.dynamics.SIPFBM.observables`) and send; a client that stops reading is
 dropped after ``send_timeout_s``. Why the standard library rather than ``websockets``:
 the server only sends, so the protocol needed is the handshake and a frame header (about
 60 lines here, checked against the ``websockets`` client in the tests), and
@@ -58,11 +58,11 @@ from typing import Any
 
 import numpy as np
 
-from .. import state as S
-from ..errors import SettingsError
-from ..outputs import dumps
-from ..params import Parameters
-from ..realtime.ring import SampleRing
+from sipfbm.core import state as S
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.outputs import dumps
+from sipfbm.core.params import Parameters
+from sipfbm.realtime.ring import SampleRing
 
 #: RFC 6455's key suffix for the handshake's ``Sec-WebSocket-Accept``.
 WS_GUID = "258EAFA5-E914-47DA-95CA-C5AB0DC85B11"
@@ -180,8 +180,8 @@ def batch_of(samples, params: Parameters, *, stride: int, branch: int = 1, model
     dict or None
         The batch; samples whose pose cannot be assembled (a singular five-bar) are left out.
     """
-    from ..dynamics import SIPFBM
-    from .viewer import frame_batch
+    from sipfbm.model.dynamics import SIPFBM
+    from sipfbm.viz.viewer import frame_batch
 
     keep = np.flatnonzero((np.arange(samples.first, samples.end) % stride) == 0)
     y = samples.y[keep]
@@ -268,8 +268,8 @@ class LiveServer:
         self.host = bound  # the address bound (``localhost`` binds 127.0.0.1)
         self.loopback = _is_loopback(bound)
         self.netloc = f"[{bound}]:{self.port}" if ":" in bound else f"{bound}:{self.port}"
-        from ..dynamics import SIPFBM
-        from .viewer import live_viewer_html
+        from sipfbm.model.dynamics import SIPFBM
+        from sipfbm.viz.viewer import live_viewer_html
 
         # the compiled kernels are loaded here, before the run: loading them in a stream's thread would hold
         # the interpreter lock for a long while during the run
@@ -467,7 +467,7 @@ def live_view(port: int | None, params: Parameters, *, period_s: float, host: st
 
 
 def _one_sample():
-    from ..realtime.ring import Samples
+    from sipfbm.realtime.ring import Samples
 
     return Samples(first=0, t=np.zeros(1), y=S.PAPER_EQUILIBRIUM[None, :].copy(), tau=np.zeros((1, 2)), lost=0)
 

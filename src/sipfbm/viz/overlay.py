@@ -17,8 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from .deps import require
-from .frames import Animation, rig_points
+from sipfbm.viz.deps import require
+from sipfbm.viz.frames import Animation, rig_points
 
 #: Colours (RGB) of the overlay.
 TEXT, SHADE, KNOCK, STOP, TRACE = (20, 20, 25), (255, 255, 255), (240, 140, 0), (200, 30, 30), (30, 80, 170)

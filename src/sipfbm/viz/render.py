@@ -35,11 +35,11 @@ from typing import Any
 
 import numpy as np
 
-from .. import state as S
-from .._children import preexec
-from ..errors import SettingsError
-from ..params import Parameters
-from .deps import VizError, require
+from sipfbm.core import state as S
+from sipfbm.core.children import preexec
+from sipfbm.core.errors import SettingsError
+from sipfbm.core.params import Parameters
+from sipfbm.viz.deps import VizError, require
 
 #: Back ends tried, in order, when ``MUJOCO_GL`` is not set.
 BACKENDS = ("egl", "osmesa")
@@ -132,7 +132,7 @@ class RigRenderer:
 
     def __init__(self, params: Parameters | None = None, *, width: int = 640, height: int = 480,
                  camera: str = "rig") -> None:
-        from ..export.mjcf import CAMERA_NAMES, JOINT_NAMES, mjcf
+        from sipfbm.export.mjcf import CAMERA_NAMES, JOINT_NAMES, mjcf
 
         if not (isinstance(width, int) and isinstance(height, int) and 16 <= width <= MAX_WIDTH
                 and 16 <= height <= MAX_HEIGHT):

@@ -1,13 +1,13 @@
 """Frames to files: MP4 through the ffmpeg of imageio-ffmpeg (its wheel carries it) and GIF through Pillow.
 
 Both write to a temporary file beside the target and rename it into place only when
-the last frame is in (:func:`sipfbm.outputs.staged_path`), so a failure (a full disk, an exception
+the last frame is in (:func:`sipfbm.core.outputs.staged_path`), so a failure (a full disk, an exception
 while rendering, Ctrl-C) leaves no half-written video and an older file intact.
 
 The MP4 encoder is an ffmpeg process that this one starts and owns (:func:`_start_ffmpeg`): in
 its own process group (the terminal's Ctrl-C is this process's to handle), killed by the
-kernel if this process dies (:mod:`sipfbm._children`), killed and reaped if the frames fail,
-and its exit status checked: a failure (a full disk) is one :class:`~sipfbm.outputs.OutputError`
+kernel if this process dies (:mod:`sipfbm.core.children`), killed and reaped if the frames fail,
+and its exit status checked: a failure (a full disk) is one :class:`~sipfbm.core.outputs.OutputError`
 naming the file and ffmpeg's reason, its messages kept out of the terminal.
 """
 
@@ -25,9 +25,9 @@ from typing import IO, Iterable, Iterator
 
 import numpy as np
 
-from .._children import preexec
-from ..outputs import OutputError, staged_path
-from .deps import require
+from sipfbm.core.children import preexec
+from sipfbm.core.outputs import OutputError, staged_path
+from sipfbm.viz.deps import require
 
 #: GIF frame delays are whole hundredths of a second; these rates are exact.
 GIF_FPS = (50, 25, 20, 10)

@@ -40,9 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from ..outputs import dumps
-from ..params import Parameters
-from .frames import Animation, rig_points
+from sipfbm.core.outputs import dumps
+from sipfbm.core.params import Parameters
+from sipfbm.viz.frames import Animation, rig_points
 
 
 def _asset(name: str) -> str:
@@ -101,7 +101,7 @@ def viewer_data(anim: Animation, *, title: str = "", speed: float = 1.0,
     -------
     dict
     """
-    from ..export.mjcf import FLOOR_Z
+    from sipfbm.export.mjcf import FLOOR_Z
 
     data = frame_batch(anim.t, anim.rho, anim.tilt, anim.tau, anim.base, anim.params)
     data.update(knocks=[dict(kn, force=list(kn["force"])) for kn in anim.knocks], t_event=anim.t_event,
@@ -166,7 +166,7 @@ def live_viewer_html(params: Parameters, *, url: str, title: str = "live") -> st
     str
         The HTML document.
     """
-    from ..export.mjcf import FLOOR_Z
+    from sipfbm.export.mjcf import FLOOR_Z
 
     data = {"t": [], "points": [], "tilt": [], "tau": [], "base": [], "knocks": [], "t_event": None,
             "status": "", "message": "", "title": title, "description": f"live from {url}", "speed": 1.0,

@@ -1,0 +1,1 @@
+"""The offline simulator: simulate, scenarios, sweeps, knocks, sensors, excitation, the workspace map."""
