@@ -13,7 +13,8 @@ from sipfbm.model.dynamics import SIPFBM
 from sipfbm.scenario.sensors import Sensors
 from sipfbm.scenario.disturbances import Knock
 from sipfbm.sim.simulation import simulate
-from sipfbm.sim.trajectory import CSV_COLUMNS, Trajectory
+from sipfbm.core.columns import CSV_COLUMNS
+from sipfbm.sim.trajectory import Trajectory
 
 MODEL = SIPFBM()
 PAPER = LQRController(sipfbm.PAPER_K)

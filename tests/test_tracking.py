@@ -12,7 +12,8 @@ import sipfbm
 from sipfbm import Sensors
 from sipfbm.scenario import spec as sc
 from sipfbm.cli.commands import main
-from sipfbm.sim.trajectory import TRACKING_CSV_COLUMNS, Trajectory
+from sipfbm.core.columns import TRACKING_CSV_COLUMNS
+from sipfbm.sim.trajectory import Trajectory
 
 
 def run(capsys, *args):

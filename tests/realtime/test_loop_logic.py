@@ -23,7 +23,8 @@ import pytest
 import sipfbm
 from sipfbm.core import state as S
 from sipfbm.analysis.readers import read_log
-from sipfbm.realtime.log import LOG_COLUMNS, LogWriter, sidecar_path
+from sipfbm.core.columns import LOG_COLUMNS, sidecar_path
+from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.plant import PlantError, PlantTimeout
 from sipfbm.realtime.runner import MAX_MISSED_SHARE, RunResult, run_loop
 from sipfbm.realtime.supervisor import Limits, Supervisor

@@ -18,7 +18,8 @@ from sipfbm.scenario import spec as sc
 from sipfbm.cli.commands import main
 from sipfbm.analysis.readers import read_log, read_run
 from sipfbm.realtime.config import RunConfig
-from sipfbm.realtime.log import LOG_COLUMNS, TRACKING_LOG_COLUMNS, LogWriter, sidecar_path
+from sipfbm.core.columns import LOG_COLUMNS, TRACKING_LOG_COLUMNS, sidecar_path
+from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.runner import run_loop
 from sipfbm.realtime.supervisor import DEFAULT_TRACKING_LIMIT, Limits, Supervisor
 from sipfbm.tracking.config import ReferenceSpec

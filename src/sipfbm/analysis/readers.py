@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from sipfbm.core.errors import StateError
-from sipfbm.sim.trajectory import CSV_COLUMNS, TRACKING_CSV_COLUMNS, Trajectory
+from sipfbm.core.columns import CSV_COLUMNS, REFERENCE_COLUMNS, TRACKING_CSV_COLUMNS, sidecar_path
+from sipfbm.sim.trajectory import Trajectory
 
 
 def read_run(path: str | Path, params=None) -> Trajectory:
@@ -122,7 +123,6 @@ def _reference(data: np.ndarray, col: dict[str, int], t: np.ndarray, meta: dict[
     from collections.abc import Mapping
 
     from sipfbm.core.errors import SipfbmError
-    from sipfbm.realtime.log import REFERENCE_COLUMNS
     from sipfbm.tracking.config import spec_from_description
 
     run = meta.get("run")
@@ -184,7 +184,6 @@ def _description(path: Path, t: np.ndarray):
     from sipfbm.core.files import MAX_TOML_BYTES, read_text
     from sipfbm.scenario.disturbances import Knock
     from sipfbm.core.errors import SipfbmError
-    from sipfbm.realtime.log import sidecar_path
 
     meta: dict[str, Any] = {"log": str(path)}
     side = sidecar_path(path)

@@ -22,7 +22,8 @@ from sipfbm.core.errors import SettingsError
 from sipfbm.core.params import Parameters
 from sipfbm.scenario.spec import Scenario
 from sipfbm.core.outputs import OutputError, check_replaceable
-from sipfbm.realtime.log import LogWriter, sidecar_path
+from sipfbm.core.columns import sidecar_path
+from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.runner import check_spin, check_timing
 from sipfbm.realtime.supervisor import DEFAULT_TRACKING_LIMIT, Limits, Supervisor
 

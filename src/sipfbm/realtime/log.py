@@ -26,23 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from sipfbm.core import state as S
+from sipfbm.core.columns import LOG_COLUMNS, TRACKING_LOG_COLUMNS, sidecar_path
 from sipfbm.core.outputs import check_replaceable, dumps
-
-#: Columns of a run log. ``t`` is the plant's clock (s since the drives were
-#: enabled), the angles are the (quantized) readings, the rates the estimates;
-#: ``tau1, tau2`` were sent, ``tau1_cmd, tau2_cmd`` were asked by the controller
-#: (NaN if it did not return two numbers); ``tripped`` is 1 on the cycle at which
-#: the supervisor stopped the run (zero torque sent; the reason is in ``LOG.json``).
-LOG_COLUMNS = (("t",) + S.Q_NAMES + tuple(f"{n}_est" for n in S.STATE_NAMES[4:]) +
-               ("tau1", "tau2", "tau1_cmd", "tau2_cmd", "t_loop", "period_us", "late_us", "compute_us",
-                "lost", "tripped"))
-
-#: Columns a tracking run's log adds after :data:`LOG_COLUMNS`: where the reference put the base at ``t``, m
-#: (what the supervisor measured the base against).
-REFERENCE_COLUMNS = ("xb_ref", "yb_ref")
-#: Columns of a tracking run's log.
-TRACKING_LOG_COLUMNS = LOG_COLUMNS + REFERENCE_COLUMNS
 
 #: Rows between flushes (100 ms at 1 kHz).
 FLUSH_EVERY = 100
@@ -50,19 +35,8 @@ FLUSH_EVERY = 100
 SUMMARY_RESERVE = 16384
 
 
-def sidecar_path(path: str | Path) -> Path:
-    """The run description beside a log: ``LOG.json``.
-
-    Parameters
-    ----------
-    path : str or Path
-        The CSV log.
-    """
-    return Path(str(path) + ".json")
-
-
 class LogWriter:
-    """Writes :data:`LOG_COLUMNS` rows (:data:`TRACKING_LOG_COLUMNS` for a tracking run); flushes every
+    """Writes :data:`~sipfbm.core.columns.LOG_COLUMNS` rows (:data:`~sipfbm.core.columns.TRACKING_LOG_COLUMNS` for a tracking run); flushes every
     :data:`FLUSH_EVERY` rows and on close.
 
     Parameters
@@ -70,16 +44,16 @@ class LogWriter:
     path : str or Path
         The CSV log (created or truncated).
     info : mapping, optional
-        What the run is (JSON-ready): written at once to :func:`sidecar_path`,
+        What the run is (JSON-ready): written at once to :func:`~sipfbm.core.columns.sidecar_path`,
         e.g. ``{"plant": "sim", "gains": "paper", "knocks": [{"t": 6.0,
         "duration": 0.02, ...}]}`` (knock times in s on the log's clock).
     tracking : bool
-        Keyword-only: a tracking run's log, with the :data:`REFERENCE_COLUMNS` after the others.
+        Keyword-only: a tracking run's log, with the :data:`~sipfbm.core.columns.REFERENCE_COLUMNS` after the others.
 
     Attributes
     ----------
     columns : tuple of str
-        The header: :data:`LOG_COLUMNS` or :data:`TRACKING_LOG_COLUMNS`.
+        The header: :data:`~sipfbm.core.columns.LOG_COLUMNS` or :data:`~sipfbm.core.columns.TRACKING_LOG_COLUMNS`.
     error : OSError or None
         The first failure to write the CSV (None while all is well).
     """

@@ -37,7 +37,8 @@ from sipfbm.engine.sensing import measure
 from sipfbm.core.errors import SettingsError
 from sipfbm.scenario.sensors import filter_gain
 from sipfbm.realtime.clock import SYSTEM_CLOCK, Clock
-from sipfbm.realtime.log import TRACKING_LOG_COLUMNS, LogWriter
+from sipfbm.core.columns import TRACKING_LOG_COLUMNS
+from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.plant import Plant, PlantError, PlantTimeout
 from sipfbm.realtime.ring import SampleRing
 from sipfbm.realtime.scheduling import (

@@ -10,13 +10,7 @@ from typing import Any
 import numpy as np
 
 from sipfbm.core import state as S
-
-#: Header of the CSV written by :meth:`Trajectory.to_csv`.
-CSV_COLUMNS = ("t",) + S.STATE_NAMES + ("beta1", "beta2", "tau1", "tau2", "xb", "yb")
-#: The columns a tracking run adds after :data:`CSV_COLUMNS`: the reference's base position, m.
-REFERENCE_COLUMNS = ("xb_ref", "yb_ref")
-#: Header of the CSV of a tracking run (a :class:`Trajectory` with a ``reference``).
-TRACKING_CSV_COLUMNS = CSV_COLUMNS + REFERENCE_COLUMNS
+from sipfbm.core.columns import CSV_COLUMNS, REFERENCE_COLUMNS, TRACKING_CSV_COLUMNS
 
 #: Tilt band of the settling time, rad (0.5 deg).
 SETTLING_BAND = math.radians(0.5)
