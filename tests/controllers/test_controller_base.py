@@ -9,7 +9,7 @@ import sipfbm
 from sipfbm import Parameters
 from sipfbm.core import state as S
 from sipfbm.engine.simloop import lqr_torque
-from sipfbm.control import registry
+from sipfbm.scenario import controllers as registry
 from sipfbm.control.controllers import BaseController, LQRController, check_measurement
 from sipfbm.core.errors import StateError
 

@@ -189,7 +189,7 @@ def test_without_casadi_a_plan_says_what_to_install_and_writes_nothing(tmp_path,
 
 
 def test_the_benchmark_and_the_commands_share_one_registry():
-    from sipfbm.benchmark import controllers as old
-    from sipfbm.control import registry
+    from sipfbm.scenario import controllers as old
+    from sipfbm.scenario import controllers as registry
 
     assert old.CONTROLLERS is registry.CONTROLLERS and old.build is registry.build

@@ -1,7 +1,7 @@
 """A robustness benchmark of balancing controllers, region-of-attraction estimates, and the engine that runs them.
 
 * :mod:`.criteria` -- what each criterion varies, over which grid;
-* :mod:`.controllers` -- the registry of built-in controllers and ``module:factory``;
+* :mod:`sipfbm.scenario.controllers` -- the registry of built-in controllers and ``module:factory``;
 * :mod:`.plan`, :mod:`.runs`, :mod:`.engine`, :mod:`.store` -- the plan, one chunk's runs,
   the executors (threads, Dask), the resume files; :mod:`.move` -- a planned move run by its TVLQR;
 * :mod:`.score` -- success fractions and the leaderboard; :mod:`.roa` -- region of attraction;
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 
-from sipfbm.benchmark.controllers import CONTROLLERS, ControllerError
+from sipfbm.scenario.controllers import CONTROLLERS, ControllerError
 from sipfbm.benchmark.criteria import CRITERIA, Criterion, Setting
 from sipfbm.benchmark.plan import Plan
 from sipfbm.benchmark.score import BenchmarkResult

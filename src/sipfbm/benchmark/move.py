@@ -142,11 +142,11 @@ def controller_of(spec: str, params: Parameters, dt: float, move: dict | None):
     Raises
     ------
     ControllerError
-        ``tvlqr`` without a plan, or as :func:`sipfbm.benchmark.controllers.build`.
+        ``tvlqr`` without a plan, or as :func:`sipfbm.scenario.controllers.build`.
     OptionalDependencyError
         ``tvlqr`` without CasADi.
     """
-    from sipfbm.benchmark.controllers import ControllerError, build
+    from sipfbm.scenario.controllers import ControllerError, build
 
     if spec != TVLQR_SPEC:
         return build(spec, params, dt)

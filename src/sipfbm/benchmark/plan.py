@@ -53,7 +53,7 @@ class Plan:
     Attributes
     ----------
     controllers : tuple of str
-        Built-in names or ``module:factory`` (:mod:`sipfbm.benchmark.controllers`).
+        Built-in names or ``module:factory`` (:mod:`sipfbm.scenario.controllers`).
     criteria : tuple of str
         Names in :data:`sipfbm.benchmark.criteria.CRITERIA`; default
         :data:`~sipfbm.benchmark.criteria.DEFAULT_CRITERIA`.

@@ -300,7 +300,7 @@ def estimate(spec: str = "lqr", params=None, *, grid: int = 41, samples: int = 4
     from sipfbm.model.dynamics import SIPFBM
     from sipfbm.core.errors import SettingsError
     from sipfbm.core.params import Parameters
-    from sipfbm.benchmark.controllers import build, is_linear
+    from sipfbm.scenario.controllers import build, is_linear
     from sipfbm.benchmark.engine import LocalExecutor
     from sipfbm.benchmark.runs import run_starts
 

@@ -1,6 +1,6 @@
 """One chunk of a benchmark, run: the settings of its runs, then the lockstep or the Python path.
 
-The LQR family (:func:`sipfbm.benchmark.controllers.is_linear`) runs compiled:
+The LQR family (:func:`sipfbm.scenario.controllers.is_linear`) runs compiled:
 runs whose loop is ideal (only the plant and the start differ) through
 :func:`sipfbm.engine.lockstep.sweep_linear`, the others through
 :func:`sipfbm.benchmark._lanes.run_lanes`, grouped by plant. Any other
@@ -25,7 +25,7 @@ from sipfbm.core import state as S
 from sipfbm.scenario.disturbances import Knock, force_schedule
 from sipfbm.scenario.sensors import Sensors, filter_gain
 from sipfbm.core.stops import SINGULARITY_LIMIT, StopCode
-from sipfbm.benchmark.controllers import build, is_linear
+from sipfbm.scenario.controllers import build, is_linear
 from sipfbm.benchmark.criteria import CRITERIA, CUTOFF_HZ, KNOCK_DURATION, KNOCK_T, Setting, condition_of, run_draws
 from sipfbm.benchmark.move import GOAL_TOLERANCE, controller_of, goal_distance
 from sipfbm.benchmark.move import start_state as move_start
@@ -169,7 +169,7 @@ def merge_summaries(summaries: list[dict]) -> dict:
     Parameters
     ----------
     summaries : list of dict
-        JSON-ready dicts (:func:`sipfbm.control.registry.summary_of`).
+        JSON-ready dicts (:func:`sipfbm.scenario.controllers.summary_of`).
 
     Returns
     -------
@@ -248,7 +248,7 @@ def _forces(settings, plan) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _python_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.ndarray]:
-    from sipfbm.control.registry import summary_of
+    from sipfbm.scenario.controllers import summary_of
     from sipfbm.model.dynamics import SIPFBM
     from sipfbm.sim.simulation import simulate
     from sipfbm.benchmark.actuator import Actuator
@@ -406,7 +406,7 @@ def run_starts(spec: str, params_data: dict, z0: np.ndarray, dt: float, n: int, 
     Parameters
     ----------
     spec : str
-        Controller (:func:`sipfbm.benchmark.controllers.build`), designed on ``params_data``.
+        Controller (:func:`sipfbm.scenario.controllers.build`), designed on ``params_data``.
     params_data : dict
         :class:`sipfbm.Parameters` fields: the rig (plant and design).
     z0 : numpy.ndarray, shape (N, 8)

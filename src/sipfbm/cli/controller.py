@@ -1,6 +1,6 @@
 """The options that choose a controller in ``sipfbm simulate`` and ``sipfbm run``, and their summary lines.
 
-``--controller SPEC`` (a built-in name of :mod:`sipfbm.control.registry` or
+``--controller SPEC`` (a built-in name of :mod:`sipfbm.scenario.controllers` or
 ``module:factory``) and ``--plan FILE`` (a plan of ``sipfbm plan``, run with
 TVLQR) are declared once here; the library chooses
 (:func:`sipfbm.scenario.spec.with_controller`,
@@ -79,6 +79,6 @@ def gains_of(chosen) -> str | None:
     ----------
     chosen : sipfbm.scenario.spec.Controlled
     """
-    from sipfbm.control.registry import is_gains
+    from sipfbm.scenario.controllers import is_gains
 
     return chosen.name if chosen.plan is None and is_gains(chosen.name) else None

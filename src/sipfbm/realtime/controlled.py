@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from sipfbm.control.registry import choose, factory_of, is_gains
+from sipfbm.scenario.controllers import choose, factory_of, is_gains
 from sipfbm.core.errors import SettingsError
 from sipfbm.scenario.spec import Controlled, check_tracking, with_controller
 from sipfbm.realtime.config import RunConfig
@@ -33,7 +33,7 @@ def run_config(*, gains: str | None = None, controller: str | None = None, plan=
     gains : str, optional
         One of :data:`sipfbm.control.design.GAINS`.
     controller : str, optional
-        A built-in name or ``module:factory`` (:mod:`sipfbm.control.registry`).
+        A built-in name or ``module:factory`` (:mod:`sipfbm.scenario.controllers`).
     plan : str, pathlib.Path or Plan, optional
         A plan written by ``sipfbm plan``.
     **settings : object
@@ -71,7 +71,7 @@ class ControlledRunConfig(RunConfig):
     watchdog_s, latency_s, loss, seed, calibration, rt_priority, spin_s, lock_memory, log_path, overwrite : object
         As in :class:`~sipfbm.realtime.config.RunConfig`.
     controller_spec : str or None
-        A controller of :mod:`sipfbm.control.registry` other than the LQR family (None: :attr:`gains`).
+        A controller of :mod:`sipfbm.scenario.controllers` other than the LQR family (None: :attr:`gains`).
     plan : Plan or str or None
         The plan run with TVLQR (loaded and checked against the rig when the configuration is made).
     """

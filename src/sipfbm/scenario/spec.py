@@ -12,7 +12,7 @@ Keys (all optional but ``z0_deg``, which a tracking scenario may leave out)::
     substeps = 1                     # RK4 steps per sample
     gains = "paper" | "lqr" | "dlqr" | "zero"
     controller = "ppo" | "nmpc" | "package.module:factory" | ...   # instead of gains (not both):
-                                     # any controller of sipfbm.control.registry
+                                     # any controller of sipfbm.scenario.controllers
     tau_limit = 1.0                  # N m, torque saturation (default: none)
     delay = 0 | 1                    # actuation delay, samples
     fall_limit_deg = 30.0
@@ -104,7 +104,7 @@ class Scenario:
     reference : ReferenceSpec or None
         The ``[reference]`` table of a tracking run (:class:`sipfbm.tracking.config.ReferenceSpec`); None otherwise.
     controller : str or None
-        A controller of :mod:`sipfbm.control.registry` (a built-in name or ``module:factory``) used
+        A controller of :mod:`sipfbm.scenario.controllers` (a built-in name or ``module:factory``) used
         instead of ``gains``; None: ``gains``.
     """
 
@@ -259,7 +259,7 @@ def _controller_key(data: dict, where: str, allow_code: bool) -> str | None:
     """The ``controller`` key, checked against the registry (a ``module:factory`` is imported here, if allowed)."""
     if "controller" not in data:
         return None
-    from sipfbm.control.registry import factory_of
+    from sipfbm.scenario.controllers import factory_of
 
     spec = data["controller"]
     if isinstance(spec, str) and ":" in spec and not allow_code:
@@ -535,7 +535,7 @@ class Controlled:
         dict
             ``controller``, and ``controller_summary`` and ``plan`` where they exist.
         """
-        from sipfbm.control.registry import summary_of
+        from sipfbm.scenario.controllers import summary_of
 
         out: dict[str, Any] = {"controller": self.name}
         own = summary_of(self.controller)
@@ -572,7 +572,7 @@ def with_controller(scenario: Scenario, *, gains: str | None = None, controller:
     Precedence: a ``plan`` (TVLQR along it), else ``controller`` or ``gains`` (not both), else the
     scenario's ``controller`` key, else its ``gains``. The LQR family is designed as
     :func:`controller_for` always did; any other controller is built by
-    :func:`sipfbm.control.registry.build` for the scenario's rig at its ``dt`` (a continuous scenario is
+    :func:`sipfbm.scenario.controllers.build` for the scenario's rig at its ``dt`` (a continuous scenario is
     run at :data:`SAMPLED_DT` ZOH instead, and :attr:`Controlled.note` says so), clipped to the
     scenario's ``tau_limit``. A plan is checked against the scenario's rig, the run starts at the
     plan's start state and lasts at least the plan plus :data:`PLAN_HOLD`.
@@ -583,7 +583,7 @@ def with_controller(scenario: Scenario, *, gains: str | None = None, controller:
     gains : str, optional
         One of :data:`sipfbm.control.design.GAINS`.
     controller : str, optional
-        A built-in name or ``module:factory`` (:mod:`sipfbm.control.registry`).
+        A built-in name or ``module:factory`` (:mod:`sipfbm.scenario.controllers`).
     plan : str, pathlib.Path or Plan, optional
         A plan written by ``sipfbm plan`` (needs CasADi to run).
 
@@ -602,7 +602,7 @@ def with_controller(scenario: Scenario, *, gains: str | None = None, controller:
     ScenarioError
         A bad design for the scenario.
     """
-    from sipfbm.control import registry
+    from sipfbm.scenario import controllers as registry
 
     spec = registry.choose(gains, controller, plan=plan)
     check_tracking(scenario, spec, plan)
@@ -677,7 +677,7 @@ def check_tracking(scenario: Scenario, spec: str | None, plan=None) -> None:
     SettingsError
         Naming ``plan`` or ``controller``: a scenario with a ``[reference]`` runs its tracking controller.
     """
-    from sipfbm.control.registry import is_gains
+    from sipfbm.scenario.controllers import is_gains
 
     if scenario.reference is not None and (plan is not None or not (spec is None or is_gains(spec))):
         raise SettingsError(f"{scenario.name} is a tracking scenario ([reference]): it runs its tracking "
