@@ -32,7 +32,7 @@ import numpy as np
 import sipfbm
 from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.runner import run_loop
-from sipfbm.realtime.simrig import RigConfig, SimPlant
+from sipfbm.realtime.sim import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor
 from sipfbm.viz.live import _one_sample, batch_of, live_view
 

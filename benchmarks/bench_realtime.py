@@ -28,7 +28,7 @@ import sipfbm
 from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.runner import run_loop
 from sipfbm.realtime.scheduling import fifo_scheduling, locked_memory, wait_until
-from sipfbm.realtime.simrig import RigConfig, SimPlant
+from sipfbm.realtime.sim import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor
 
 

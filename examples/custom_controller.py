@@ -18,7 +18,7 @@ import numpy as np
 
 import sipfbm
 from sipfbm.realtime.runner import run_loop
-from sipfbm.realtime.simrig import RigConfig, SimPlant
+from sipfbm.realtime.sim import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor
 
 

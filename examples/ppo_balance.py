@@ -191,7 +191,7 @@ def on_the_rig(controller, duration: float = 2.0) -> dict:
     """The controller on the simulated rig's real-time loop (1 kHz; the policy holds its action 10 ms)."""
     import sipfbm
     from sipfbm.realtime.runner import run_loop
-    from sipfbm.realtime.simrig import RigConfig, SimPlant
+    from sipfbm.realtime.sim import RigConfig, SimPlant
     from sipfbm.realtime.supervisor import Limits, Supervisor
 
     z0 = list(sipfbm.PAPER_EQUILIBRIUM + np.radians([0, 3, -3, 0, 0, 0, 0, 0]))

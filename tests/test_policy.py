@@ -182,7 +182,7 @@ def test_a_tracking_policy_needs_its_reference():
 
 def test_the_wrapped_policy_balances_the_simulated_rig_on_the_real_time_loop():
     from sipfbm.realtime.runner import run_loop
-    from sipfbm.realtime.simrig import RigConfig, SimPlant
+    from sipfbm.realtime.sim import RigConfig, SimPlant
     from sipfbm.realtime.supervisor import Limits, Supervisor
 
     ctrl = PolicyController(LinearPolicy(), torque_limit=LIMIT, period=0.002)

@@ -1,6 +1,6 @@
 """The simulated rig of ``sipfbm run`` with the model extensions, and ``run --excite``.
 
-The rig's physics (:class:`sipfbm.realtime.simrig.RigPhysics`) advances the extended model
+The rig's physics (:class:`sipfbm.realtime.sim.physics.RigPhysics`) advances the extended model
 as :func:`sipfbm.simulate` does (one RK4 step per tick, the actuator lag exact): with the same
 held torques their states are equal; the applied torque is the lag's closed form; a disable
 cuts the applied torque at once. ``run --excite`` logs its spec and refuses a bad one.
@@ -19,7 +19,7 @@ import numpy as np
 import sipfbm
 from sipfbm.core import state as S
 from sipfbm.core.params import Parameters
-from sipfbm.realtime.simrig import RigConfig, RigPhysics
+from sipfbm.realtime.sim import RigConfig, RigPhysics
 
 RIG = Parameters().replace(Jr1=4e-4, Jr2=3e-4, b_q1=2e-3, b_q2=2.5e-3, Fc_q1=3e-3, Fc_q2=4e-3, b_phi=1e-4,
                            Fc_theta=2e-4, T_act=0.004)

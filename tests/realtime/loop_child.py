@@ -19,7 +19,7 @@ import sys
 import sipfbm
 from sipfbm.core.outputs import dumps
 from sipfbm.realtime.runner import run_loop
-from sipfbm.realtime.simrig import RigConfig, SimPlant
+from sipfbm.realtime.sim import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor
 
 Z0 = [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0]

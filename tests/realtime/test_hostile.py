@@ -30,7 +30,7 @@ from sipfbm.analysis.readers import read_log
 from sipfbm.realtime import protocol as P
 from sipfbm.realtime.plant import PlantError
 from sipfbm.realtime.runner import run_loop
-from sipfbm.realtime.simrig import RigConfig, SimPlant
+from sipfbm.realtime.sim import RigConfig, SimPlant
 
 from .test_runtime import DISTURBED, PARAMS, PAPER, PATIENT, Z0, Recording, after_enable, in_one_of, patient, \
     stats_at_close
@@ -314,7 +314,7 @@ def test_a_cli_run_on_the_sim_plant_leaves_nothing_to_flood(tmp_path):
         finally:
             out, _ = flooder.communicate(timeout=60)
         report = json.loads(out)
-        rigs = [pid for pid, cmdline in report["pids"].items() if "sipfbm.realtime.simrig" in cmdline]
+        rigs = [pid for pid, cmdline in report["pids"].items() if "sipfbm.realtime.sim.server" in cmdline]
         assert rigs and report["scans"] > 1, report  # the flooder looked while the rig ran
         assert {port: pids for port, pids in report["ports"].items() if set(pids) - {os.getpid()}} == {}, report
         assert "Traceback" not in run.stderr, run.stderr

@@ -306,7 +306,7 @@ def test_a_host_designed_for_another_period_is_refused():
 # ------------------------------------------------------------ on the real machine
 @pytest.mark.parametrize("worker", ["process", "thread"])
 def test_a_raising_controller_in_a_worker_is_counted_and_the_rig_balances_on_lqr(tmp_path, worker):
-    from sipfbm.realtime.simrig import RigConfig, SimPlant
+    from sipfbm.realtime.sim import RigConfig, SimPlant
 
     def attempt(i):
         host = MultiRate(Slow(raising), PARAMS, 1e-3, worker=worker, tau_limit=1.0)

@@ -14,7 +14,7 @@ import sipfbm
 from sipfbm.scenario.disturbances import Knock, force_schedule
 from sipfbm.realtime import protocol as P
 from sipfbm.core.errors import SettingsError
-from sipfbm.realtime.simrig import LOOP_END_CLOSED, RigConfig, RigPhysics, RigServer, socket_pair
+from sipfbm.realtime.sim import LOOP_END_CLOSED, RigConfig, RigPhysics, RigServer, socket_pair
 
 Z0 = [0.0, math.radians(3.0), 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0]
 UPRIGHT = sipfbm.PAPER_EQUILIBRIUM.tolist()

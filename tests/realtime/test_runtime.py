@@ -33,7 +33,7 @@ import sipfbm
 from sipfbm.analysis.readers import read_log
 from sipfbm.realtime.log import LogWriter
 from sipfbm.realtime.runner import run_loop
-from sipfbm.realtime.simrig import RigConfig, SimPlant
+from sipfbm.realtime.sim import RigConfig, SimPlant
 from sipfbm.realtime.supervisor import Limits, Supervisor
 from sipfbm.scenario.sensors import Sensors
 

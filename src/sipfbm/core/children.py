@@ -22,7 +22,7 @@ grandchild must ask again (the painter's does). Where there is no ``prctl``
 their pipes to the parent close.
 
 Two kinds of child end otherwise, by design: the simulated rig
-(:mod:`sipfbm.realtime.simrig`) watches its parent itself, because it must first
+(:mod:`sipfbm.realtime.sim.server`) watches its parent itself, because it must first
 stop safely and answer for a grace period (a real rig's behaviour), and Dask's
 local workers are ended by their nanny when its pipe from the parent closes
 (within about 0.2 s of a SIGKILL, measured).

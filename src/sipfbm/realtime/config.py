@@ -212,11 +212,11 @@ class RunConfig:
                                 ("scenario",)) from None
 
     def make_plant(self):
-        """The plant: a :class:`~sipfbm.realtime.simrig.SimPlant` or a
+        """The plant: a :class:`~sipfbm.realtime.sim.client.SimPlant` or a
         :class:`~sipfbm.realtime.comedi.ComediPlant` (comedilib is imported here: a missing one is an error now,
         not in the loop)."""
         if self.plant == "sim":
-            from sipfbm.realtime.simrig import RigConfig, SimPlant
+            from sipfbm.realtime.sim import RigConfig, SimPlant
 
             self.check_start()
             scenario = dataclasses.replace(self.scenario, params=self.rig_params)

@@ -1,6 +1,6 @@
 """The datagrams between the loop runner and the simulated rig, over a socket pair only the two hold.
 
-The channel is :func:`~sipfbm.realtime.simrig.socket_pair`: two connected,
+The channel is :func:`~sipfbm.realtime.sim.config.socket_pair`: two connected,
 unnamed ``AF_UNIX`` ``SOCK_SEQPACKET`` sockets, one end inherited by the rig's
 process; no port, nothing listening, nothing another process can send to.
 Every request also carries the run's token, a random string of :data:`TOKEN_BYTES`
