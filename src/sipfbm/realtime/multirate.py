@@ -481,6 +481,7 @@ class MultiRate:
     def __init__(self, controller, params, loop_period_s: float, *, period_s: float | None = None,
                  tau_limit: float = math.inf, stale_s: float | None = None, z_eq=None, worker: str = "thread",
                  timer: Callable[[], float] = time.perf_counter) -> None:
+        from sipfbm.control.controllers import LQRController
         from sipfbm.control.lqr import dlqr
         from sipfbm.model.dynamics import SIPFBM
 
@@ -500,6 +501,8 @@ class MultiRate:
                      else S.PAPER_EQUILIBRIUM.copy())
         self.design = dlqr(*SIPFBM(params).linearize(self.z_eq), self.loop_period_s, z_eq=self.z_eq)
         self.K = self.design.K
+        #: The loop-rate LQR law: the correction around an update, and the fallback without one.
+        self.lqr = LQRController(self.K, z_eq=self.z_eq)
         self._steps = int(math.ceil(self.stale_s / self.loop_period_s)) + 1
         self._Phi, self._Gamma = _prediction(self.design.A, self.design.B, self._steps)
         self._shared = _shared_storage(SeqlockBuffer.size(_REQ_WIDTH) + SeqlockBuffer.size(_RES_WIDTH),
@@ -646,12 +649,12 @@ class MultiRate:
             j = min(max(int(round(age / self.loop_period_s)), 0), self._steps)
             u = res[_U]
             y_hat = self._Phi[j] @ (res[_Y] - self.z_eq) + self._Gamma[j] @ u  # deviation from z_eq
-            tau = u - self.K @ (y - self.z_eq - y_hat)
+            tau = u + self.lqr.law(t, y - y_hat)
         else:
             if res[2] == 1.0:
                 self.stale_cycles += 1
             self.fallback_cycles += 1
-            tau = -self.K @ (y - self.z_eq)
+            tau = self.lqr.law(t, y)
         return np.clip(tau, -self.tau_limit, self.tau_limit)
 
     def summary(self) -> dict:
