@@ -352,37 +352,14 @@ def sweep_linear(z0, p, branch, dt, n, K, z_eq, tau_limit, fall_limit, singulari
         Receives the last sample index whose tilt exceeds ``band`` (-1: none).
     """
     N = z0.shape[0]
-    pt = _params(p)
-    Kt = (K[0, 0], K[0, 1], K[0, 2], K[0, 3], K[0, 4], K[0, 5], K[0, 6], K[0, 7],
-          K[1, 0], K[1, 1], K[1, 2], K[1, 3], K[1, 4], K[1, 5], K[1, 6], K[1, 7])
-    zeq = (z_eq[0], z_eq[1], z_eq[2], z_eq[3], z_eq[4], z_eq[5], z_eq[6], z_eq[7])
-    lim = (tau_limit[0], tau_limit[1])
     nblocks = (N + LANES - 1) // LANES
     for b in numba.prange(nblocks):
+        # The bundles are made in each block: a parallel loop's body takes no tuple from outside it.
         lo = b * LANES
-        nl = min(LANES, N - lo)
-        wk = np.zeros((ROWS, LANES))
-        for l in range(nl):
-            for i in range(8):
-                wk[i, l] = z0[lo + l, i]
-            t = max(abs(z0[lo + l, 1]), abs(z0[lo + l, 2]))
-            wk[_PEAK_TILT, l] = t
-            wk[_LAST_OUT, l] = 0.0 if t > band else -1.0
-        for k in range(n):
-            _control(wk, nl, Kt, zeq, lim)
-            _rk4(wk, nl, pt, branch, dt)
-            _records(wk, nl, k, pt, branch, fall_limit, singularity_limit, band)
-            alive = 0
-            for l in range(nl):
-                alive += wk[_CODE, l] == _OK
-            if alive == 0:
-                break
-        for l in range(nl):
-            code[lo + l] = int(wk[_CODE, l])
-            done[lo + l] = int(wk[_DONE, l])
-            peak_tilt[lo + l] = wk[_PEAK_TILT, l]
-            peak_tau[lo + l] = wk[_PEAK_TAU, l]
-            last_out[lo + l] = int(wk[_LAST_OUT, l])
+        _sweep_block(np.zeros((ROWS, LANES)), z0, lo, min(LANES, N - lo), n,
+                     (_gain(K), _point(z_eq), (tau_limit[0], tau_limit[1])),
+                     (fall_limit, singularity_limit, band), (_params(p), branch, dt), None,
+                     (code, done, peak_tilt, peak_tau, last_out))
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -522,6 +499,54 @@ def _block_start(wk, z0, lo, nl, band):
         wk[_LAST_OUT, l] = 0.0 if t > band else -1.0
 
 
+@_inl
+def _gain(K):
+    """The (2, 8) gain as a flat 16-tuple (row by row), for the lanes' control law."""
+    return (K[0, 0], K[0, 1], K[0, 2], K[0, 3], K[0, 4], K[0, 5], K[0, 6], K[0, 7],
+            K[1, 0], K[1, 1], K[1, 2], K[1, 3], K[1, 4], K[1, 5], K[1, 6], K[1, 7])
+
+
+@_inl
+def _point(z):
+    """An (8,) state as an 8-tuple."""
+    return (z[0], z[1], z[2], z[3], z[4], z[5], z[6], z[7])
+
+
+@_jit
+def _sweep_block(wk, z0, lo, nl, n, law, limits, model, m, rec):
+    """The sampled LQR runs ``lo .. lo + nl`` of a sweep, side by side in the lanes of ``wk``.
+
+    ``law = (K as a 16-tuple, z_eq as an 8-tuple, (limit1, limit2))``, ``limits = (fall_limit,
+    singularity_limit, band)``, ``model = (Table 1's parameters as a tuple, branch, dt)``; ``m`` is
+    None for Table 1's rig (its step, compiled without the extensions: numba prunes the other branch)
+    or the extended step's model tuple. ``rec = (code, done, peak_tilt, peak_tau, last_out)`` receives
+    the runs' records at rows ``lo ..``.
+    """
+    Kt, zeq, lim = law
+    fall_limit, singularity_limit, band = limits
+    pt, branch, dt = model
+    code, done, peak_tilt, peak_tau, last_out = rec
+    _block_start(wk, z0, lo, nl, band)
+    for k in range(n):
+        _control(wk, nl, Kt, zeq, lim)
+        if m is None:
+            _rk4(wk, nl, pt, branch, dt)
+        else:
+            _rk4_ext(wk, nl, m, dt)
+        _records(wk, nl, k, pt, branch, fall_limit, singularity_limit, band)
+        alive = 0
+        for l in range(nl):
+            alive += wk[_CODE, l] == _OK
+        if alive == 0:
+            break
+    for l in range(nl):
+        code[lo + l] = int(wk[_CODE, l])
+        done[lo + l] = int(wk[_DONE, l])
+        peak_tilt[lo + l] = wk[_PEAK_TILT, l]
+        peak_tau[lo + l] = wk[_PEAK_TAU, l]
+        last_out[lo + l] = int(wk[_LAST_OUT, l])
+
+
 @_jit
 def sweep_linear_ext(z0, p, x, branch, dt, n, law, limits, rec):
     """:func:`sweep_linear` on a rig with model extensions (one thread, blocks of :data:`LANES` runs).
@@ -554,30 +579,9 @@ def sweep_linear_ext(z0, p, x, branch, dt, n, law, limits, rec):
         (int64, int64, float, float, int64).
     """
     K, z_eq, tau_limit = law
-    fall_limit, singularity_limit, band = limits
-    code, done, peak_tilt, peak_tau, last_out = rec
     N = z0.shape[0]
     m = (_params(p), extensions_tuple(x), 0.0, branch)
-    Kt = (K[0, 0], K[0, 1], K[0, 2], K[0, 3], K[0, 4], K[0, 5], K[0, 6], K[0, 7],
-          K[1, 0], K[1, 1], K[1, 2], K[1, 3], K[1, 4], K[1, 5], K[1, 6], K[1, 7])
-    zeq = (z_eq[0], z_eq[1], z_eq[2], z_eq[3], z_eq[4], z_eq[5], z_eq[6], z_eq[7])
-    lim = (tau_limit[0], tau_limit[1])
+    lanes_law = (_gain(K), _point(z_eq), (tau_limit[0], tau_limit[1]))
     for lo in range(0, N, LANES):
-        nl = min(LANES, N - lo)
-        wk = np.zeros((ROWS_EXT, LANES))
-        _block_start(wk, z0, lo, nl, band)
-        for k in range(n):
-            _control(wk, nl, Kt, zeq, lim)
-            _rk4_ext(wk, nl, m, dt)
-            _records(wk, nl, k, m[0], branch, fall_limit, singularity_limit, band)
-            alive = 0
-            for l in range(nl):
-                alive += wk[_CODE, l] == _OK
-            if alive == 0:
-                break
-        for l in range(nl):
-            code[lo + l] = int(wk[_CODE, l])
-            done[lo + l] = int(wk[_DONE, l])
-            peak_tilt[lo + l] = wk[_PEAK_TILT, l]
-            peak_tau[lo + l] = wk[_PEAK_TAU, l]
-            last_out[lo + l] = int(wk[_LAST_OUT, l])
+        _sweep_block(np.zeros((ROWS_EXT, LANES)), z0, lo, min(LANES, N - lo), n, lanes_law, limits,
+                     (m[0], branch, dt), m, rec)

@@ -602,7 +602,7 @@ def with_controller(scenario: Scenario, *, gains: str | None = None, controller:
     ScenarioError
         A bad design for the scenario.
     """
-    from sipfbm.scenario import controllers as registry
+    import sipfbm.scenario.controllers as registry
 
     spec = registry.choose(gains, controller, plan=plan)
     check_tracking(scenario, spec, plan)
