@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import sipfbm
-from sipfbm.identification import fit as idn
+from sipfbm import identification as idn
 from sipfbm.scenario.excitation import ExcitationSpec, Excited
 from sipfbm.model.linearization import paper_closed_form
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import sipfbm
-from sipfbm.identification import fit as idn
+from sipfbm import identification as idn
 from sipfbm.scenario import spec as scenario
 from sipfbm.scenario.excitation import ExcitationSpec, Excited
 

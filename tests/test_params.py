@@ -120,7 +120,7 @@ def test_extensions_default_to_zero_and_table_1_files_are_unchanged():
 
 def test_extension_names_follow_the_state_and_the_regressor():
     from sipfbm.core import state as S
-    from sipfbm.identification.fit import standard_names
+    from sipfbm.identification.regressor import standard_names
     from sipfbm.core.params import COULOMB_NAMES, ROTOR_NAMES, VISCOUS_NAMES
 
     assert VISCOUS_NAMES == tuple("b_" + n for n in S.RHO_NAMES)

@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.identification import fit as idn
+from sipfbm import identification as idn
+from sipfbm.identification.fit import _include
 from sipfbm.scenario import spec as scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,7 +53,7 @@ def test_the_workflow_identifies_the_example_rig(workflow):
     work, stdout = workflow
     truth = scenario.load(str(work / "examples" / "identify-rig.toml")).params
     rig = sipfbm.Parameters.from_toml(work / "rig.toml")
-    base = idn.base_parameters(sipfbm.Parameters(), include=idn._include("both", True))
+    base = idn.base_parameters(sipfbm.Parameters(), include=_include("both", True))
     rel = dict(zip(base.names, (base.K @ idn.standard_parameters(rig)) / (base.K @ idn.standard_parameters(truth)) - 1))
     print("\n[README identify] " + " ".join(f"{n}={100 * v:+.2f}%" for n, v in rel.items()))
     for name, value in rel.items():

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.identification import fit as idn
+from sipfbm import identification as idn
 from sipfbm.scenario.excitation import ExcitationSpec, Excited
 from sipfbm.core.params import Parameters
 

@@ -33,7 +33,7 @@ from scipy.integrate import quad
 from scipy.signal import savgol_filter
 
 import sipfbm
-from sipfbm.identification import fit as idn
+from sipfbm import identification as idn
 from sipfbm.engine.simloop import lag as applied_lag
 
 from .test_identify_truth import AMPLITUDE, BAND, P0, SECONDS, SEEDS, TRUTH, _relative, _runs
@@ -139,7 +139,7 @@ def test_lag_bad_input_is_refused(clean_logs, monkeypatch):
     for bad in (-1e-3, 1.0, float("nan"), "auto"):
         with pytest.raises(idn.IdentificationError, match="lag must be"):
             idn.identify(clean_logs, P0, eps=0.5, lag=bad)
-    monkeypatch.setattr(idn, "LAG_BOUND", 1e-3)     # the truth's 2 ms lies beyond it
+    monkeypatch.setattr("sipfbm.identification.fit.LAG_BOUND", 1e-3)     # the truth's 2 ms lies beyond it
     with pytest.raises(idn.IdentificationError, match="not identifiable: the actuator lag fit reached its bound"):
         idn.identify(clean_logs, P0, eps=0.5, lag="fit")
 

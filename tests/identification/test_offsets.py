@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sipfbm.identification import fit as idn
+from sipfbm import identification as idn
 
 from .test_identify_truth import P0, TRUTH, _logs, _relative, _runs
 

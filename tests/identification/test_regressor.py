@@ -4,12 +4,13 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.identification import fit as idn
+from sipfbm import identification as idn
+from sipfbm.identification.regressor import _random_states
 from sipfbm.core.params import PARAM_NAMES, Parameters
 
 
 def _states(params, n, seed):
-    return idn._random_states(params, n, np.random.default_rng(seed))
+    return _random_states(params, n, np.random.default_rng(seed))
 
 
 @pytest.mark.parametrize("scale", [1.0, 1.25])

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sipfbm.identification.fit import hac_stderr
+from sipfbm.identification.statistics import hac_stderr
 
 A_AR = 0.8          # AR(1) coefficient of the errors (and of the regressors)
 N, P, ROWS = 2000, 2, 2

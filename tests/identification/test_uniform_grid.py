@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 import sipfbm
-from sipfbm.identification import fit as idn
+from sipfbm import identification as idn
+from sipfbm.core.errors import StateError
+from sipfbm.identification.filters import _equation_filter
 
 
 def _motion(t):
@@ -58,9 +60,9 @@ def test_pieces_are_long_enough_for_the_equation_filter():
     t = np.arange(n) * 1e-3
     q, tau = _motion(t)
     x = np.column_stack([q, tau])
-    idn._equation_filter(x, 3.0, 1e-3)  # no "too short"
-    with pytest.raises(idn.StateError, match="too short"):
-        idn._equation_filter(x[:-1], 3.0, 1e-3)
+    _equation_filter(x, 3.0, 1e-3)  # no "too short"
+    with pytest.raises(StateError, match="too short"):
+        _equation_filter(x[:-1], 3.0, 1e-3)
 
 
 def test_a_reading_logged_twice_is_one_sample_and_the_log_goes_on_the_grid():

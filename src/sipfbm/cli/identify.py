@@ -37,7 +37,7 @@ def _lag_option(text: str | None):
     """``--lag``: None, "fit" or a time constant in s (checked by ``identify``)."""
     if text is None or text == "fit":
         return text
-    from sipfbm.identification.fit import IdentificationError
+    from sipfbm.identification.errors import IdentificationError
 
     try:
         return float(text)
@@ -51,7 +51,7 @@ FIGURE_FORMATS = ("png", "pdf", "svg")
 
 def _figure_format(target: Path) -> str:
     """The figure's format from its extension; anything else is refused before the fit."""
-    from sipfbm.identification.fit import IdentificationError
+    from sipfbm.identification.errors import IdentificationError
 
     kind = target.suffix.lower().lstrip(".")
     if kind not in FIGURE_FORMATS:
@@ -130,7 +130,7 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
     reproduces the identified dynamics (what the data cannot split is kept from
     --params). Nothing is written when the logs cannot identify the rig.
     """
-    from sipfbm.identification import fit as idn
+    from sipfbm import identification as idn
     from sipfbm.core.outputs import dumps
     from sipfbm.core.params import Parameters
 

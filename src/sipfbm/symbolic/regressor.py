@@ -15,7 +15,7 @@ the tools of :mod:`.constrained`, and differentiates by theta:
 ``tau_rho = Y_rho(rho, rhod, rhodd) theta``, shape (6, 26).
 
 The reduced model (13) follows as ``tau_bar = R^T Y_rho(rho, R qd, R qdd + Rdot qd) theta``,
-evaluated numerically (:mod:`sipfbm.identification.fit`), so R, Rdot qd are generated
+evaluated numerically (:mod:`sipfbm.identification.regressor`), so R, Rdot qd are generated
 here too.
 
 Standard parameters (SI units; "about joint" = about the proximal joint of the
