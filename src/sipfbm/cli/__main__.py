@@ -1,4 +1,4 @@
-"""``python -m sipfbm.cli``: the ``sipfbm`` command."""
+"""Run the ``sipfbm`` command as ``python -m sipfbm.cli``."""
 
 import sys
 

@@ -32,9 +32,9 @@ def check_events(z, p, branch, fall_limit, singularity_limit, beta):
     branch : int
         Assembly branch, +1 or -1.
     fall_limit : float
-        Largest |phi|, |theta|, rad.
+        Largest ``|phi|``, ``|theta|``, rad.
     singularity_limit : float
-        Smallest |sin(psi2 - psi1)|.
+        Smallest ``|sin(psi2 - psi1)|``.
     beta : numpy.ndarray, shape (2,)
         Scratch space for the passive angles.
 

@@ -3,14 +3,14 @@
 :func:`sipfbm.sim.simulation.simulate` comes here only when ``model.params.extended``; Table 1's
 model never does, so its runs are exactly what they were. What is simulated:
 
-========================  ==============================  =====================================
-path                      friction, rotor inertia          actuator lag ``T_act``
-========================  ==============================  =====================================
-sampled, ``fast``         yes (RK4, :mod:`sipfbm.engine.simloop`)  yes, exact over each held sample
-sampled, ``reference``    yes (``solve_ivp`` DOP853)       yes, exact (closed form in the rhs)
-continuous, LQR, fast     yes (:mod:`sipfbm.engine.continuous`)  yes, two more integrator states
-continuous, other         refused                          refused
-========================  ==============================  =====================================
+======================  =======================================  ===================================
+path                    friction, rotor inertia                  actuator lag ``T_act``
+======================  =======================================  ===================================
+sampled, ``fast``       yes (RK4, :mod:`sipfbm.engine.simloop`)  yes, exact over each held sample
+sampled, ``reference``  yes (``solve_ivp`` DOP853)               yes, exact (closed form in the rhs)
+continuous, LQR, fast   yes (:mod:`sipfbm.engine.continuous`)    yes, two more integrator states
+continuous, other       refused                                  refused
+======================  =======================================  ===================================
 
 The logged torque (``Trajectory.tau``) is the command, what a rig's log holds; with a lag
 the applied torque trails it.

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-#: Largest |x| for which the reduction keeps the result within 1e-15 of libm (tested), rad.
+#: Largest ``|x|`` for which the reduction keeps the result within 1e-15 of libm (tested), rad.
 RANGE = 1.0e5
 
 _INVPIO2 = 6.36619772367581382433e-01
