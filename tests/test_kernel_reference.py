@@ -19,7 +19,7 @@ from sipfbm.control import LQRController
 
 REF = np.load(Path(__file__).parent / "data" / "kernel_reference.npz")
 MODEL = sipfbm.SIPFBM()
-P = MODEL._p
+P = MODEL.parameter_array
 Z, TAU, FORCE, ARM = REF["z"], REF["tau"], REF["force"], float(REF["arm"])
 RTOL = 1e-12
 

@@ -18,7 +18,7 @@ RIG = sipfbm.Parameters().replace(Jr1=4e-4, Jr2=6e-4, b_q1=0.02, b_beta1=0.003, 
 def _zdot(model, z, tau):
     out = np.empty(8)
     st = _simloop.forward_ext(np.ascontiguousarray(z, float), np.asarray(tau, float), np.zeros(3), 0.0,
-                              model._p, np.array(model.params.extensions()), model.branch, out)
+                              model.parameter_array, np.array(model.params.extensions()), model.branch, out)
     assert st == 0
     return out
 

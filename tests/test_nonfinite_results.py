@@ -82,7 +82,7 @@ def test_the_kernel_marks_each_row_and_never_returns_a_non_finite_ok_row(rows, h
     for nsub in (0, 1, 3):
         out = np.full_like(z, 7.0)
         status = np.full(len(rows), -1, dtype=np.int64)
-        K.dynamics_rows(z, tau, force, 0.3, MODEL._p, 1, h, nsub, out, status, K.new_work())
+        K.dynamics_rows(z, tau, force, 0.3, MODEL.parameter_array, 1, h, nsub, out, status, K.new_work())
         assert set(status) <= {K.STATUS_OK, K.STATUS_NONFINITE, K.STATUS_SINGULAR, K.STATUS_NOT_PD,
                                K.STATUS_UNREACHABLE}
         assert np.all(np.isfinite(out[status == K.STATUS_OK]))

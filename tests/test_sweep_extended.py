@@ -52,9 +52,9 @@ def test_the_extended_lanes_with_every_extension_zero_are_table_1s_lanes():
     n = 800
     table, ext = ({k: np.zeros(40, t) for k, t in (("code", np.int64), ("done", np.int64), ("peak_tilt", float),
                                                   ("peak_tau", float), ("last_out", np.int64))} for _ in range(2))
-    _lockstep.sweep_linear(z0s, model._p, model.branch, 1e-3, n, PAPER.K, PAPER.z_eq, PAPER.tau_limit, FALL_LIMIT,
+    _lockstep.sweep_linear(z0s, model.parameter_array, model.branch, 1e-3, n, PAPER.K, PAPER.z_eq, PAPER.tau_limit, FALL_LIMIT,
                            SINGULARITY_LIMIT, SETTLING_BAND, *table.values())
-    _lockstep.sweep_linear_ext(z0s, model._p, x, model.branch, 1e-3, n, (PAPER.K, PAPER.z_eq, PAPER.tau_limit),
+    _lockstep.sweep_linear_ext(z0s, model.parameter_array, x, model.branch, 1e-3, n, (PAPER.K, PAPER.z_eq, PAPER.tau_limit),
                                (FALL_LIMIT, SINGULARITY_LIMIT, SETTLING_BAND), tuple(ext.values()))
     ok = table["code"] == 0
     assert ok.any() and (~ok).any()

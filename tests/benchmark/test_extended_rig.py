@@ -50,14 +50,14 @@ def test_the_extended_lanes_run_the_simulators_run_of_the_rig():
     out, status = np.empty_like(z), np.zeros(3, np.int64)
     for k in range(max(done) + 1 if max(done) < n else n):
         u = np.array([_lqr(PAPER.K, PAPER.z_eq, PAPER.tau_limit, row) for row in z])
-        _lockstep.step_lanes_ext(z, u, a, np.zeros((3, 3)), 0.0, (model._p, np.array(RIG.extensions()),
+        _lockstep.step_lanes_ext(z, u, a, np.zeros((3, 3)), 0.0, (model.parameter_array, np.array(RIG.extensions()),
                                                                    model.branch), DT, out, status)
         for i, run in enumerate(runs):
             if k < done[i]:
                 assert status[i] == StopCode.OK, (i, k)
                 np.testing.assert_allclose(out[i], run.z[k + 1], rtol=1e-12, atol=1e-13)
                 if k + 1 == done[i] and StopCode(codes[i]).is_event:  # stopped on an event of this state
-                    stop = check_events(out[i].copy(), model._p, model.branch, FALL_LIMIT, SINGULARITY_LIMIT,
+                    stop = check_events(out[i].copy(), model.parameter_array, model.branch, FALL_LIMIT, SINGULARITY_LIMIT,
                                         np.empty(2))
                     assert stop == codes[i], (i, stop, codes[i])
             elif k == done[i] and not StopCode(codes[i]).is_event:  # the step failed: so does the lane's

@@ -39,7 +39,7 @@ def _states(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, n
 def main() -> None:
     rng = np.random.default_rng(20261215)
     model = sipfbm.SIPFBM()
-    p = model._p
+    p = model.parameter_array
     z, tau, force = _states(400, rng)
     n = len(z)
     arm = model.params.lcp

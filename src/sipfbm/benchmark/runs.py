@@ -207,11 +207,11 @@ def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
                "peak_tau": np.zeros(N), "last_out": np.zeros(N, np.int64), "goal_distance": np.full(N, np.nan)}
         z0 = np.ascontiguousarray(z0)
         if x is None:
-            _lockstep.sweep_linear(z0, model._p, model.branch, plan.dt, n, controller.K, controller.z_eq,
+            _lockstep.sweep_linear(z0, model.parameter_array, model.branch, plan.dt, n, controller.K, controller.z_eq,
                                    controller.tau_limit, plan.tilt_limit, SINGULARITY_LIMIT, plan.end_band,
                                    rec["code"], rec["done"], rec["peak_tilt"], rec["peak_tau"], rec["last_out"])
         else:
-            _lockstep.sweep_linear_ext(z0, model._p, x, model.branch, plan.dt, n,
+            _lockstep.sweep_linear_ext(z0, model.parameter_array, x, model.branch, plan.dt, n,
                                        (controller.K, controller.z_eq, controller.tau_limit),
                                        (float(plan.tilt_limit), SINGULARITY_LIMIT, float(plan.end_band)),
                                        tuple(rec[k] for k in ("code", "done", "peak_tilt", "peak_tau", "last_out")))
@@ -224,7 +224,7 @@ def _linear_group(plan, plant, controller, settings, z0, seeds) -> dict[str, np.
               else np.zeros((1, N, 2)))
     force, rows = _forces(settings, plan)
     rec = run_lanes(
-        np.ascontiguousarray(z0), model._p, model.branch, plan.dt, n, controller.K, controller.z_eq,
+        np.ascontiguousarray(z0), model.parameter_array, model.branch, plan.dt, n, controller.K, controller.z_eq,
         controller.tau_limit, steps=np.stack([se.steps for se in sensors]), noise=noise,
         filtered=np.array([se.velocity == "filtered" for se in sensors]),
         alpha=np.array([filter_gain(CUTOFF_HZ, plan.dt)] * N), delay=np.array([s.delay for s in settings], np.int64),

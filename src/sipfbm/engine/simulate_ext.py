@@ -72,7 +72,7 @@ singularity_limit, method, substeps, rtol, atol, Z, TAU, Y :
     """
     from sipfbm.engine import simloop as _simloop
 
-    p, x = model._p, np.array(model.params.extensions())
+    p, x = model.parameter_array, np.array(model.params.extensions())
     if method == "fast" and linear:
         A = np.zeros((n + 1, 2))
         done, code = _simloop.run_linear_ext(z0, p, x, model.branch, dt, substeps, controller.K,
@@ -103,7 +103,7 @@ def _loop(model, controller, z0, dt, n, delay, steps, noise, filtered, alpha, fo
         TAU[i] = tau
         u_held = np.ascontiguousarray(tau, dtype=float)
         if method == "fast":
-            st = _simloop.advance_ext(z, u_held, a, np.ascontiguousarray(force[i]), arm, model._p, x,
+            st = _simloop.advance_ext(z, u_held, a, np.ascontiguousarray(force[i]), arm, model.parameter_array, x,
                                       model.branch, dt, substeps, znew)
         else:
             st = _advance_reference(model, x, z, u_held, a, force[i], arm, dt, rtol, atol, znew)
@@ -111,7 +111,7 @@ def _loop(model, controller, z0, dt, n, delay, steps, noise, filtered, alpha, fo
             return i, int(st)
         z = znew.copy()
         Z[i + 1] = z
-        code = check_events(z, model._p, model.branch, fall_limit, singularity_limit, np.empty(2))
+        code = check_events(z, model.parameter_array, model.branch, fall_limit, singularity_limit, np.empty(2))
         if code:
             return i + 1, int(code)
     return n, 0
@@ -130,7 +130,7 @@ def _advance_reference(model, x, z, u, a, force, arm, dt, rtol, atol, out) -> in
     def rhs(s, zz):
         for r in range(2):
             ai[r] = _simloop.lag(u[r], a[r], s, T)
-        st = _simloop.forward_ext(np.ascontiguousarray(zz), ai, f, arm, model._p, x, model.branch, zdot)
+        st = _simloop.forward_ext(np.ascontiguousarray(zz), ai, f, arm, model.parameter_array, x, model.branch, zdot)
         if st:
             status[0] = st
             return np.zeros(8)
@@ -163,7 +163,7 @@ T, Z, TAU :
     """
     from sipfbm.engine import continuous as _continuous
 
-    return _continuous.run_lqr_ext(z0, model._p, model.branch, controller.K, controller.z_eq,
+    return _continuous.run_lqr_ext(z0, model.parameter_array, model.branch, controller.K, controller.z_eq,
                                    controller.tau_limit, edges, forces, arm, t_grid, fall_limit,
                                    singularity_limit, rtol, atol, budget, T, Z, TAU,
                                    np.array(model.params.extensions()))

@@ -85,7 +85,7 @@ class SampleStep:
         if self._x is None:
             from sipfbm.engine import kernels as k
 
-            k.dynamics_rows(Z, TAU, np.zeros((n, 3)), 0.0, m._p, m.branch, h, self.substeps, out, status,
+            k.dynamics_rows(Z, TAU, np.zeros((n, 3)), 0.0, m.parameter_array, m.branch, h, self.substeps, out, status,
                             k.new_work())
             return out, status, TAU[0].copy()
         from sipfbm.engine import simloop as _simloop
@@ -93,7 +93,7 @@ class SampleStep:
         force, a_end = np.zeros(3), a.copy()
         for row in range(n):
             a_row = a.copy()
-            status[row] = _simloop.advance_ext(Z[row], TAU[row], a_row, force, 0.0, m._p, self._x, m.branch,
+            status[row] = _simloop.advance_ext(Z[row], TAU[row], a_row, force, 0.0, m.parameter_array, self._x, m.branch,
                                                self.dt, self.substeps, out[row])
             if row == 0:
                 a_end = a_row

@@ -215,6 +215,17 @@ class SIPFBM:
     def __repr__(self) -> str:
         return f"SIPFBM(params={self.params!r}, branch={self.branch})"
 
+    @property
+    def parameter_array(self) -> np.ndarray:
+        """Table 1's parameters as the compiled kernels take them: (18,), SI units, read-only.
+
+        Returns
+        -------
+        numpy.ndarray, shape (18,)
+            :meth:`sipfbm.Parameters.as_array` of :attr:`params`, made once.
+        """
+        return self._p
+
     def __getstate__(self) -> dict:
         """The model without its compiled single-state entry (rebuilt on first use after unpickling).
 

@@ -236,7 +236,7 @@ def _start_event(model, z0, fall_limit, singularity_limit) -> Trajectory | None:
     """A start already past the fall limit (or too near a singularity) ends the run at t = 0, in both paths."""
     from sipfbm.engine.events import check_events
 
-    code = int(check_events(z0, model._p, model.branch, fall_limit, singularity_limit, np.empty(2)))
+    code = int(check_events(z0, model.parameter_array, model.branch, fall_limit, singularity_limit, np.empty(2)))
     if not code:
         return None
     stop = StopCode(code)
@@ -258,7 +258,7 @@ def _sampled(model, controller, z0, t_final, dt, sensors, delay, knocks, arm, fa
     Z = np.full((n + 1, 8), np.nan)
     TAU = np.full((n + 1, 2), np.nan)
     Y = np.full((n + 1, 8), np.nan)
-    p = model._p
+    p = model.parameter_array
     linear = _is_linear(controller)
     if method == "solve_ivp":
         method = "reference"
@@ -297,7 +297,7 @@ def _advance_reference(model, z, tau, force, arm, t0, t1, rtol, atol):
         budget[0] -= 1
         if budget[0] < 0:
             raise _Stop(int(StopCode.STIFF))
-        k.dynamics_rows(zz.reshape(1, 8), trow, frow, arm, model._p, model.branch, 0.0, 0, out, st, work)
+        k.dynamics_rows(zz.reshape(1, 8), trow, frow, arm, model.parameter_array, model.branch, 0.0, 0, out, st, work)
         if st[0]:
             raise _Stop(int(st[0]))
         return out[0].copy()
@@ -340,7 +340,7 @@ def _sampled_python(model, controller, z0, dt, n, delay, steps, noise, filtered,
         TAU[i] = tau
         if method == "fast":
             k.dynamics_rows(z.reshape(1, 8), np.ascontiguousarray(tau, dtype=float).reshape(1, 2),
-                            force[i].reshape(1, 3), arm, model._p, model.branch, dt / substeps, substeps, out, st, work)
+                            force[i].reshape(1, 3), arm, model.parameter_array, model.branch, dt / substeps, substeps, out, st, work)
             if st[0]:
                 return i, int(st[0])
             z = out[0].copy()
@@ -351,7 +351,7 @@ def _sampled_python(model, controller, z0, dt, n, delay, steps, noise, filtered,
             except _Stop as stop:
                 return i, stop.code
         Z[i + 1] = z
-        code = check_events(z, model._p, model.branch, fall_limit, singularity_limit, np.empty(2))
+        code = check_events(z, model.parameter_array, model.branch, fall_limit, singularity_limit, np.empty(2))
         if code:
             return i + 1, int(code)
     return n, 0
@@ -410,7 +410,7 @@ def _continuous(model, controller, z0, t_final, knocks, arm, fall_limit, singula
 
     from sipfbm.engine import kernels as k
 
-    p, branch = model._p, model.branch
+    p, branch = model.parameter_array, model.branch
     out = np.empty((1, 8))
     st = np.zeros(1, dtype=np.int64)
     work = k.new_work()
@@ -509,7 +509,7 @@ def _continuous_compiled(model, controller, z0, t_final, knocks, arm, fall_limit
         rows, code, _ = continuous_lqr(model, controller, z0, edges, forces, arm, t_grid, fall_limit,
                                        singularity_limit, rtol, atol, budget, T, Z, TAU)
     else:
-        rows, code, _ = _continuous.run_lqr(z0, model._p, model.branch, controller.K, controller.z_eq,
+        rows, code, _ = _continuous.run_lqr(z0, model.parameter_array, model.branch, controller.K, controller.z_eq,
                                             controller.tau_limit, edges, forces, arm, t_grid, fall_limit,
                                             singularity_limit, rtol, atol, budget, T, Z, TAU)
     rows, code = int(rows), int(code)

@@ -222,7 +222,7 @@ def sweep(model: SIPFBM, controller: LQRController, z0s, t_final: float = 10.0, 
     peak_tau = np.zeros(runs)
     t0 = time.perf_counter()
     x = np.array(model.params.extensions()) if model.params.extended else None  # Table 1's rig: its own kernel
-    tasks = [(lo, z0s[lo:lo + _CHUNK], model._p, model.branch, dt, n, controller.K, controller.z_eq,
+    tasks = [(lo, z0s[lo:lo + _CHUNK], model.parameter_array, model.branch, dt, n, controller.K, controller.z_eq,
               controller.tau_limit, fall_limit, x) for lo in range(0, runs, _CHUNK)]
     with LocalExecutor(workers) as executor:  # the benchmark's engine: chunks over threads
         for task, rec in executor.run(_chunk, tasks):
