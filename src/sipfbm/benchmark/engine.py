@@ -30,6 +30,7 @@ from typing import Callable, Iterable, Iterator
 
 from sipfbm.core.checks import setting
 from sipfbm.core.errors import SettingsError
+from sipfbm.core.extras import MissingExtraError, require
 
 #: Seconds to wait for a Dask scheduler to answer.
 SCHEDULER_TIMEOUT = 5.0
@@ -146,7 +147,10 @@ def probe_scheduler(address: str, timeout: float) -> None:
     SettingsError
         Naming ``scheduler``: no answer within ``timeout`` (nothing listens, or something silent), an
         answer that is not Dask's or not a scheduler's (a worker), ``tls://`` without TLS settings.
+    MissingExtraError
+        dask.distributed is not installed (the message says ``pip install 'sipfbm[distributed]'``).
     """
+    _require_distributed("probing a Dask scheduler")
     from distributed import Security
 
     args = Security().get_connection_args("client")
@@ -171,6 +175,11 @@ def probe_scheduler(address: str, timeout: float) -> None:
         said = repr(kind)  # the peer's own words: cut
         raise SettingsError(f"{address} is not a Dask scheduler (it says it is a {said[:60]}); give the "
                             "scheduler's address", ("scheduler",))
+
+
+def _require_distributed(purpose: str) -> None:
+    """Raise :class:`~sipfbm.core.extras.MissingExtraError` for ``purpose`` if dask.distributed is not installed."""
+    require("distributed", extra="distributed", purpose=purpose, dist="dask.distributed")
 
 
 def _probe(address: str, timeout: float, args: dict, outcome: dict) -> None:
@@ -280,8 +289,11 @@ class DaskExecutor:
     Raises
     ------
     SettingsError
-        Neither or both of ``scheduler`` and ``local_workers``; an address of another form; Dask not
-        installed (naming the extra); on entering, a scheduler that does not answer as one within ``timeout``.
+        Neither or both of ``scheduler`` and ``local_workers``; an address of another form; on entering, a
+        scheduler that does not answer as one within ``timeout``.
+    MissingExtraError
+        On entering, dask.distributed (or, for a local cluster, cryptography) not installed: the message says
+        ``pip install 'sipfbm[distributed]'``.
     """
 
     def __init__(self, scheduler: str | None = None, local_workers: int | None = None, *,
@@ -313,11 +325,9 @@ class DaskExecutor:
             self._close()
 
     def _open(self) -> None:
-        try:
-            from distributed import Client, LocalCluster
-        except ImportError:
-            raise SettingsError("the Dask engine needs dask.distributed: pip install 'sipfbm[distributed]'",
-                                ("scheduler",)) from None
+        _require_distributed("the Dask engine")  # a missing package, not a setting: MissingExtraError
+        from distributed import Client, LocalCluster
+
         where = self.scheduler or "the local cluster"
         try:
             if self.scheduler is not None:
@@ -332,7 +342,7 @@ class DaskExecutor:
                                 f"({type(exc).__name__})", ("scheduler",)) from None
         except (ValueError, TypeError, ImportError, KeyError, AssertionError) as exc:  # a scheduler that refuses us
             self._close()
-            if isinstance(exc, SettingsError):
+            if isinstance(exc, (SettingsError, MissingExtraError)):  # ours: already says what is wrong
                 raise
             raise SettingsError(f"cannot use {'the Dask scheduler ' + self.scheduler if self.scheduler else where}: "
                                 f"{type(exc).__name__}: {exc}", ("scheduler",)) from None
@@ -346,11 +356,8 @@ class DaskExecutor:
         import dask
         from distributed import Security
 
-        try:
-            security = Security.temporary()
-        except ImportError:
-            raise SettingsError("a local Dask cluster needs the cryptography package for its TLS credentials: "
-                                "pip install 'sipfbm[distributed]'", ("local_workers",)) from None
+        require("cryptography", extra="distributed", purpose="a local Dask cluster's TLS credentials")
+        security = Security.temporary()
         self._scratch = tempfile.mkdtemp(prefix="sipfbm-dask-")  # 0700: the workers' spill and lock files
         no_pages = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
         with warnings.catch_warnings(), dask.config.set(no_pages):  # the workers take the config as they start

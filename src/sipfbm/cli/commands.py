@@ -643,10 +643,11 @@ def codegen(check: bool) -> None:
     src/sipfbm/model/numeric_generated.py (the numeric model), model/casadi_generated.py (the CasADi model) and
     model/regressor_generated.py (the identification regressor).
     """
-    try:
-        from sipfbm.symbolic import codegen as cg, codegen_casadi as cgc, regressor as cgr
-    except ImportError as exc:
-        raise CLIError(f"codegen needs SymPy ({exc}); install with `pip install sipfbm[symbolic]`") from None
+    from sipfbm.core.extras import require
+
+    require("sympy", extra="symbolic", purpose="sipfbm codegen", dist="SymPy")  # else one line, exit status 2
+    from sipfbm.symbolic import codegen as cg, codegen_casadi as cgc, regressor as cgr
+
     if check:
         results = [cg.check(), cgc.check(), cgr.check()]
         for ok, message in results:

@@ -45,6 +45,26 @@ def install_hint(extra: str) -> str:
     return f"pip install 'sipfbm[{extra}]'"
 
 
+def missing_message(purpose: str, dist: str, extra: str) -> str:
+    """The one message of a missing extra.
+
+    Parameters
+    ----------
+    purpose : str
+        What needs the package.
+    dist : str
+        The missing distribution.
+    extra : str
+        The extra that brings it.
+
+    Returns
+    -------
+    str
+        ``<purpose> needs <dist>, which is not installed: pip install 'sipfbm[<extra>]'``.
+    """
+    return f"{purpose} needs {dist}, which is not installed: {install_hint(extra)}"
+
+
 def require(name: str, *, extra: str, purpose: str, dist: str | None = None) -> ModuleType:
     """Import the optional module ``name``, or raise :class:`MissingExtraError` naming the extra.
 
@@ -73,5 +93,4 @@ def require(name: str, *, extra: str, purpose: str, dist: str | None = None) -> 
         return importlib.import_module(name)
     except ImportError:
         dist = dist or name.split(".")[0]
-        raise MissingExtraError(f"{purpose} needs {dist}, which is not installed: {install_hint(extra)}",
-                                dist) from None
+        raise MissingExtraError(missing_message(purpose, dist, extra), dist) from None

@@ -9,10 +9,10 @@ Importing :mod:`sipfbm` itself never imports Gymnasium.
 
 from __future__ import annotations
 
-try:
-    import gymnasium
-except ImportError as exc:  # pragma: no cover - exercised by a subprocess test
-    raise ImportError("sipfbm.envs needs Gymnasium 1.x: pip install 'sipfbm[rl]'") from exc
+from sipfbm.core.extras import require
+
+# Without Gymnasium: a MissingExtraError (an ImportError) saying ``pip install 'sipfbm[rl]'``.
+gymnasium = require("gymnasium", extra="rl", purpose="sipfbm.envs (the Gymnasium environments)", dist="Gymnasium")
 
 from sipfbm.envs.balance import BalanceEnv
 from sipfbm.envs.config import EnvConfig

@@ -12,6 +12,7 @@ from sipfbm.engine import kernels as _kernels
 from sipfbm.core import state as S
 from sipfbm.scenario.disturbances import force_schedule, knock_arm
 from sipfbm.core.errors import SettingsError
+from sipfbm.core.extras import MissingExtraError, install_hint, missing_message
 from sipfbm.core.stops import SINGULARITY_LIMIT, StopCode
 from sipfbm.envs.config import (
     Q_BOUND,
@@ -332,8 +333,24 @@ def _start(z0: Any) -> np.ndarray:
     return z
 
 
+class RenderPackageMissing(gymnasium.error.DependencyNotInstalled, MissingExtraError):
+    """``render_mode='rgb_array'`` without the ``[viz]`` extra: Gymnasium's error and ``MissingExtraError``.
+
+    Parameters
+    ----------
+    message : str
+        One line: what is missing and ``pip install 'sipfbm[viz]'``.
+    missing : str or None
+        The missing distribution (``"mujoco"``), if known.
+    """
+
+
 def _renderer(params):
-    """A :class:`sipfbm.viz.render.RigRenderer`, or a DependencyNotInstalled naming the extra."""
+    """A :class:`sipfbm.viz.render.RigRenderer`, or a DependencyNotInstalled naming the extra.
+
+    A missing package raises :class:`RenderPackageMissing` (also a ``MissingExtraError``); a renderer
+    that does not work here (no OpenGL back end) Gymnasium's ``DependencyNotInstalled``.
+    """
     from sipfbm.viz.deps import VizError
 
     try:
@@ -341,5 +358,10 @@ def _renderer(params):
 
         return RigRenderer(params)
     except (ImportError, VizError) as exc:
-        raise gymnasium.error.DependencyNotInstalled(
-            f"render_mode='rgb_array' needs MuJoCo and an OpenGL back end: pip install 'sipfbm[viz]' ({exc})") from exc
+        if isinstance(exc, MissingExtraError):  # viz.deps.MissingVizPackage: the message of every extra
+            raise RenderPackageMissing(missing_message("render_mode='rgb_array'", exc.missing, "viz"),
+                                       exc.missing) from exc
+        message = f"render_mode='rgb_array' needs MuJoCo and an OpenGL back end: {install_hint('viz')} ({exc})"
+        if isinstance(exc, ImportError):  # a failed import inside sipfbm.viz.render
+            raise RenderPackageMissing(message, exc.name) from exc
+        raise gymnasium.error.DependencyNotInstalled(message) from exc

@@ -3,7 +3,8 @@
 Rooms (none is imported here, so ``import sipfbm.viz`` imports nothing heavy):
 
 * :mod:`sipfbm.viz.deps` -- :class:`~sipfbm.viz.deps.VizError` and the lazy imports of the
-  optional ``[viz]`` extra (``mujoco``, ``imageio-ffmpeg``, ``Pillow``) with a one-line hint.
+  optional ``[viz]`` extra (``mujoco``, ``imageio-ffmpeg``, ``Pillow``): a missing one raises
+  :class:`~sipfbm.viz.deps.MissingVizPackage` (a ``VizError`` and a ``MissingExtraError``) with a one-line hint.
 * :mod:`sipfbm.viz.frames` -- :class:`~sipfbm.viz.frames.Animation`: a run resampled at the
   frame rate (poses, signals, knocks, the stop event) and :func:`~sipfbm.viz.frames.rig_points`,
   the rig's joints in 3-D from the full coordinates.

@@ -7,19 +7,24 @@ the overlay). The HTML viewer needs none of them.
 
 from __future__ import annotations
 
-import importlib
+import importlib.util
+import sys
 from types import ModuleType
 
+from sipfbm.core import extras
 from sipfbm.core.errors import SipfbmError
+from sipfbm.core.extras import MissingExtraError, install_hint, missing_message
 
 #: What to install, said in every missing-dependency message.
-INSTALL_HINT = "pip install 'sipfbm[viz]'"
+INSTALL_HINT = install_hint("viz")
 #: Import name -> distribution name of each optional dependency.
 PACKAGES = {"mujoco": "mujoco", "imageio_ffmpeg": "imageio-ffmpeg", "PIL": "Pillow"}
 
 
 class VizError(SipfbmError):
     """A picture or video cannot be made here: a missing package or renderer (the message says which).
+
+    A missing package raises the subclass :class:`MissingVizPackage`.
 
     Parameters
     ----------
@@ -39,8 +44,23 @@ class VizError(SipfbmError):
         self.missing = missing
 
 
+class MissingVizPackage(VizError, MissingExtraError):
+    """A package of the ``[viz]`` extra is not installed: a :class:`VizError` and a ``MissingExtraError``.
+
+    Code that catches :class:`VizError` (any reason a picture cannot be made) and code that catches
+    :class:`~sipfbm.core.extras.MissingExtraError` (the one error of every extra) both catch it.
+
+    Parameters
+    ----------
+    message : str
+        One line: what needs what, and ``pip install 'sipfbm[viz]'``.
+    missing : str or None
+        The missing distribution (``"mujoco"``, ``"imageio-ffmpeg"``, ``"Pillow"``).
+    """
+
+
 def require(name: str, purpose: str) -> ModuleType:
-    """Import the optional module ``name``, or raise :class:`VizError` saying what to install.
+    """Import the optional module ``name``, or raise :class:`MissingVizPackage` saying what to install.
 
     Parameters
     ----------
@@ -56,11 +76,41 @@ def require(name: str, purpose: str) -> ModuleType:
 
     Raises
     ------
-    VizError
+    MissingVizPackage
+        ``<purpose> needs <package>, which is not installed: pip install 'sipfbm[viz]'`` (a :class:`VizError`
+        and a :class:`~sipfbm.core.extras.MissingExtraError`).
+    """
+    dist = PACKAGES.get(name.split(".")[0], name.split(".")[0])
+    try:
+        return extras.require(name, extra="viz", purpose=purpose, dist=dist)
+    except MissingExtraError as exc:
+        raise MissingVizPackage(str(exc), exc.missing) from None
+
+
+def check_installed(name: str, purpose: str) -> None:
+    """Raise :class:`MissingVizPackage` if the optional module ``name`` is not installed, without importing it.
+
+    For a module whose import must wait (``mujoco`` reads ``MUJOCO_GL`` when imported).
+
+    Parameters
+    ----------
+    name : str
+        Import name, a key of :data:`PACKAGES`.
+    purpose : str
+        What it is needed for (said in the message).
+
+    Raises
+    ------
+    MissingVizPackage
         ``<purpose> needs <package>, which is not installed: pip install 'sipfbm[viz]'``.
     """
+    top = name.split(".")[0]
+    if sys.modules.get(top) is not None:
+        return
     try:
-        return importlib.import_module(name)
-    except ImportError:
-        dist = PACKAGES.get(name.split(".")[0], name.split(".")[0])
-        raise VizError(f"{purpose} needs {dist}, which is not installed: {INSTALL_HINT}", dist) from None
+        found = top not in sys.modules and importlib.util.find_spec(top) is not None  # None in sys.modules: hidden
+    except (ImportError, ValueError):
+        found = False
+    if not found:
+        dist = PACKAGES.get(top, top)
+        raise MissingVizPackage(missing_message(purpose, dist, "viz"), dist)

@@ -39,7 +39,7 @@ from sipfbm.core import state as S
 from sipfbm.core.children import preexec
 from sipfbm.core.errors import SettingsError
 from sipfbm.core.params import Parameters
-from sipfbm.viz.deps import VizError, require
+from sipfbm.viz.deps import VizError, check_installed, require
 
 #: Back ends tried, in order, when ``MUJOCO_GL`` is not set.
 BACKENDS = ("egl", "osmesa")
@@ -82,6 +82,8 @@ def choose_backend() -> str:
 
     Raises
     ------
+    MissingVizPackage
+        ``mujoco`` is not installed (a :class:`VizError`).
     VizError
         No back end renders here (the message says what to install), or ``mujoco`` was
         imported before without ``MUJOCO_GL`` (it then wants a display).
@@ -89,6 +91,7 @@ def choose_backend() -> str:
     global _chosen
     if _chosen is not None:
         return _chosen
+    check_installed("mujoco", "rendering")  # else every back end's probe fails, as if none worked
     if os.environ.get("MUJOCO_GL"):
         _chosen = os.environ["MUJOCO_GL"]
         return _chosen
@@ -125,7 +128,8 @@ class RigRenderer:
     Raises
     ------
     VizError
-        ``mujoco`` is not installed, or no OpenGL back end works (see :func:`choose_backend`).
+        ``mujoco`` is not installed (:class:`~sipfbm.viz.deps.MissingVizPackage`, also a
+        ``MissingExtraError``), or no OpenGL back end works (see :func:`choose_backend`).
     SettingsError
         A size out of range or an unknown camera.
     """
