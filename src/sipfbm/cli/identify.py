@@ -1,4 +1,4 @@
-"""``sipfbm identify LOG ... [-o rig.toml]``: the rig's base parameters from logged runs.
+"""``sipfbm identify``: a rig's base parameters from its logged runs (``-o rig.toml`` writes them).
 
 Heavy imports (SciPy, matplotlib) happen inside the command. Errors are SipfbmError
 subclasses, which the CLI's ``main()`` prints on one line with exit status 2.

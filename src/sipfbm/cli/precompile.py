@@ -1,4 +1,4 @@
-"""Compile the numba kernels before their first use, into numba's disk cache (``sipfbm compile``).
+"""``sipfbm compile``: the numba kernels compiled into numba's disk cache before their first use.
 
 The compiled kernels of this package are cached on disk by numba
 (:mod:`sipfbm.engine.jitcache`): a machine compiles each once, and every later
