@@ -48,3 +48,38 @@ def test_the_number_of_threads_does_not_change_the_results():
     for name in ("code", "t_end", "settling_time", "peak_tilt", "peak_torque"):
         np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
     assert one.summary()["balanced"] == 8
+
+
+# ---- the command: a torque limit, every stop named and explained ----------------------------------
+
+def _sweep_cli(capsys, *args):
+    from sipfbm.cli.commands import main
+
+    code = main(["sweep", "--runs", "40", "--t-final", "2", "--max-tilt-deg", "20", *args])
+    out = capsys.readouterr().out
+    assert code == 0
+    return out
+
+
+def test_the_sweep_command_limits_the_torque_to_the_supervisors_by_default(capsys):
+    import json
+
+    limited = json.loads(_sweep_cli(capsys, "--json"))
+    free = json.loads(_sweep_cli(capsys, "--json", "--tau-limit", "inf"))
+    assert limited["tau_limit_Nm"] == 1.0 and limited["peak_torque_max_Nm"] == 1.0  # 20 deg starts saturate
+    assert free["peak_torque_max_Nm"] > 1.0
+
+
+def test_the_sweep_command_counts_every_kind_of_stop_and_says_what_it_means(capsys):
+    import json
+
+    from sipfbm.core.stops import StopCode
+
+    summary = json.loads(_sweep_cli(capsys, "--json"))
+    stops = summary["stops"]
+    assert stops and "OK" not in stops and stops.get("FELL", 0) == summary["fell"] > 0
+    assert summary["balanced"] + sum(stops.values()) <= summary["runs"]
+    table = _sweep_cli(capsys)
+    for name in stops:
+        assert f"  {name}: {StopCode[name].meaning}" in table
+        assert f"{StopCode[name].word} ({name}) {stops[name]}" in table

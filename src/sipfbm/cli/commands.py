@@ -311,6 +311,50 @@ def scenarios(as_json: bool, show: str | None = None) -> None:
         click.echo(f"{name:{width}s}  {description}")
 
 
+#: The sweep's default torque limit, N m: the real-time supervisor's (what a run on the rig would allow).
+SWEEP_TAU_LIMIT = 1.0
+
+
+def sweep_table(summary: dict) -> str:
+    """The sweep's summary as a table for a terminal: units, rounded figures, and what each stop means.
+
+    Parameters
+    ----------
+    summary : dict
+        :meth:`sipfbm.sim.sweep.SweepResult.summary` with the command's settings added (``t_final_s``,
+        ``dt_s``, ``max_tilt_deg``, ``gains``, ``seed``, ``tau_limit_Nm``).
+
+    Returns
+    -------
+    str
+        The lines, joined.
+    """
+    from sipfbm.core.stops import StopCode
+    from sipfbm.sim.sweep import SETTLING_BAND
+
+    s = summary
+    limit = "none" if math.isinf(s["tau_limit_Nm"]) else f"{s['tau_limit_Nm']:g} N m"
+    stops = ", ".join(f"{StopCode[name].word} ({name}) {n}" for name, n in s["stops"].items()) or "none"
+
+    def seconds(v):
+        return "-" if v is None else f"{v:.3f} s"
+
+    rows = [("runs", f"{s['runs']} of {s['t_final_s']:g} s at {1 / s['dt_s']:g} Hz from tilts up to "
+                     f"{s['max_tilt_deg']:g} deg (seed {s['seed']})"),
+            ("controller", f"{s['gains']} gains, torque limit {limit}"),
+            ("balanced", f"{s['balanced']} of {s['runs']} (completed, the tilt within "
+                         f"{math.degrees(SETTLING_BAND):g} deg at the end)"),
+            ("stopped early", stops),
+            ("settling time", f"median {seconds(s['settling_time_median_s'])}, "
+                              f"p95 {seconds(s['settling_time_p95_s'])} (balanced runs)"),
+            ("peak tilt", f"{s['peak_tilt_max_deg']:.2f} deg"),
+            ("peak torque", f"{s['peak_torque_max_Nm']:.3f} N m"),
+            ("wall time", f"{s['wall_time_s']:.2f} s ({s['runs_per_s']:.0f} runs/s, {s['workers']} workers)")]
+    lines = [f"{name:14s} {value}" for name, value in rows]
+    lines += [f"  {name}: {StopCode[name].meaning}" for name in s["stops"]]
+    return "\n".join(lines)
+
+
 @cli.command(short_help="Monte Carlo of closed-loop runs from random tilts.")
 @click.option("--runs", type=click.IntRange(min=1), default=1000, show_default=True)
 @click.option("--t-final", "t_final", type=float, default=10.0, show_default=True, help="Duration of each run, s.")
@@ -319,10 +363,12 @@ def scenarios(as_json: bool, show: str | None = None) -> None:
               help="Initial phi, theta uniform in +-this, deg.")
 @click.option("--gains", type=click.Choice(["paper", "lqr", "dlqr"]), default="paper", show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--tau-limit", "tau_limit", type=float, default=SWEEP_TAU_LIMIT, show_default=True,
+              help="Torque limit of each motor, N m (the rig supervisor's default; inf for none).")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Threads (default: all CPUs).")
 @_params_option
 @_json_option
-def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str, seed: int,
+def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str, seed: int, tau_limit: float,
           workers: int | None, params_file: str | None, as_json: bool) -> None:
     """Monte Carlo: RUNS closed-loop runs at 1 kHz ZOH from random initial tilts, on all cores."""
     import math
@@ -332,21 +378,22 @@ def sweep(runs: int, t_final: float, dt: float, max_tilt_deg: float, gains: str,
     from sipfbm.model.dynamics import SIPFBM
 
     with _options_named({"t_final": "--t-final", "dt": "--dt", "max_tilt": "--max-tilt-deg", "seed": "--seed",
-                         "runs": "--runs", "workers": "--workers", "fall_limit": "--t-final"}):
+                         "runs": "--runs", "workers": "--workers", "fall_limit": "--t-final",
+                         "tau_limit": "--tau-limit"}):
         params = _load_params(params_file)
-        controller = design_controller(gains, params, dt)
+        controller = design_controller(gains, params, dt, tau_limit=tau_limit)
         model = SIPFBM(params)
         z0s = sw.random_tilts(runs, math.radians(max_tilt_deg), seed)
         sw.sweep(model, controller, z0s[:1], t_final, dt, dry_run=True)
     with progress(runs, "sweep") as bar:
         result = sw.sweep(model, controller, z0s, t_final, dt, workers=workers, progress=bar.update)
     summary = result.summary()
-    summary.update({"t_final_s": t_final, "dt_s": dt, "max_tilt_deg": max_tilt_deg, "gains": gains, "seed": seed})
+    summary.update({"t_final_s": t_final, "dt_s": dt, "max_tilt_deg": max_tilt_deg, "gains": gains, "seed": seed,
+                    "tau_limit_Nm": tau_limit})
     if as_json:
         click.echo(dumps(summary, indent=2))
         return
-    for key, value in summary.items():
-        click.echo(f"{key:24s} {value}")
+    click.echo(sweep_table(summary))
 
 
 @cli.command("run", short_help="Balance the rig in real time at 1 kHz (sim or comedi).")

@@ -49,6 +49,11 @@ class StopCode(IntEnum):
         return _WORDS[self]
 
     @property
+    def meaning(self) -> str:
+        """What the stop means, in a few words (the module docstring's table): for a report's legend."""
+        return _MEANINGS[self]
+
+    @property
     def is_event(self) -> bool:
         """True for a stop decided on a state that was reached (fell, near a singularity, stiff),
         False for a failure of the step that would have produced the next state."""
@@ -100,4 +105,15 @@ _WORDS = {
     StopCode.FELL: "fell",
     StopCode.NEAR_SINGULAR: "singular",
     StopCode.STIFF: "stiff",
+}
+
+_MEANINGS = {
+    StopCode.OK: "nothing stopped the run",
+    StopCode.NONFINITE: "the state (or the input) became NaN or infinite",
+    StopCode.UNREACHABLE: "the five-bar cannot assemble at (q1, q2)",
+    StopCode.SINGULAR: "links 2 and 3 collinear (parallel singularity)",
+    StopCode.NOT_PD: "the reduced inertia matrix is not positive definite",
+    StopCode.FELL: "the tilt passed the fall limit",
+    StopCode.NEAR_SINGULAR: "within the singularity limit of a parallel singularity",
+    StopCode.STIFF: "the closed loop is too stiff to integrate",
 }

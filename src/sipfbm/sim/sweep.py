@@ -82,14 +82,33 @@ class SweepResult:
         """Runs that completed and ended within the settling band."""
         return (self.code == StopCode.OK) & np.isfinite(self.settling_time)
 
+    def stops(self) -> dict[str, int]:
+        """How many runs stopped early, by kind (the member names of :class:`~sipfbm.core.stops.StopCode`).
+
+        Returns
+        -------
+        dict of str to int
+            ``{"FELL": 5, "NEAR_SINGULAR": 1}``: every kind that stopped a run, none that did not.
+        """
+        codes, counts = np.unique(self.code[self.code != StopCode.OK], return_counts=True)
+        return {StopCode(int(c)).name: int(n) for c, n in zip(codes, counts)}
+
     def summary(self) -> dict:
-        """JSON-ready figures of the sweep."""
+        """JSON-ready figures of the sweep.
+
+        Returns
+        -------
+        dict
+            ``runs``, ``balanced``, ``fell``, ``stops`` (:meth:`stops`), settling-time median and
+            95th percentile (s, of the balanced runs), peak tilt (deg), peak torque (N m), wall time (s),
+            runs per second and the workers.
+        """
         st = self.settling_time[self.balanced]
         return {
             "runs": int(len(self.code)),
             "balanced": int(self.balanced.sum()),
             "fell": int((self.code == StopCode.FELL).sum()),
-            "other_stops": int(((self.code != StopCode.OK) & (self.code != StopCode.FELL)).sum()),
+            "stops": self.stops(),
             "settling_time_median_s": float(np.median(st)) if st.size else None,
             "settling_time_p95_s": float(np.percentile(st, 95)) if st.size else None,
             "peak_tilt_max_deg": float(np.degrees(self.peak_tilt.max())),
