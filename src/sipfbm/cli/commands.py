@@ -945,6 +945,9 @@ def _run_cli(argv: list[str] | None, signals) -> int:
     except SystemExit as exc:  # a command that ends with sys.exit(status), e.g. a run the supervisor stopped
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except (click.exceptions.Abort, KeyboardInterrupt):
+        # The command is over: the interrupt, freed once handled here, is not one that C code swallowed
+        # (else the abort would send the signal again, into the exit).
+        signals.active = False
         by = "" if signals.first in (None, signal.SIGINT) else f" by {signal.Signals(signals.first).name}"
         click.echo(f"sipfbm: aborted{by}", err=True)
         return 2
