@@ -6,31 +6,9 @@ subclasses, which the CLI's ``main()`` prints on one line with exit status 2.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import click
-
-
-def _friction_lines(result) -> list[str]:
-    lines = []
-    for name, (value, se) in result.friction().items():
-        held = "written as 0: a negative estimate within 3 standard errors or under 1 % of the torques" \
-            if value < 0 else "the field above holds the estimate"
-        lines.append(f"# {name}: estimate {value:.3g}, standard error {se:.3g} ({held})")
-    return lines
-
-
-def _lag_and_offset_lines(result) -> list[str]:
-    if result.lag is None:
-        lines = [f"# T_act: given ({result.settings['T_act']:.6g} s), not fitted"]
-    else:
-        lines = [f"# T_act: fitted {result.lag[0]:.6g} s, standard error {result.lag[1]:.3g} s"]
-    if result.offsets is not None:
-        (phi, theta), (se_phi, se_theta) = result.offsets
-        lines.append(f"# encoder offsets fitted (true angle = logged + offset; add them to your calibration's "
-                     f"encoder offsets): phi {phi:.6g} rad (+- {se_phi:.2g}), theta {theta:.6g} rad (+- {se_theta:.2g})")
-    return lines
 
 
 def _lag_option(text: str | None):
@@ -148,46 +126,16 @@ def identify(logs, out, validate, figure, params_file, friction, cutoff_hz, equa
     result = idn.identify(fit_logs, params, friction=friction, cutoff_hz=cutoff_hz,
                           equation_cutoff_hz=equation_cutoff_hz, lag=_lag_option(lag), eps=params.v_s,
                           offsets=fit_offsets)
-    rig = result.to_parameters() if out else None
-    r2 = result.r2(val)
-    report = {"base_parameters": result.table(), "condition_number": result.condition,
-              "identifiable_alone": list(result.base.alone()), "fields_alone": list(result.base.physical_alone()),
-              "fixed": list(result.settings["fixed"]), "samples": result.n_samples,
-              "row_rms_Nm": result.row_rms.tolist(), "validation": {"log": val.name, "r2": r2.tolist()},
-              "actuator_lag_s": {"value": result.settings["T_act"], "fitted": result.lag is not None,
-                                 "stderr": None if result.lag is None else result.lag[1]},
-              "encoder_offsets_rad": None if result.offsets is None else
-              {"phi": float(result.offsets[0][0]), "theta": float(result.offsets[0][1]),
-               "stderr": [float(v) for v in result.offsets[1]]}}
+    if out:
+        result.to_parameters()  # refused (IdentificationError) before anything is written
+    validation = result.validate(val)
     if figure:
         _figure(result, val, figure)
-        report["figure"] = figure
-    if rig is not None:
-        from sipfbm.core.outputs import write_text
-
-        text = rig.to_toml() + "# identified by sipfbm identify from: " + ", ".join(lg.name for lg in fit_logs) \
-            + "\n" + "\n".join(_friction_lines(result) + _lag_and_offset_lines(result)) + "\n"
-        write_text(out, text)
-        report["parameter_file"] = out
-    if as_json:
-        click.echo(dumps(report, indent=2))
-        return
-    click.echo(f"{'base parameter (combination of the rig fields)':48s} {'value (SI)':>13s}    {'std. error'}")
-    for row in report["base_parameters"]:
-        click.echo(f"{row['combination']:48s} {row['value']: .6e} +- {row['stderr']:.2e}")
-    click.echo(f"condition number  {result.condition:.4g} (weighted regressor, unit-norm columns)")
-    click.echo(f"alone             {', '.join(report['identifiable_alone']) or 'none'}; "
-               f"Table-1 fields alone: {', '.join(report['fields_alone']) or 'none'}; fixed: "
-               f"{', '.join(report['fixed']) or 'none'}")
-    if result.lag is not None:
-        click.echo(f"actuator lag      {result.lag[0]: .6e} +- {result.lag[1]:.2e} s (fitted)")
-    elif result.settings["T_act"]:
-        click.echo(f"actuator lag      {result.settings['T_act']:.6g} s (given)")
-    if result.offsets is not None:
-        (phi, theta), (se_phi, se_theta) = (math.degrees(v) for v in result.offsets[0]), \
-            (math.degrees(v) for v in result.offsets[1])
-        click.echo(f"encoder offsets   phi {phi:+.4f} +- {se_phi:.1e} deg, theta {theta:+.4f} +- {se_theta:.1e} deg "
-                   "(true = logged + offset)")
-    click.echo(f"validation        {val.name}: R^2 tau1 {r2[0]:.5f}, tau2 {r2[1]:.5f}")
     if out:
-        click.echo(f"parameter file    {out}")
+        result.save(out, sources=[lg.name for lg in fit_logs])
+    if as_json:
+        click.echo(dumps(result.to_dict(validation=validation, figure=figure or None, parameter_file=out or None),
+                         indent=2))
+        return
+    for line in result.report(validation=validation, parameter_file=out or None):
+        click.echo(line)

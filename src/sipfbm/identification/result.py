@@ -1,13 +1,16 @@
-"""The result of an identification: ``Identification`` (its table, predictions, R^2, parameter file, friction)."""
+"""The result of an identification: ``Identification`` (its table, predictions, R^2, report, parameter file)."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from sipfbm.core.errors import SipfbmError
+from sipfbm.core.outputs import write_text
 from sipfbm.core.params import Parameters
 from sipfbm.identification.errors import IdentificationError
 from sipfbm.identification.logs import Log
@@ -92,6 +95,152 @@ class Identification:
         """
         _, tau, hat = self.predict(log)
         return 1.0 - ((tau - hat) ** 2).sum(axis=0) / ((tau - tau.mean(axis=0)) ** 2).sum(axis=0)
+
+    def validate(self, log: Log) -> dict:
+        """The fit checked on a log held out: ``{"log": its name, "r2": [R^2 of tau1, tau2]}`` (:meth:`r2`).
+
+        What :meth:`to_dict` and :meth:`report` take as ``validation``.
+
+        Parameters
+        ----------
+        log : Log
+        """
+        return {"log": log.name, "r2": self.r2(log).tolist()}
+
+    def to_dict(self, *, validation: dict | None = None, figure: str | None = None,
+                parameter_file: str | None = None) -> dict:
+        """JSON-ready report, what ``sipfbm identify --json`` prints (through ``sipfbm.core.outputs.dumps``).
+
+        Keys: ``base_parameters`` (:meth:`table`), ``condition_number``, ``identifiable_alone`` (standard
+        parameters that are base parameters by themselves), ``fields_alone`` (Table-1 fields identifiable
+        alone), ``fixed`` (standard parameters kept from the prior), ``samples``, ``row_rms_Nm`` (:attr:`row_rms`),
+        ``validation`` (as given, or None), ``actuator_lag_s`` (``value``, ``fitted``, ``stderr``: None
+        when given) and ``encoder_offsets_rad`` (``phi``, ``theta``, ``stderr``; None when not fitted);
+        then ``figure`` and ``parameter_file`` when given.
+
+        Parameters
+        ----------
+        validation : dict, optional
+            The fit on a log held out (:meth:`validate`).
+        figure : str, optional
+            Where a figure of the validation was written.
+        parameter_file : str, optional
+            Where the parameter file was written (:meth:`save`).
+        """
+        out = {"base_parameters": self.table(), "condition_number": self.condition,
+               "identifiable_alone": list(self.base.alone()), "fields_alone": list(self.base.physical_alone()),
+               "fixed": list(self.settings["fixed"]), "samples": self.n_samples,
+               "row_rms_Nm": self.row_rms.tolist(), "validation": validation,
+               "actuator_lag_s": {"value": self.settings["T_act"], "fitted": self.lag is not None,
+                                  "stderr": None if self.lag is None else self.lag[1]},
+               "encoder_offsets_rad": None if self.offsets is None else
+               {"phi": float(self.offsets[0][0]), "theta": float(self.offsets[0][1]),
+                "stderr": [float(v) for v in self.offsets[1]]}}
+        if figure is not None:
+            out["figure"] = figure
+        if parameter_file is not None:
+            out["parameter_file"] = parameter_file
+        return out
+
+    def report(self, *, validation: dict | None = None, parameter_file: str | None = None) -> list[str]:
+        """The report as text lines, what ``sipfbm identify`` prints.
+
+        The table of base parameters, then the condition number, what is identifiable alone, the lag
+        (fitted, or given when not zero), the encoder offsets (when fitted), the validation and the
+        parameter file.
+
+        Parameters
+        ----------
+        validation : dict, optional
+            The fit on a log held out (:meth:`validate`); no line without it.
+        parameter_file : str, optional
+            Where the parameter file was written; no line without it.
+        """
+        lines = [f"{'base parameter (combination of the rig fields)':48s} {'value (SI)':>13s}    {'std. error'}"]
+        lines += [f"{row['combination']:48s} {row['value']: .6e} +- {row['stderr']:.2e}" for row in self.table()]
+        lines.append(f"condition number  {self.condition:.4g} (weighted regressor, unit-norm columns)")
+        lines.append(f"alone             {', '.join(self.base.alone()) or 'none'}; "
+                     f"Table-1 fields alone: {', '.join(self.base.physical_alone()) or 'none'}; fixed: "
+                     f"{', '.join(self.settings['fixed']) or 'none'}")
+        if self.lag is not None:
+            lines.append(f"actuator lag      {self.lag[0]: .6e} +- {self.lag[1]:.2e} s (fitted)")
+        elif self.settings["T_act"]:
+            lines.append(f"actuator lag      {self.settings['T_act']:.6g} s (given)")
+        if self.offsets is not None:
+            (phi, theta), (se_phi, se_theta) = (math.degrees(v) for v in self.offsets[0]), \
+                (math.degrees(v) for v in self.offsets[1])
+            lines.append(f"encoder offsets   phi {phi:+.4f} +- {se_phi:.1e} deg, theta {theta:+.4f} +- "
+                         f"{se_theta:.1e} deg (true = logged + offset)")
+        if validation is not None:
+            r2 = validation["r2"]
+            lines.append(f"validation        {validation['log']}: R^2 tau1 {r2[0]:.5f}, tau2 {r2[1]:.5f}")
+        if parameter_file is not None:
+            lines.append(f"parameter file    {parameter_file}")
+        return lines
+
+    def to_toml(self, *, sources: Sequence[str] = ()) -> str:
+        """The parameter file's text: :meth:`to_parameters` as TOML, then comments.
+
+        The comments say which logs it comes from, each friction estimate (and whether its field holds
+        it), the lag and the encoder offsets.
+
+        Parameters
+        ----------
+        sources : sequence of str
+            The names of the logs fitted, for the file's comment.
+
+        Raises
+        ------
+        IdentificationError
+            As :meth:`to_parameters`.
+        """
+        head = "# identified by sipfbm identify" + (" from: " + ", ".join(sources) if sources else "")
+        return self.to_parameters().to_toml() + head + "\n" \
+            + "\n".join(self._friction_lines() + self._lag_and_offset_lines()) + "\n"
+
+    def save(self, path: str | Path, *, sources: Sequence[str] = ()) -> Path:
+        """Write the parameter file (:meth:`to_toml`) through a temporary file and a rename.
+
+        Parameters
+        ----------
+        path : str or Path
+        sources : sequence of str
+            The names of the logs fitted, for the file's comment.
+
+        Returns
+        -------
+        Path
+
+        Raises
+        ------
+        IdentificationError
+            As :meth:`to_parameters` (nothing is written).
+        OutputError
+            If the file cannot be written (the file there before is intact).
+        """
+        return write_text(path, self.to_toml(sources=sources))
+
+    def _friction_lines(self) -> list[str]:
+        """The parameter file's comments on each friction estimate."""
+        lines = []
+        for name, (value, se) in self.friction().items():
+            held = "written as 0: a negative estimate within 3 standard errors or under 1 % of the torques" \
+                if value < 0 else "the field above holds the estimate"
+            lines.append(f"# {name}: estimate {value:.3g}, standard error {se:.3g} ({held})")
+        return lines
+
+    def _lag_and_offset_lines(self) -> list[str]:
+        """The parameter file's comments on the lag and the encoder offsets."""
+        if self.lag is None:
+            lines = [f"# T_act: given ({self.settings['T_act']:.6g} s), not fitted"]
+        else:
+            lines = [f"# T_act: fitted {self.lag[0]:.6g} s, standard error {self.lag[1]:.3g} s"]
+        if self.offsets is not None:
+            (phi, theta), (se_phi, se_theta) = self.offsets
+            lines.append(f"# encoder offsets fitted (true angle = logged + offset; add them to your calibration's "
+                         f"encoder offsets): phi {phi:.6g} rad (+- {se_phi:.2g}), theta {theta:.6g} rad "
+                         f"(+- {se_theta:.2g})")
+        return lines
 
     def to_parameters(self) -> Parameters:
         """A parameter file's worth: Table-1 fields that reproduce the identified base parameters.
