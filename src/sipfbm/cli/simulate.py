@@ -154,17 +154,14 @@ def sweep_table(summary: dict) -> str:
     limit = "none" if math.isinf(s["tau_limit_Nm"]) else f"{s['tau_limit_Nm']:g} N m"
     stops = ", ".join(f"{StopCode[name].word} ({name}) {n}" for name, n in s["stops"].items()) or "none"
 
-    def seconds(v):
-        return "-" if v is None else f"{v:.3f} s"
-
     rows = [("runs", f"{s['runs']} of {s['t_final_s']:g} s at {1 / s['dt_s']:g} Hz from tilts up to "
                      f"{s['max_tilt_deg']:g} deg (seed {s['seed']})"),
             ("controller", f"{s['gains']} gains, torque limit {limit}"),
             ("balanced", f"{s['balanced']} of {s['runs']} (completed, the tilt within "
                          f"{math.degrees(SETTLING_BAND):g} deg at the end)"),
             ("stopped early", stops),
-            ("settling time", f"median {seconds(s['settling_time_median_s'])}, "
-                              f"p95 {seconds(s['settling_time_p95_s'])} (balanced runs)"),
+            ("settling time", f"median {fmt(s['settling_time_median_s'], 's')}, "
+                              f"p95 {fmt(s['settling_time_p95_s'], 's')} (balanced runs)"),
             ("peak tilt", f"{s['peak_tilt_max_deg']:.2f} deg"),
             ("peak torque", f"{s['peak_torque_max_Nm']:.3f} N m"),
             ("wall time", f"{s['wall_time_s']:.2f} s ({s['runs_per_s']:.0f} runs/s, {s['workers']} workers)")]
